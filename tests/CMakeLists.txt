@@ -1,0 +1,47 @@
+# SPDX-License-Identifier: MIT
+# Labels: unit (pure, fast), vcan (real SocketCAN via tools/with-vcan), eval (accuracy on recordings), soak (long).
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(gripforce_test_support OBJECT support/alloc_counter.cpp)
+target_include_directories(gripforce_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(gripforce_test_support PUBLIC gripforce_options GTest::gtest)
+
+set(GRIPFORCE_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
+set(GRIPFORCE_SHARED_DIR ${CMAKE_SOURCE_DIR}/../shared)
+
+# gripforce_unit_test(<module> LIBS ...): tests/<module>_test.cpp, every TEST registered with label "unit".
+function(gripforce_unit_test module)
+  cmake_parse_arguments(ARG "" "" "LIBS;SOURCES" ${ARGN})
+  add_executable(${module}_test ${module}_test.cpp ${ARG_SOURCES})
+  target_link_libraries(${module}_test PRIVATE ${ARG_LIBS} gripforce_test_support GTest::gtest_main)
+  target_compile_definitions(${module}_test PRIVATE GRIPFORCE_TEST_DATA_DIR="${GRIPFORCE_TEST_DATA_DIR}"
+    GRIPFORCE_SOURCE_DIR="${CMAKE_SOURCE_DIR}" GRIPFORCE_SHARED_DIR="${GRIPFORCE_SHARED_DIR}"
+    GRIPFORCE_BINARY_DIR="${CMAKE_BINARY_DIR}")
+  gtest_discover_tests(${module}_test PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+endfunction()
+
+# gripforce_vcan_test(<name> LIBS ...): tests/<name>_test.cpp run as one ctest inside tools/with-vcan.
+# RESOURCE_LOCK: on a host kernel all vcan tests share vcan0/vcan1, so they never run at the same time.
+function(gripforce_vcan_test name)
+  cmake_parse_arguments(ARG "" "TIMEOUT" "LIBS;SOURCES" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  add_executable(${name}_test ${name}_test.cpp ${ARG_SOURCES})
+  target_link_libraries(${name}_test PRIVATE ${ARG_LIBS} gripforce_test_support GTest::gtest_main)
+  target_compile_definitions(${name}_test PRIVATE GRIPFORCE_TEST_DATA_DIR="${GRIPFORCE_TEST_DATA_DIR}"
+    GRIPFORCE_SOURCE_DIR="${CMAKE_SOURCE_DIR}" GRIPFORCE_SHARED_DIR="${GRIPFORCE_SHARED_DIR}"
+    GRIPFORCE_BINARY_DIR="${CMAKE_BINARY_DIR}")
+  add_test(NAME ${name} COMMAND ${CMAKE_SOURCE_DIR}/tools/with-vcan $<TARGET_FILE:${name}_test>)
+  set_tests_properties(${name} PROPERTIES LABELS vcan RESOURCE_LOCK vcan TIMEOUT ${ARG_TIMEOUT})
+endfunction()
+
+# --- unit ---------------------------------------------------------------------------------------------------
+gripforce_unit_test(velocity_filter LIBS gripforce_estimators)
+
+add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
+set_tests_properties(format_check PROPERTIES LABELS unit)
+
+# --- vcan -----------------------------------------------------------------------------------------------------
+gripforce_vcan_test(vcan_smoke LIBS gripforce_drivers)

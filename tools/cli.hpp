@@ -1,0 +1,13 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// Sub-commands of the offline `gripforce` tool. Each lives in tools/cmd_<name>.cpp and registers itself here.
+#include <CLI/CLI.hpp>
+
+namespace gripforce::cli {
+
+/// Exit code for a bad input file or argument (the message names the file, line or option).
+inline constexpr int kExitBadInput = 2;
+
+void addVersionCommand(CLI::App& app);
+
+}  // namespace gripforce::cli
