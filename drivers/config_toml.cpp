@@ -1,0 +1,199 @@
+// SPDX-License-Identifier: MIT
+#include "drivers/config_toml.hpp"
+
+#include <toml++/toml.h>
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+
+namespace gripforce::drv {
+
+struct ConfigTable::Doc {
+  toml::table root;
+  // Keys read anywhere in the document, as full dotted paths, so finish() on a parent sees its children used.
+  std::vector<std::string> used;
+};
+
+namespace {
+std::string position(const std::string& path, const toml::source_region& src) {
+  std::ostringstream out;
+  out << path;
+  if (src.begin.line > 0) out << ':' << src.begin.line << ':' << src.begin.column;
+  return out.str();
+}
+}  // namespace
+
+ConfigTable ConfigTable::parseText(std::string_view text, const std::string& path) {
+  auto doc = std::make_shared<Doc>();
+  try {
+    doc->root = toml::parse(text, path);
+  } catch (const toml::parse_error& e) {
+    throw ConfigError(position(path, e.source()) + ": " + std::string(e.description()));
+  }
+  ConfigTable t(doc, &doc->root, "");
+  t.path_ = std::make_shared<const std::string>(path);
+  return t;
+}
+
+ConfigTable ConfigTable::parseFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw ConfigError(path + ": cannot open configuration file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return parseText(text.str(), path);
+}
+
+ConfigTable::ConfigTable(std::shared_ptr<Doc> doc, const toml::table* table, std::string prefix)
+    : doc_(std::move(doc)), table_(table), prefix_(std::move(prefix)) {}
+ConfigTable::~ConfigTable() = default;
+ConfigTable::ConfigTable(ConfigTable&&) noexcept = default;
+ConfigTable& ConfigTable::operator=(ConfigTable&&) noexcept = default;
+
+std::string ConfigTable::where(std::string_view key) const {
+  const toml::node* node = table_ != nullptr ? table_->get(key) : nullptr;
+  const toml::source_region src =
+      node != nullptr ? node->source() : (table_ ? table_->source() : toml::source_region{});
+  return position(*path_, src) + ": " + prefix_ + std::string(key);
+}
+
+void ConfigTable::fail(std::string_view key, const std::string& message) const {
+  throw ConfigError(where(key) + ": " + message);
+}
+
+bool ConfigTable::has(std::string_view key) const { return table_ != nullptr && table_->contains(key); }
+
+ConfigTable ConfigTable::table(std::string_view key) {
+  doc_->used.push_back(prefix_ + std::string(key));
+  const toml::node* node = table_ != nullptr ? table_->get(key) : nullptr;
+  if (node != nullptr && !node->is_table()) fail(key, "must be a table");
+  ConfigTable sub(doc_, node != nullptr ? node->as_table() : nullptr, prefix_ + std::string(key) + ".");
+  sub.path_ = path_;
+  return sub;
+}
+
+namespace {
+template <typename T>
+std::string rangeText(T min, T max) {
+  std::ostringstream out;
+  out << "must be in [" << +min << ", " << +max << "]";
+  return out.str();
+}
+}  // namespace
+
+void ConfigTable::read(std::string_view key, double& value, double min, double max) {
+  doc_->used.push_back(prefix_ + std::string(key));
+  if (!has(key)) return;
+  const toml::node* n = table_->get(key);
+  std::optional<double> v = n->value<double>();  // integers convert to double
+  if (!v || !(n->is_floating_point() || n->is_integer())) fail(key, "must be a number");
+  if (!(*v >= min && *v <= max)) fail(key, rangeText(min, max));
+  value = *v;
+}
+
+void ConfigTable::read(std::string_view key, std::int64_t& value, std::int64_t min, std::int64_t max) {
+  doc_->used.push_back(prefix_ + std::string(key));
+  if (!has(key)) return;
+  const toml::node* n = table_->get(key);
+  if (!n->is_integer()) fail(key, "must be an integer");
+  const std::int64_t v = n->as_integer()->get();
+  if (v < min || v > max) fail(key, rangeText(min, max));
+  value = v;
+}
+
+void ConfigTable::read(std::string_view key, std::uint32_t& value, std::uint32_t min, std::uint32_t max) {
+  std::int64_t v = value;
+  read(key, v, min, max);
+  value = static_cast<std::uint32_t>(v);
+}
+
+void ConfigTable::read(std::string_view key, std::uint8_t& value, std::uint8_t min, std::uint8_t max) {
+  std::int64_t v = value;
+  read(key, v, min, max);
+  value = static_cast<std::uint8_t>(v);
+}
+
+void ConfigTable::read(std::string_view key, bool& value) {
+  doc_->used.push_back(prefix_ + std::string(key));
+  if (!has(key)) return;
+  const toml::node* n = table_->get(key);
+  if (!n->is_boolean()) fail(key, "must be true or false");
+  value = n->as_boolean()->get();
+}
+
+void ConfigTable::read(std::string_view key, std::string& value) {
+  doc_->used.push_back(prefix_ + std::string(key));
+  if (!has(key)) return;
+  const toml::node* n = table_->get(key);
+  if (!n->is_string()) fail(key, "must be a string");
+  value = n->as_string()->get();
+}
+
+std::size_t ConfigTable::readChoice(std::string_view key, const std::vector<std::string_view>& choices,
+                                    std::size_t current) {
+  std::string v;
+  read(key, v);
+  if (!has(key)) return current;
+  for (std::size_t i = 0; i < choices.size(); ++i) {
+    if (choices[i] == v) return i;
+  }
+  std::string list;
+  for (auto c : choices) list += (list.empty() ? "\"" : ", \"") + std::string(c) + "\"";
+  fail(key, "\"" + v + "\" is not one of " + list);
+}
+
+void ConfigTable::finish() const {
+  if (table_ == nullptr) return;
+  for (const auto& [k, node] : *table_) {
+    const std::string full = prefix_ + std::string(k.str());
+    if (std::find(doc_->used.begin(), doc_->used.end(), full) == doc_->used.end()) {
+      throw ConfigError(position(*path_, node.source()) + ": " + full + ": unknown key");
+    }
+    if (node.is_table()) {
+      ConfigTable sub(doc_, node.as_table(), full + ".");
+      sub.path_ = path_;
+      sub.finish();
+    }
+  }
+}
+
+void readProtocolConfig(ConfigTable& t, ProtocolConfig& c) {
+  constexpr std::uint32_t kMaxSff = CAN_SFF_MASK;
+  t.read("motor_base_id", c.motor_base_id, 0, kMaxSff - (kMotorCount - 1));
+  t.read("sensor_id", c.sensor_id, 0, kMaxSff);
+  t.read("force_left_id", c.force_left_id, 0, kMaxSff);
+  t.read("force_right_id", c.force_right_id, 0, kMaxSff);
+  t.read("position_scale_rad", c.position_scale_rad, 1e-12, 1.0);
+  t.read("torque_scale_nm", c.torque_scale_nm, 1e-12, 1.0);
+  t.read("force_scale_n", c.force_scale_n, 1e-9, 1.0);
+  t.read("sigma_scale_n", c.sigma_scale_n, 1e-9, 1.0);
+  t.read("latency_scale_us", c.latency_scale_us, 1e-3, 1e6);
+  t.read("jaw_left_motor", c.jaw_motor[0], 0, kMotorCount - 1);
+  t.read("jaw_right_motor", c.jaw_motor[1], 0, kMotorCount - 1);
+  t.read("wrist_motor", c.wrist_motor, 0, kMotorCount - 1);
+  c.torque_source = static_cast<TorqueSource>(
+      t.readChoice("torque_source", {"current", "command"}, static_cast<std::size_t>(c.torque_source)));
+
+  // IDs must not collide: a collision would decode one frame kind as another.
+  const std::uint32_t motors_end = c.motor_base_id + kMotorCount;
+  auto inMotors = [&](std::uint32_t id) { return id >= c.motor_base_id && id < motors_end; };
+  const std::pair<const char*, std::uint32_t> singles[] = {
+      {"sensor_id", c.sensor_id}, {"force_left_id", c.force_left_id}, {"force_right_id", c.force_right_id}};
+  for (std::size_t i = 0; i < 3; ++i) {
+    if (inMotors(singles[i].second)) {
+      throw ConfigError(t.where(singles[i].first) + ": collides with the motor IDs motor_base_id..+3");
+    }
+    for (std::size_t j = i + 1; j < 3; ++j) {
+      if (singles[i].second == singles[j].second) {
+        throw ConfigError(t.where(singles[j].first) + ": same ID as " + singles[i].first);
+      }
+    }
+  }
+  if (c.jaw_motor[0] == c.jaw_motor[1]) {
+    throw ConfigError(t.where("jaw_right_motor") + ": the two jaws must be driven by different motors");
+  }
+  if (c.wrist_motor == c.jaw_motor[0] || c.wrist_motor == c.jaw_motor[1]) {
+    throw ConfigError(t.where("wrist_motor") + ": the wrist motor cannot also drive a jaw");
+  }
+}
+
+}  // namespace gripforce::drv

@@ -1,0 +1,260 @@
+// SPDX-License-Identifier: MIT
+#include "drivers/protocol.hpp"
+
+#include <cmath>
+#include <limits>
+
+namespace gripforce::drv {
+namespace {
+
+// Byte layout of the default protocol (docs/protocol.md). Offsets are fixed; scales come from ProtocolConfig.
+namespace motor_layout {
+inline constexpr int kPosition = 0;  // int32, 4 bytes
+inline constexpr int kTorque = 4;    // int16
+inline constexpr int kSequence = 6;  // uint8
+inline constexpr int kStatus = 7;    // uint8
+}  // namespace motor_layout
+namespace sensor_layout {
+inline constexpr int kForceLeft = 0;   // int16
+inline constexpr int kForceRight = 2;  // int16
+inline constexpr int kSequence = 4;    // uint8
+}  // namespace sensor_layout
+namespace force_layout {
+inline constexpr int kForce = 0;      // int16
+inline constexpr int kSigma = 2;      // uint16, 0xFFFF unknown
+inline constexpr int kSequence = 4;   // uint8
+inline constexpr int kFlags = 5;      // uint8
+inline constexpr int kEstimator = 6;  // uint8
+inline constexpr int kLatency = 7;    // uint8, saturating
+}  // namespace force_layout
+
+inline constexpr std::uint16_t kSigmaUnknown = 0xFFFF;
+inline constexpr std::uint16_t kSigmaMax = 0xFFFE;  // largest σ that is not "unknown"
+
+constexpr SignalSpec motorSignal(const char* message, std::uint32_t id, const char* name, std::uint8_t start,
+                                 std::uint8_t size, bool is_signed, double scale, const char* unit) {
+  return SignalSpec{message, id, name, start, size, is_signed, scale, unit};
+}
+
+#define GRIPFORCE_MOTOR_SIGNALS(msg, id)                       \
+  motorSignal(msg, id, "Position", 0, 4, true, 1e-6, "rad"),   \
+      motorSignal(msg, id, "Torque", 4, 2, true, 1e-5, "N.m"), \
+      motorSignal(msg, id, "Sequence", 6, 1, false, 1.0, ""),  \
+      motorSignal(msg, id, "Status", 7, 1, false, 1.0, "")
+#define GRIPFORCE_FORCE_SIGNALS(msg, id)                         \
+  motorSignal(msg, id, "Force", 0, 2, true, 1e-3, "N"),          \
+      motorSignal(msg, id, "Sigma", 2, 2, false, 1e-3, "N"),     \
+      motorSignal(msg, id, "Sequence", 4, 1, false, 1.0, ""),    \
+      motorSignal(msg, id, "Flags", 5, 1, false, 1.0, ""),       \
+      motorSignal(msg, id, "EstimatorId", 6, 1, false, 1.0, ""), \
+      motorSignal(msg, id, "Latency", 7, 1, false, 10.0, "us")
+
+constexpr std::array<SignalSpec, kSignalCount> kSignals{
+    GRIPFORCE_MOTOR_SIGNALS("MotorRoll", 0x110),
+    GRIPFORCE_MOTOR_SIGNALS("MotorWrist", 0x111),
+    GRIPFORCE_MOTOR_SIGNALS("MotorJawLeft", 0x112),
+    GRIPFORCE_MOTOR_SIGNALS("MotorJawRight", 0x113),
+    motorSignal("GripSensor", 0x300, "ForceLeft", 0, 2, true, 1e-3, "N"),
+    motorSignal("GripSensor", 0x300, "ForceRight", 2, 2, true, 1e-3, "N"),
+    motorSignal("GripSensor", 0x300, "Sequence", 4, 1, false, 1.0, ""),
+    GRIPFORCE_FORCE_SIGNALS("ForceLeft", 0x210),
+    GRIPFORCE_FORCE_SIGNALS("ForceRight", 0x211),
+};
+#undef GRIPFORCE_MOTOR_SIGNALS
+#undef GRIPFORCE_FORCE_SIGNALS
+
+// The codec's offsets must be the table's (the table is what the DBC and docs are checked against).
+static_assert(kSignals[0].start_byte == motor_layout::kPosition &&
+              kSignals[1].start_byte == motor_layout::kTorque);
+static_assert(kSignals[2].start_byte == motor_layout::kSequence &&
+              kSignals[3].start_byte == motor_layout::kStatus);
+static_assert(kSignals[17].start_byte == sensor_layout::kForceRight &&
+              kSignals[18].start_byte == sensor_layout::kSequence);
+static_assert(kSignals[20].start_byte == force_layout::kSigma &&
+              kSignals[24].start_byte == force_layout::kLatency);
+
+void putLe(CanFrame& f, int at, std::uint32_t v, int bytes) {
+  for (int i = 0; i < bytes; ++i) f.data[at + i] = static_cast<std::uint8_t>(v >> (8 * i));
+}
+std::uint32_t getLe(const CanFrame& f, int at, int bytes) {
+  std::uint32_t v = 0;
+  for (int i = 0; i < bytes; ++i) v |= static_cast<std::uint32_t>(f.data[at + i]) << (8 * i);
+  return v;
+}
+
+/// Round value/scale to the nearest integer in [lo, hi]; NaN maps to 0. Sets saturated on overflow or NaN.
+std::int64_t quantise(double value, double scale, std::int64_t lo, std::int64_t hi, bool& saturated) {
+  const double q = std::nearbyint(value / scale);
+  if (std::isnan(q)) {
+    saturated = true;
+    return 0;
+  }
+  if (q < static_cast<double>(lo)) {
+    saturated = true;
+    return lo;
+  }
+  if (q > static_cast<double>(hi)) {
+    saturated = true;
+    return hi;
+  }
+  return static_cast<std::int64_t>(q);
+}
+
+void startFrame(CanFrame& frame, std::uint32_t id) {
+  frame = CanFrame{};
+  frame.id = id & CAN_SFF_MASK;
+  frame.len = kFrameDlc;
+}
+
+}  // namespace
+
+const std::array<SignalSpec, kSignalCount>& signalTable() { return kSignals; }
+
+const char* toString(DecodeStatus status) {
+  switch (status) {
+    case DecodeStatus::kOk:
+      return "ok";
+    case DecodeStatus::kUnknownId:
+      return "unknown ID";
+    case DecodeStatus::kWrongDlc:
+      return "wrong DLC (protocol frames have 8 bytes)";
+    case DecodeStatus::kRemoteFrame:
+      return "remote (RTR) frame";
+    case DecodeStatus::kErrorFrame:
+      return "error frame";
+    case DecodeStatus::kExtendedId:
+      return "29-bit ID (protocol is 11-bit)";
+    case DecodeStatus::kFdFrame:
+      return "CAN FD frame (protocol is classic CAN)";
+    case DecodeStatus::kWrongKind:
+      return "frame of another kind";
+  }
+  return "?";
+}
+
+std::uint64_t RejectCounters::total() const {
+  std::uint64_t sum = 0;
+  for (std::size_t i = 1; i < by_status.size(); ++i) sum += by_status[i];
+  return sum;
+}
+
+Codec::Codec(const ProtocolConfig& config) : config_(config) {}
+
+DecodeStatus Codec::classify(const CanFrame& frame, FrameKind& kind) const {
+  kind = FrameKind::kUnknown;
+  // Order matters: an error frame also carries flag bits that would read as an extended ID.
+  if (frame.isError()) return DecodeStatus::kErrorFrame;
+  if (frame.isRemote()) return DecodeStatus::kRemoteFrame;
+  if (frame.is_fd) return DecodeStatus::kFdFrame;
+  if (frame.isExtended()) return DecodeStatus::kExtendedId;
+  const std::uint32_t id = frame.rawId();
+  if (id >= config_.motor_base_id && id < config_.motor_base_id + kMotorCount) {
+    kind = FrameKind::kMotor;
+  } else if (id == config_.sensor_id) {
+    kind = FrameKind::kSensor;
+  } else if (id == config_.force_left_id || id == config_.force_right_id) {
+    kind = FrameKind::kForce;
+  } else {
+    return DecodeStatus::kUnknownId;
+  }
+  if (frame.len != kFrameDlc) return DecodeStatus::kWrongDlc;
+  return DecodeStatus::kOk;
+}
+
+DecodeStatus Codec::decodeMotor(const CanFrame& frame, MotorFeedback& out) const {
+  FrameKind kind{};
+  const DecodeStatus s = classify(frame, kind);
+  if (s != DecodeStatus::kOk) return s;
+  if (kind != FrameKind::kMotor) return DecodeStatus::kWrongKind;
+  out.motor = static_cast<std::uint8_t>(frame.rawId() - config_.motor_base_id);
+  out.position_rad =
+      static_cast<std::int32_t>(getLe(frame, motor_layout::kPosition, 4)) * config_.position_scale_rad;
+  out.torque_nm = static_cast<std::int16_t>(getLe(frame, motor_layout::kTorque, 2)) * config_.torque_scale_nm;
+  out.sequence = frame.data[motor_layout::kSequence];
+  out.status = frame.data[motor_layout::kStatus];
+  return DecodeStatus::kOk;
+}
+
+DecodeStatus Codec::decodeSensor(const CanFrame& frame, SensorForce& out) const {
+  FrameKind kind{};
+  const DecodeStatus s = classify(frame, kind);
+  if (s != DecodeStatus::kOk) return s;
+  if (kind != FrameKind::kSensor) return DecodeStatus::kWrongKind;
+  out.force_n[0] =
+      static_cast<std::int16_t>(getLe(frame, sensor_layout::kForceLeft, 2)) * config_.force_scale_n;
+  out.force_n[1] =
+      static_cast<std::int16_t>(getLe(frame, sensor_layout::kForceRight, 2)) * config_.force_scale_n;
+  out.sequence = frame.data[sensor_layout::kSequence];
+  return DecodeStatus::kOk;
+}
+
+DecodeStatus Codec::decodeForce(const CanFrame& frame, Jaw& jaw, ForceEstimate& out) const {
+  FrameKind kind{};
+  const DecodeStatus s = classify(frame, kind);
+  if (s != DecodeStatus::kOk) return s;
+  if (kind != FrameKind::kForce) return DecodeStatus::kWrongKind;
+  jaw = frame.rawId() == config_.force_left_id ? Jaw::kLeft : Jaw::kRight;
+  out.force_n = static_cast<std::int16_t>(getLe(frame, force_layout::kForce, 2)) * config_.force_scale_n;
+  const auto sigma = static_cast<std::uint16_t>(getLe(frame, force_layout::kSigma, 2));
+  out.sigma_n = sigma == kSigmaUnknown ? -1.0 : sigma * config_.sigma_scale_n;
+  out.sequence = frame.data[force_layout::kSequence];
+  out.flags = frame.data[force_layout::kFlags];
+  out.estimator = static_cast<EstimatorId>(frame.data[force_layout::kEstimator]);
+  out.latency_us = frame.data[force_layout::kLatency] * config_.latency_scale_us;
+  return DecodeStatus::kOk;
+}
+
+bool Codec::encodeMotor(const MotorFeedback& in, CanFrame& frame) const {
+  startFrame(frame, config_.motor_base_id + (in.motor % kMotorCount));
+  bool sat = in.motor >= kMotorCount;
+  const auto pos =
+      quantise(in.position_rad, config_.position_scale_rad, std::numeric_limits<std::int32_t>::min(),
+               std::numeric_limits<std::int32_t>::max(), sat);
+  const auto tau = quantise(in.torque_nm, config_.torque_scale_nm, std::numeric_limits<std::int16_t>::min(),
+                            std::numeric_limits<std::int16_t>::max(), sat);
+  putLe(frame, motor_layout::kPosition, static_cast<std::uint32_t>(pos), 4);
+  putLe(frame, motor_layout::kTorque, static_cast<std::uint32_t>(tau), 2);
+  frame.data[motor_layout::kSequence] = in.sequence;
+  frame.data[motor_layout::kStatus] = in.status;
+  return sat;
+}
+
+bool Codec::encodeSensor(const SensorForce& in, CanFrame& frame) const {
+  startFrame(frame, config_.sensor_id);
+  bool sat = false;
+  for (std::size_t j = 0; j < kJawCount; ++j) {
+    const auto f = quantise(in.force_n[j], config_.force_scale_n, std::numeric_limits<std::int16_t>::min(),
+                            std::numeric_limits<std::int16_t>::max(), sat);
+    putLe(frame, sensor_layout::kForceLeft + 2 * static_cast<int>(j), static_cast<std::uint32_t>(f), 2);
+  }
+  frame.data[sensor_layout::kSequence] = in.sequence;
+  return sat;
+}
+
+bool Codec::encodeForce(Jaw jaw, const ForceEstimate& in, CanFrame& frame) const {
+  startFrame(frame, jaw == Jaw::kLeft ? config_.force_left_id : config_.force_right_id);
+  bool sat = false;
+  const auto f = quantise(in.force_n, config_.force_scale_n, std::numeric_limits<std::int16_t>::min(),
+                          std::numeric_limits<std::int16_t>::max(), sat);
+  std::uint8_t flags = in.flags;
+  if (std::isnan(in.force_n)) flags &= static_cast<std::uint8_t>(~force_flags::kValid);  // NaN is never valid
+  std::uint16_t sigma = kSigmaUnknown;
+  if (std::isnan(in.sigma_n)) {
+    // Unknown, not overflow: the field has a code for it.
+  } else if (in.sigma_n >= 0.0) {
+    sigma = static_cast<std::uint16_t>(quantise(in.sigma_n, config_.sigma_scale_n, 0, kSigmaMax, sat));
+  }
+  if (sat) flags |= force_flags::kClamped;
+  putLe(frame, force_layout::kForce, static_cast<std::uint32_t>(f), 2);
+  putLe(frame, force_layout::kSigma, sigma, 2);
+  frame.data[force_layout::kSequence] = in.sequence;
+  frame.data[force_layout::kFlags] = flags;
+  frame.data[force_layout::kEstimator] = static_cast<std::uint8_t>(in.estimator);
+  // Latency saturates at 255 by definition of the field (docs/protocol.md); it is not a clamped force.
+  bool latency_sat = false;
+  frame.data[force_layout::kLatency] =
+      static_cast<std::uint8_t>(quantise(in.latency_us, config_.latency_scale_us, 0, 255, latency_sat));
+  return sat;
+}
+
+}  // namespace gripforce::drv

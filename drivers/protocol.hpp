@@ -1,0 +1,152 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// The gripforce frame protocol (docs/protocol.md, config/gripforce.dbc): a pure codec, no I/O, no allocation.
+// Every signal is described once in kSignals; encode/decode and the DBC test are driven by that table.
+#include <array>
+#include <cstddef>
+#include <cstdint>
+
+#include "drivers/can_frame.hpp"
+
+namespace gripforce::drv {
+
+inline constexpr std::size_t kMotorCount = 4;  ///< 0 roll, 1 wrist, 2 jaw left, 3 jaw right
+inline constexpr std::size_t kJawCount = 2;    ///< 0 left, 1 right
+inline constexpr std::uint8_t kFrameDlc = 8;   ///< every protocol frame is classic CAN, DLC 8
+
+enum class MotorIndex : std::uint8_t { kRoll = 0, kWrist = 1, kJawLeft = 2, kJawRight = 3 };
+enum class Jaw : std::uint8_t { kLeft = 0, kRight = 1 };
+
+/// Estimator id carried in byte 6 of a force frame.
+enum class EstimatorId : std::uint8_t {
+  kNone = 0,
+  kGp2 = 1,
+  kGp3 = 2,
+  kGp2Ukf = 3,
+  kGp3Ukf = 4,
+  kDynamicUkf = 5
+};
+
+/// Flag bits of a force frame (byte 5). A consumer reads a force as valid only if kValid is set.
+namespace force_flags {
+inline constexpr std::uint8_t kValid = 1u << 0;              ///< the force may be used
+inline constexpr std::uint8_t kStale = 1u << 1;              ///< input cycle stale or incomplete
+inline constexpr std::uint8_t kOutOfDistribution = 1u << 2;  ///< input outside the model's training data
+inline constexpr std::uint8_t kClamped = 1u << 3;   ///< bounded by a filter or saturated in its field
+inline constexpr std::uint8_t kDegraded = 1u << 4;  ///< no model: fallback output
+inline constexpr std::uint8_t kOverrun = 1u << 5;   ///< the previous cycle overran its deadline
+}  // namespace force_flags
+
+/// Drive status bits of a motor frame (byte 7).
+namespace motor_status {
+inline constexpr std::uint8_t kEnabled = 1u << 0;
+inline constexpr std::uint8_t kFault = 1u << 1;
+}  // namespace motor_status
+
+/// Which drive quantity the torque field carries (configuration; it changes what a model was trained on).
+enum class TorqueSource : std::uint8_t { kCurrent, kCommand };
+
+/// The protocol map. Defaults are the default protocol of docs/protocol.md; config/gripforced.toml overrides.
+struct ProtocolConfig {
+  std::uint32_t motor_base_id = 0x110;   ///< motor i reports on motor_base_id + i (11-bit)
+  std::uint32_t sensor_id = 0x300;       ///< instrumented gripper force sensor (training/evaluation)
+  std::uint32_t force_left_id = 0x210;   ///< estimated force, left jaw
+  std::uint32_t force_right_id = 0x211;  ///< estimated force, right jaw
+  double position_scale_rad = 1e-6;      ///< motor position [rad per bit]
+  double torque_scale_nm = 1e-5;         ///< motor torque [N·m per bit]
+  double force_scale_n = 1e-3;           ///< measured and estimated force [N per bit]
+  double sigma_scale_n = 1e-3;           ///< estimated force 1-σ [N per bit]
+  double latency_scale_us = 10.0;        ///< input-to-output latency [µs per bit]
+  std::array<std::uint8_t, kJawCount> jaw_motor{2, 3};  ///< motor index driving each jaw
+  std::uint8_t wrist_motor = 1;                         ///< motor index of the wrist (cable coupling)
+  TorqueSource torque_source = TorqueSource::kCurrent;  ///< what the torque field means
+};
+
+/// One motor drive's report of one control cycle (IDs 0x110 + i).
+struct MotorFeedback {
+  std::uint8_t motor = 0;     ///< motor index 0..3
+  double position_rad = 0.0;  ///< motor (capstan) position [rad]
+  double torque_nm = 0.0;     ///< motor output torque [N·m]
+  std::uint8_t sequence = 0;  ///< cycle sequence number, wraps at 256
+  std::uint8_t status = 0;    ///< motor_status bits
+};
+
+/// The instrumented gripper's measured grip forces (ID 0x300).
+struct SensorForce {
+  std::array<double, kJawCount> force_n{};  ///< measured grip force left, right [N]
+  std::uint8_t sequence = 0;                ///< sequence number of the motor cycle it belongs to
+};
+
+/// One jaw's estimate (IDs 0x210 left, 0x211 right).
+struct ForceEstimate {
+  double force_n = 0.0;       ///< estimated grip force [N]
+  double sigma_n = -1.0;      ///< 1-σ uncertainty [N]; negative = unknown (0xFFFF on the wire)
+  std::uint8_t sequence = 0;  ///< sequence number of the input cycle
+  std::uint8_t flags = 0;     ///< force_flags bits
+  EstimatorId estimator = EstimatorId::kNone;
+  double latency_us = 0.0;  ///< input-to-output latency [µs], saturates at 255 bits
+};
+
+enum class FrameKind : std::uint8_t { kMotor, kSensor, kForce, kUnknown };
+
+/// One signal of the default protocol: where it sits in its frame and how it scales. The codec, the DBC file
+/// config/gripforce.dbc and docs/protocol.md all describe exactly this table (a test checks the DBC against
+/// it).
+struct SignalSpec {
+  const char* message;      ///< DBC message name
+  std::uint32_t id;         ///< default CAN ID (11-bit)
+  const char* name;         ///< DBC signal name
+  std::uint8_t start_byte;  ///< first byte (little-endian)
+  std::uint8_t size_bytes;  ///< 1, 2 or 4
+  bool is_signed;           ///< two's complement
+  double scale;             ///< default physical value per bit
+  const char* unit;         ///< physical unit ("" for counters and bit fields)
+};
+
+/// Motor frames 0x110..0x113 (4 signals each), sensor 0x300 (3), force 0x210/0x211 (6 each).
+inline constexpr std::size_t kSignalCount = 4 * 4 + 3 + 2 * 6;
+[[nodiscard]] const std::array<SignalSpec, kSignalCount>& signalTable();
+
+enum class DecodeStatus : std::uint8_t {
+  kOk,
+  kUnknownId,    ///< not an ID of the protocol map
+  kWrongDlc,     ///< length is not 8
+  kRemoteFrame,  ///< RTR: carries no data
+  kErrorFrame,   ///< CAN_ERR_FLAG: for the link supervisor, never data
+  kExtendedId,   ///< 29-bit ID: the protocol is 11-bit only
+  kFdFrame,      ///< CAN FD frame: the protocol is classic only
+  kWrongKind,    ///< a valid protocol frame, but not of the kind asked for
+};
+
+[[nodiscard]] const char* toString(DecodeStatus status);
+
+/// Counters of rejected frames, kept by the caller (one per DecodeStatus other than kOk).
+struct RejectCounters {
+  std::array<std::uint64_t, 8> by_status{};
+  void count(DecodeStatus s) { ++by_status[static_cast<std::size_t>(s)]; }
+  [[nodiscard]] std::uint64_t total() const;
+};
+
+class Codec {
+ public:
+  explicit Codec(const ProtocolConfig& config = {});
+
+  [[nodiscard]] const ProtocolConfig& config() const { return config_; }
+
+  /// Which kind a frame is, after the checks common to all kinds (status kOk) or why it is rejected.
+  [[nodiscard]] DecodeStatus classify(const CanFrame& frame, FrameKind& kind) const;
+
+  [[nodiscard]] DecodeStatus decodeMotor(const CanFrame& frame, MotorFeedback& out) const;
+  [[nodiscard]] DecodeStatus decodeSensor(const CanFrame& frame, SensorForce& out) const;
+  [[nodiscard]] DecodeStatus decodeForce(const CanFrame& frame, Jaw& jaw, ForceEstimate& out) const;
+
+  /// Encoders return true if a signal saturated (for force frames kClamped is then set in the frame).
+  bool encodeMotor(const MotorFeedback& in, CanFrame& frame) const;
+  bool encodeSensor(const SensorForce& in, CanFrame& frame) const;
+  bool encodeForce(Jaw jaw, const ForceEstimate& in, CanFrame& frame) const;
+
+ private:
+  ProtocolConfig config_;
+};
+
+}  // namespace gripforce::drv

@@ -1,0 +1,114 @@
+// SPDX-License-Identifier: MIT
+#include "drivers/config_toml.hpp"
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+using namespace gripforce::drv;
+
+namespace {
+// Runs `fn` and returns the ConfigError message, or "" if nothing was thrown.
+template <typename Fn>
+std::string errorOf(Fn&& fn) {
+  try {
+    fn();
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+ProtocolConfig protocolFrom(const std::string& text) {
+  ConfigTable root = ConfigTable::parseText(text, "test.toml");
+  ConfigTable t = root.table("protocol");
+  ProtocolConfig c;
+  readProtocolConfig(t, c);
+  root.finish();
+  return c;
+}
+}  // namespace
+
+TEST(ConfigTable, absentProtocolTableGivesTheDefaultProtocol) {
+  const ProtocolConfig c = protocolFrom("");
+  const ProtocolConfig d;
+  EXPECT_EQ(c.motor_base_id, d.motor_base_id);
+  EXPECT_EQ(c.force_left_id, 0x210u);
+  EXPECT_EQ(c.torque_scale_nm, 1e-5);
+  EXPECT_EQ(c.torque_source, TorqueSource::kCurrent);
+}
+
+TEST(ConfigTable, readsEveryProtocolKey) {
+  const ProtocolConfig c = protocolFrom(R"([protocol]
+motor_base_id = 0x400
+sensor_id = 0x500
+force_left_id = 0x510
+force_right_id = 0x511
+position_scale_rad = 2e-6
+torque_scale_nm = 1e-4
+force_scale_n = 2e-3
+sigma_scale_n = 5e-4
+latency_scale_us = 1
+jaw_left_motor = 3
+jaw_right_motor = 2
+wrist_motor = 0
+torque_source = "command"
+)");
+  EXPECT_EQ(c.motor_base_id, 0x400u);
+  EXPECT_EQ(c.sensor_id, 0x500u);
+  EXPECT_EQ(c.force_right_id, 0x511u);
+  EXPECT_EQ(c.position_scale_rad, 2e-6);
+  EXPECT_EQ(c.latency_scale_us, 1.0);
+  EXPECT_EQ(c.jaw_motor[0], 3);
+  EXPECT_EQ(c.wrist_motor, 0);
+  EXPECT_EQ(c.torque_source, TorqueSource::kCommand);
+}
+
+TEST(ConfigTable, unknownKeyNamesFileLineAndKey) {
+  const std::string e =
+      errorOf([] { protocolFrom("[protocol]\nmotor_base_id = 0x110\ntorque_scale = 1e-5\n"); });
+  EXPECT_NE(e.find("test.toml:3:"), std::string::npos) << e;
+  EXPECT_NE(e.find("protocol.torque_scale: unknown key"), std::string::npos) << e;
+}
+
+TEST(ConfigTable, unknownTopLevelTableIsAnError) {
+  const std::string e = errorOf([] { protocolFrom("[protocl]\nx = 1\n"); });
+  EXPECT_NE(e.find("test.toml:1:"), std::string::npos) << e;
+  EXPECT_NE(e.find("protocl: unknown key"), std::string::npos) << e;
+}
+
+TEST(ConfigTable, outOfRangeValueNamesLineAndKey) {
+  const std::string e = errorOf([] { protocolFrom("[protocol]\n\nforce_left_id = 0x800\n"); });
+  EXPECT_NE(e.find("test.toml:3:"), std::string::npos) << e;
+  EXPECT_NE(e.find("protocol.force_left_id: must be in [0, 2047]"), std::string::npos) << e;
+}
+
+TEST(ConfigTable, wrongTypeIsAnError) {
+  const std::string e = errorOf([] { protocolFrom("[protocol]\ntorque_scale_nm = \"big\"\n"); });
+  EXPECT_NE(e.find("test.toml:2:"), std::string::npos) << e;
+  EXPECT_NE(e.find("must be a number"), std::string::npos) << e;
+}
+
+TEST(ConfigTable, badChoiceListsTheChoices) {
+  const std::string e = errorOf([] { protocolFrom("[protocol]\ntorque_source = \"sensor\"\n"); });
+  EXPECT_NE(e.find("\"sensor\" is not one of \"current\", \"command\""), std::string::npos) << e;
+}
+
+TEST(ConfigTable, collidingIdsAreRejected) {
+  EXPECT_NE(errorOf([] { protocolFrom("[protocol]\nsensor_id = 0x112\n"); }).find("collides"),
+            std::string::npos);
+  EXPECT_NE(errorOf([] { protocolFrom("[protocol]\nforce_right_id = 0x210\n"); }).find("same ID"),
+            std::string::npos);
+  EXPECT_NE(errorOf([] { protocolFrom("[protocol]\njaw_right_motor = 2\n"); }).find("different motors"),
+            std::string::npos);
+}
+
+TEST(ConfigTable, syntaxErrorNamesLine) {
+  const std::string e = errorOf([] { protocolFrom("[protocol]\nmotor_base_id = = 3\n"); });
+  EXPECT_NE(e.find("test.toml:2:"), std::string::npos) << e;
+}
+
+TEST(ConfigTable, missingFileIsAClearError) {
+  const std::string e = errorOf([] { (void)ConfigTable::parseFile("/nonexistent/gripforced.toml"); });
+  EXPECT_NE(e.find("/nonexistent/gripforced.toml: cannot open"), std::string::npos) << e;
+}
