@@ -39,9 +39,27 @@ endfunction()
 
 # --- unit ---------------------------------------------------------------------------------------------------
 gripforce_unit_test(velocity_filter LIBS gripforce_estimators)
+gripforce_unit_test(ukf LIBS gripforce_estimators)
+gripforce_unit_test(rk4 LIBS gripforce_estimators)
+gripforce_unit_test(gp LIBS gripforce_estimators)
+gripforce_unit_test(gp_model_format LIBS gripforce_estimators)
+gripforce_unit_test(recording LIBS gripforce_estimators gripforce_drivers
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/recording.cpp ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp)
+gripforce_unit_test(model_file LIBS gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/tools/model_file.cpp)
+gripforce_unit_test(candump_log LIBS gripforce_drivers)
+gripforce_unit_test(can_error LIBS gripforce_drivers)
+gripforce_unit_test(can_socket LIBS gripforce_drivers)
+gripforce_unit_test(link_monitor LIBS gripforce_drivers)
+gripforce_unit_test(protocol LIBS gripforce_drivers)
+gripforce_unit_test(config_toml LIBS gripforce_drivers)
+gripforce_unit_test(cycle_assembler LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/cycle_assembler.cpp)
+gripforce_unit_test(loop_stats LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/loop_stats.cpp)
+gripforce_unit_test(flight_recorder LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/flight_recorder.cpp)
+gripforce_unit_test(daemon_config LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/daemon_config.cpp)
 
 add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
 set_tests_properties(format_check PROPERTIES LABELS unit)
 
 # --- vcan -----------------------------------------------------------------------------------------------------
 gripforce_vcan_test(vcan_smoke LIBS gripforce_drivers)
+gripforce_vcan_test(socketcan_vcan LIBS gripforce_drivers)

@@ -13,12 +13,13 @@
 
 #include "drivers/can_socket.hpp"
 
+using gripforce::drv::CanFrame;
 using gripforce::drv::CanSocket;
 using gripforce::drv::CanStatus;
 
 namespace {
 // Wait up to timeout_ms for one frame; kernel scheduling under User-Mode Linux can be slow.
-CanStatus readWithin(CanSocket& socket, can_frame& frame, int timeout_ms) {
+CanStatus readWithin(CanSocket& socket, CanFrame& frame, int timeout_ms) {
   pollfd pfd{socket.fd(), POLLIN, 0};
   if (::poll(&pfd, 1, timeout_ms) <= 0) return CanStatus::kWouldBlock;
   return socket.read(frame);
@@ -30,9 +31,9 @@ TEST(VcanSmoke, socketReceivesWhatCansendSends) {
   ASSERT_EQ(socket.open("vcan0"), CanStatus::kOk) << "cannot open vcan0 (" << toString(socket.open("vcan0"))
                                                   << "): run this test through tools/with-vcan";
   ASSERT_EQ(std::system("cansend vcan0 123#DEADBEEF01020304"), 0);
-  can_frame frame{};
+  CanFrame frame{};
   ASSERT_EQ(readWithin(socket, frame, 5000), CanStatus::kOk);
-  EXPECT_EQ(frame.can_id, 0x123u);
+  EXPECT_EQ(frame.id, 0x123u);
   ASSERT_EQ(frame.len, 8);
   const std::array<std::uint8_t, 8> expected{0xDE, 0xAD, 0xBE, 0xEF, 0x01, 0x02, 0x03, 0x04};
   for (int i = 0; i < 8; ++i) EXPECT_EQ(frame.data[i], expected[i]) << "byte " << i;
@@ -46,8 +47,8 @@ TEST(VcanSmoke, candumpRecordsWhatSocketSends) {
   std::thread sender([&stop] {
     CanSocket tx;
     if (tx.open("vcan1") != CanStatus::kOk) return;
-    can_frame frame{};
-    frame.can_id = 0x2A5;
+    CanFrame frame{};
+    frame.id = 0x2A5;
     frame.len = 3;
     frame.data[0] = 0x11;
     frame.data[1] = 0x22;

@@ -1,9 +1,18 @@
 # SPDX-License-Identifier: MIT
 # The offline CLI `gripforce` (one sub-command per cmd_*.cpp). Helper scripts live beside it.
-configure_file(version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/tools/version.hpp @ONLY)
 add_executable(gripforce
   gripforce.cpp
   cmd_version.cpp
+  cmd_sim.cpp
+  sim/gripper_model.cpp
+  sim/simulator.cpp
+  sim/recording.cpp
+  cmd_train.cpp
+  cmd_predict.cpp
+  cmd_inspect.cpp
+  recording.cpp
+  gp_dataset.cpp
+  model_file.cpp
 )
-target_include_directories(gripforce PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_include_directories(gripforce PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(gripforce PRIVATE gripforce_estimators gripforce_drivers CLI11::CLI11 fmt::fmt gripforce_options)

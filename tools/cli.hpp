@@ -9,5 +9,9 @@ namespace gripforce::cli {
 inline constexpr int kExitBadInput = 2;
 
 void addVersionCommand(CLI::App& app);
+void addSimCommand(CLI::App& app);
+void addTrainCommand(CLI::App& app);
+void addPredictCommand(CLI::App& app);
+void addInspectCommand(CLI::App& app);
 
 }  // namespace gripforce::cli

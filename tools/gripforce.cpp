@@ -10,6 +10,10 @@ int main(int argc, char** argv) {
       "Run 'gripforce <command> --help' for a command's options."};
   app.require_subcommand(1);
   gripforce::cli::addVersionCommand(app);
+  gripforce::cli::addSimCommand(app);
+  gripforce::cli::addTrainCommand(app);
+  gripforce::cli::addPredictCommand(app);
+  gripforce::cli::addInspectCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

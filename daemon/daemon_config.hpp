@@ -1,0 +1,68 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// gripforced's configuration: one struct per subsystem, defaults here, unit-suffixed keys in
+// config/gripforced.toml (documented key by key there and in docs/daemon.md).
+#include <cstdint>
+#include <string>
+
+#include "drivers/protocol.hpp"
+
+namespace gripforce::daemon {
+
+struct CanConfig {
+  std::string interface = "can0";  ///< SocketCAN interface the drives and the robot controller share
+  bool receive_fd_frames = false;  ///< accept CAN FD frames on the socket (they are counted and ignored)
+};
+
+enum class EstimatorChoice : std::uint8_t { kGp2, kGp3, kGp2Ukf, kGp3Ukf, kDynamicUkf };
+
+struct EstimatorConfig {
+  EstimatorChoice kind = EstimatorChoice::kGp2;         ///< which estimator runs
+  std::string model_path = "/etc/gripforce/model.gpm";  ///< frozen GP model (all GP-based estimators)
+  bool float32_variance = false;  ///< float32 variance factor: half the memory traffic, bounded error
+};
+
+struct LoopConfig {
+  std::int64_t control_period_us = 1000;  ///< nominal period of the motor cycles [µs]
+  double deadline_periods = 1.5;  ///< a cycle still incomplete this long after its first frame is stale
+  double resync_s = 0.1;          ///< after this long without any cycle, sequence tracking restarts [s]
+};
+
+struct RealtimeConfig {
+  bool lock_memory = true;                ///< mlockall(MCL_CURRENT | MCL_FUTURE)
+  std::int64_t prefault_stack_kib = 256;  ///< stack touched before the loop so it never page-faults [KiB]
+  std::int64_t priority = 80;             ///< SCHED_FIFO priority 1..99; 0 keeps the default scheduler
+  std::int64_t cpu = -1;                  ///< CPU the loop thread is pinned to; -1 = no affinity
+  bool required = false;                  ///< true: any real-time setting that fails is fatal, not degraded
+};
+
+struct StatisticsConfig {
+  double summary_rate_hz = 1.0;           ///< rate of the logged summary and of systemd STATUS= [Hz]; 0 = off
+  std::int64_t histogram_max_us = 10000;  ///< latency histogram range, 1 µs buckets; larger values overflow
+};
+
+struct RecorderConfig {
+  double duration_s = 10.0;                       ///< seconds of input and output frames kept in the ring
+  std::string directory = "/var/lib/gripforced";  ///< where incident logs are written
+  bool dump_on_fault = true;                      ///< write the ring on bus-off and on repeated overruns
+  std::int64_t overrun_burst = 10;                ///< this many overruns within one second count as a fault
+};
+
+struct DaemonConfig {
+  CanConfig can;
+  drv::ProtocolConfig protocol;
+  EstimatorConfig estimator;
+  LoopConfig loop;
+  RealtimeConfig realtime;
+  StatisticsConfig statistics;
+  RecorderConfig recorder;
+};
+
+/// Parse a TOML file strictly; throws drv::ConfigError ("file:line:col: key: message").
+[[nodiscard]] DaemonConfig loadDaemonConfig(const std::string& path);
+/// The same from text (tests).
+[[nodiscard]] DaemonConfig parseDaemonConfig(const std::string& text, const std::string& path);
+
+[[nodiscard]] const char* toString(EstimatorChoice choice);
+
+}  // namespace gripforce::daemon

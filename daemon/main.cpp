@@ -1,0 +1,283 @@
+// SPDX-License-Identifier: MIT
+// gripforced: the hard real-time grip force estimator daemon. main() builds everything once, then the calling
+// thread becomes the real-time loop (daemon/rt_loop.hpp). A housekeeping thread at normal priority handles
+// signals, hot reload, the flight recorder, logging and systemd notifications, off the real-time path.
+#include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <sys/stat.h>
+#include <systemd/sd-daemon.h>
+#include <CLI/CLI.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "daemon/daemon_config.hpp"
+#include "daemon/estimator_factory.hpp"
+#include "daemon/flight_recorder.hpp"
+#include "daemon/loop_stats.hpp"
+#include "daemon/realtime.hpp"
+#include "daemon/rt_loop.hpp"
+#include "drivers/can_socket.hpp"
+#include "drivers/config_toml.hpp"
+#include "tools/version.hpp"
+
+namespace gd = gripforce::daemon;
+namespace drv = gripforce::drv;
+namespace est = gripforce::est;
+
+namespace {
+
+constexpr int kExitConfig = 2;    // bad configuration (message names file, line, key)
+constexpr int kExitModel = 3;     // the model cannot be loaded
+constexpr int kExitCan = 4;       // the CAN interface cannot be opened
+constexpr int kExitRealtime = 5;  // a required real-time setting failed
+
+struct Shared {
+  gd::LoopCounters counters;
+  std::unique_ptr<gd::LatencyHistogram> latency;
+  std::unique_ptr<gd::LatencyHistogram> compute;
+  std::unique_ptr<gd::FlightRecorder> recorder;
+  gd::EstimatorExchange estimators;
+  std::unique_ptr<est::Estimator> slots[2];  ///< the one in use and the spare a reload fills
+  bool degraded = false;
+};
+
+std::string headline(const Shared& s) {
+  using C = gd::LoopCounters;
+  const auto lat = s.latency->summary();
+  char buf[512];
+  std::snprintf(
+      buf, sizeof(buf),
+      "cycles=%llu stale=%llu missed=%llu overruns=%llu ood=%llu rx=%llu rejected=%llu tx=%llu "
+      "tx_dropped=%llu kernel_drops=%llu bus_off=%llu latency_us p50=%lld p99=%lld p99.9=%lld max=%lld%s",
+      static_cast<unsigned long long>(C::get(s.counters.cycles)),
+      static_cast<unsigned long long>(C::get(s.counters.stale)),
+      static_cast<unsigned long long>(C::get(s.counters.missed)),
+      static_cast<unsigned long long>(C::get(s.counters.overruns)),
+      static_cast<unsigned long long>(C::get(s.counters.out_of_distribution)),
+      static_cast<unsigned long long>(C::get(s.counters.frames_rx)),
+      static_cast<unsigned long long>(C::get(s.counters.frames_rejected)),
+      static_cast<unsigned long long>(C::get(s.counters.frames_tx)),
+      static_cast<unsigned long long>(C::get(s.counters.tx_dropped)),
+      static_cast<unsigned long long>(C::get(s.counters.rx_dropped_kernel)),
+      static_cast<unsigned long long>(C::get(s.counters.bus_off)), static_cast<long long>(lat.p50_us),
+      static_cast<long long>(lat.p99_us), static_cast<long long>(lat.p999_us),
+      static_cast<long long>(lat.max_us), s.degraded ? " DEGRADED" : "");
+  return buf;
+}
+
+void logFullStatistics(const Shared& s, const gd::Loop& loop) {
+  using C = gd::LoopCounters;
+  spdlog::info("statistics: {}", headline(s));
+  const auto& a = loop.assemblerCounters();
+  spdlog::info(
+      "statistics: cycles complete={} stale={} duplicates={} late={} missed={} resyncs={} wakeups={} "
+      "model_swaps={} link_downs={} reopens={} error_frames={}",
+      C::get(s.counters.complete), C::get(s.counters.stale), C::get(s.counters.duplicates),
+      C::get(s.counters.late), a.missed_cycles, a.resyncs, C::get(s.counters.wakeups),
+      C::get(s.counters.model_swaps), C::get(s.counters.link_downs), C::get(s.counters.reopens),
+      C::get(s.counters.error_frames));
+  for (const auto& [name, h] :
+       {std::pair{"latency", s.latency.get()}, std::pair{"compute", s.compute.get()}}) {
+    const auto x = h->summary();
+    spdlog::info("statistics: {}_us n={} min={} avg={:.1f} p50={} p99={} p99.9={} max={} overflows={}", name,
+                 x.count, x.min_us, x.avg_us, x.p50_us, x.p99_us, x.p999_us, x.max_us, x.overflows);
+  }
+}
+
+void dumpRecorder(const Shared& s, const gd::DaemonConfig& config, const char* reason) {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  localtime_r(&now, &tm);
+  char stamp[32];
+  std::strftime(stamp, sizeof(stamp), "%Y%m%d-%H%M%S", &tm);
+  const std::string path = config.recorder.directory + "/gripforced-" + stamp + "-" + reason + ".log";
+  ::mkdir(config.recorder.directory.c_str(), 0755);
+  std::string error;
+  const long long n = s.recorder->dump(path, config.can.interface, error);
+  if (n < 0) {
+    spdlog::error("flight recorder: cannot write {}: {}", path, error);
+  } else {
+    spdlog::warn("flight recorder: wrote {} frames to {} ({})", n, path, reason);
+  }
+}
+
+void reloadModel(Shared& s, const gd::DaemonConfig& config, const std::string& model_path, gd::Loop& loop) {
+  if (s.estimators.offerPending()) {
+    spdlog::warn("reload: the previous model has not been taken by the loop yet; try again");
+    return;
+  }
+  // The spare slot is neither in use nor offered, so it is safe to replace here, off the real-time path.
+  const int spare = s.estimators.inUse() == s.slots[0].get() ? 1 : 0;
+  std::string error;
+  auto next = gd::buildEstimator(config, model_path, error);
+  if (!next) {
+    spdlog::error("reload: {}; the old model keeps running", error);
+    return;
+  }
+  s.slots[spare] = std::move(next);
+  if (!s.estimators.offer(s.slots[spare].get())) {
+    spdlog::error("reload: could not offer the new model");
+    return;
+  }
+  loop.wake();
+  spdlog::info("reload: {} loaded and validated; the loop switches to it between cycles", model_path);
+}
+
+void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& model_path, gd::Loop& loop,
+                  sigset_t signals) {
+  using clock = std::chrono::steady_clock;
+  const auto summary_period = config.statistics.summary_rate_hz > 0
+                                  ? std::chrono::duration<double>(1.0 / config.statistics.summary_rate_hz)
+                                  : std::chrono::duration<double>(0);
+  auto next_summary = clock::now() + summary_period;
+  std::uint64_t watchdog_usec = 0;
+  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
+  std::uint64_t last_wakeups = 0;
+  for (;;) {
+    timespec tick{0, 100'000'000};  // 100 ms: the loop's heartbeat period
+    siginfo_t info{};
+    const int sig = sigtimedwait(&signals, &info, &tick);
+    if (sig == SIGTERM || sig == SIGINT) {
+      spdlog::info("signal {}: stopping", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+      sd_notify(0, "STOPPING=1");
+      loop.requestStop();
+      return;
+    }
+    if (sig == SIGHUP) reloadModel(s, config, model_path, loop);
+    if (sig == SIGUSR1) logFullStatistics(s, loop);
+    if (sig == SIGUSR2) dumpRecorder(s, config, "requested");
+    switch (loop.takeDumpRequest()) {
+      case gd::DumpReason::kBusOff:
+        dumpRecorder(s, config, "bus-off");
+        break;
+      case gd::DumpReason::kOverruns:
+        dumpRecorder(s, config, "overruns");
+        break;
+      case gd::DumpReason::kRequested:
+        dumpRecorder(s, config, "requested");
+        break;
+      case gd::DumpReason::kNone:
+        break;
+    }
+    const std::uint64_t wakeups = gd::LoopCounters::get(s.counters.wakeups);
+    if (watchdog && wakeups != last_wakeups) sd_notify(0, "WATCHDOG=1");  // only while the loop advances
+    last_wakeups = wakeups;
+    if (summary_period.count() > 0 && clock::now() >= next_summary) {
+      next_summary += std::chrono::duration_cast<clock::duration>(summary_period);
+      const std::string line = headline(s);
+      spdlog::info("{}", line);
+      sd_notify(0, ("STATUS=" + line).c_str());
+    }
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "gripforced: real-time grip force estimator. Reads motor frames from SocketCAN, writes force frames."};
+  std::string config_path = "/etc/gripforce/gripforced.toml";
+  std::string interface_override;
+  std::string model_override;
+  bool check_only = false;
+  app.add_option("-c,--config", config_path, "configuration file (TOML; docs in config/gripforced.toml)")
+      ->capture_default_str();
+  app.add_option("-i,--interface", interface_override, "CAN interface, overrides [can] interface");
+  app.add_option("-m,--model", model_override, "frozen model file, overrides [estimator] model_path");
+  app.add_flag("--check-config", check_only, "validate the configuration and the model, then exit");
+  app.set_version_flag("--version", std::string("gripforced ") + gripforce::kVersion);
+  CLI11_PARSE(app, argc, argv);
+
+  auto logger = spdlog::stderr_color_mt("gripforced");
+  spdlog::set_default_logger(logger);
+  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+
+  gd::DaemonConfig config;
+  try {
+    config = gd::loadDaemonConfig(config_path);
+  } catch (const drv::ConfigError& e) {
+    spdlog::critical("configuration: {}", e.what());
+    return kExitConfig;
+  }
+  if (!interface_override.empty()) config.can.interface = interface_override;
+  const std::string model_path = model_override.empty() ? config.estimator.model_path : model_override;
+
+  Shared s;
+  std::string error;
+  s.slots[0] = gd::buildEstimator(config, model_path, error);
+  if (!s.slots[0]) {
+    spdlog::critical("model: {}", error);
+    return kExitModel;
+  }
+  if (check_only) {
+    std::printf("%s: configuration OK; %s: model OK (%s)\n", config_path.c_str(), model_path.c_str(),
+                gd::toString(config.estimator.kind));
+    return 0;
+  }
+  s.estimators.setInitial(s.slots[0].get());
+
+  drv::CanSocketConfig can;
+  can.interface = config.can.interface;
+  for (std::uint32_t i = 0; i < drv::kMotorCount; ++i)
+    can.rx_ids.push_back(config.protocol.motor_base_id + i);
+  can.error_frames = true;
+  can.fd_frames = config.can.receive_fd_frames;
+  drv::CanSocket socket;
+  if (const drv::CanStatus st = socket.open(can); st != drv::CanStatus::kOk) {
+    spdlog::critical("CAN interface {}: {} ({})", config.can.interface, drv::toString(st),
+                     socket.describeLastError());
+    return kExitCan;
+  }
+
+  // Everything the loop touches is allocated here, before it starts.
+  const double cycles_per_s = 1e6 / static_cast<double>(config.loop.control_period_us);
+  const auto frames_per_cycle = static_cast<double>(drv::kMotorCount + drv::kJawCount);
+  s.recorder = std::make_unique<gd::FlightRecorder>(
+      static_cast<std::size_t>(config.recorder.duration_s * cycles_per_s * frames_per_cycle));
+  s.latency =
+      std::make_unique<gd::LatencyHistogram>(static_cast<std::size_t>(config.statistics.histogram_max_us));
+  s.compute =
+      std::make_unique<gd::LatencyHistogram>(static_cast<std::size_t>(config.statistics.histogram_max_us));
+  gd::Loop loop(config,
+                gd::Loop::Parts{socket, *s.recorder, s.counters, *s.latency, *s.compute, s.estimators});
+  if (!loop.init(error)) {
+    spdlog::critical("loop: {}", error);
+    return kExitCan;
+  }
+
+  // Signals go to the housekeeping thread only: block them everywhere before it starts.
+  sigset_t signals;
+  sigemptyset(&signals);
+  for (int sig : {SIGTERM, SIGINT, SIGHUP, SIGUSR1, SIGUSR2}) sigaddset(&signals, sig);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  std::thread keeper([&] { housekeeping(s, config, model_path, loop, signals); });
+
+  const gd::RealtimeReport rt = gd::applyRealtime(config.realtime);
+  for (const auto& line : rt.failures) spdlog::warn("real-time: {}", line);
+  s.degraded = rt.degraded();
+  if (s.degraded && config.realtime.required) {
+    spdlog::critical("real-time settings are required ([realtime] required = true); exiting");
+    loop.requestStop();
+    keeper.join();
+    return kExitRealtime;
+  }
+
+  spdlog::info("gripforced {} on {}: {} model {}, period {} us, deadline {} periods{}", gripforce::kVersion,
+               config.can.interface, gd::toString(config.estimator.kind), model_path,
+               config.loop.control_period_us, config.loop.deadline_periods,
+               s.degraded ? ", DEGRADED (real-time settings failed)" : "");
+  sd_notify(0, "READY=1");
+  sd_notifyf(0, "STATUS=running on %s%s", config.can.interface.c_str(), s.degraded ? " (degraded)" : "");
+
+  const std::uint64_t cycles = loop.run();
+  keeper.join();
+  logFullStatistics(s, loop);
+  spdlog::info("stopped after {} cycles", cycles);
+  return 0;
+}

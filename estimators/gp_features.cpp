@@ -1,0 +1,29 @@
+// SPDX-License-Identifier: MIT
+#include "estimators/gp_features.hpp"
+
+namespace gripforce::est {
+
+GpFeatureBuilder::GpFeatureBuilder(const GpFeatureConfig& config)
+    : config_(config), velocity_{VelocityFilter(config.velocity), VelocityFilter(config.velocity)} {}
+
+void GpFeatureBuilder::reset() {
+  for (auto& f : velocity_) f.reset();
+}
+
+void GpFeatureBuilder::build(const CycleInput& in, std::array<GpVector, kJaws>& out) noexcept {
+  const double q_wrist_rad = in.position_rad[config_.wrist_motor % kMotors];
+  for (std::size_t j = 0; j < kJaws; ++j) {
+    const std::size_t motor = config_.jaw_motor[j] % kMotors;
+    const double q_m_rad = in.position_rad[motor];
+    GpVector& x = out[j];
+    x.fill(0.0);
+    std::size_t d = 0;
+    x[d++] = config_.coupling_compensation ? q_m_rad - config_.coupling_rad_rad[j] * q_wrist_rad : q_m_rad;
+    x[d++] = in.torque_nm[motor];
+    // The filter sees the raw motor position: q̇_m of the paper, independent of the coupling option.
+    if (config_.kind == EstimatorKind::kGp3) x[d++] = velocity_[j].update(q_m_rad);
+    if (config_.wrist_input) x[d++] = q_wrist_rad;
+  }
+}
+
+}  // namespace gripforce::est

@@ -1,0 +1,104 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// The data of a trained GP2/GP3 model: what training produces, what the frozen-model file stores
+// (docs/model-format.md) and what the run-time predictor loads. Plain data, no behaviour.
+//
+// The GP (Rasmussen & Williams, "Gaussian Processes for Machine Learning" (GPML), §2.2 and Alg. 2.1) works on
+// standardised data: x_s = (x − μ_x) / s_x per input, y_s = (y − μ_y) / s_y. In that space
+//   k(x, x') = σ_f² exp(−½ Σ_d (x_d − x'_d)² / ℓ_d²) + σ_n² δ(x, x')            (RA-L 2017 Eq. 6)
+// and the hyperparameters ℓ_d, σ_f, σ_n are dimensionless.
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "estimators/estimator.hpp"
+#include "estimators/velocity_filter.hpp"
+
+namespace gripforce::est {
+
+/// Compile-time maximum number of training points per jaw: the run-time arrays never exceed it.
+inline constexpr std::size_t kGpMaxPoints = 1024;
+/// Compile-time maximum input dimension: q_m, Γ, q̇_m, q_wrist.
+inline constexpr std::size_t kGpMaxDims = 4;
+/// Probe inputs stored per jaw and recomputed at load.
+inline constexpr std::size_t kGpMaxProbes = 16;
+static_assert(kGpMaxPoints >= 1024, "issue 5: at least 1024 training points per jaw");
+
+using GpVector = std::array<double, kGpMaxDims>;  ///< one input vector; entries past dims() are unused
+
+/// How the GP inputs are built from a cycle (shared by training and run time: estimators/gp_features.hpp).
+struct GpFeatureConfig {
+  EstimatorKind kind = EstimatorKind::kGp2;         ///< kGp2: (q, Γ); kGp3: (q, Γ, q̇)
+  bool coupling_compensation = false;               ///< position input q_m − c·q_wrist instead of q_m
+  std::array<double, kJaws> coupling_rad_rad{};     ///< c per jaw [rad/rad] (used if coupling_compensation)
+  bool wrist_input = false;                         ///< append the wrist motor position as a last input
+  std::array<std::uint8_t, kJaws> jaw_motor{2, 3};  ///< motor index driving each jaw
+  std::uint8_t wrist_motor = 1;                     ///< motor index of the wrist
+  VelocityFilterConfig velocity{};                  ///< GP3's q̇_m filter (same in training and at run time)
+
+  [[nodiscard]] std::size_t dims() const {
+    return (kind == EstimatorKind::kGp3 ? 3u : 2u) + (wrist_input ? 1u : 0u);
+  }
+};
+
+/// Hyperparameters in the standardised space.
+struct GpHyper {
+  GpVector length_scale{};  ///< ℓ_d per input (dimensionless)
+  double signal_sd = 0.3;   ///< σ_f (dimensionless)
+  double noise_sd = 0.6;    ///< σ_n (dimensionless)
+};
+
+/// Standardisation of inputs and output (population mean and standard deviation of the training set).
+struct GpStandardisation {
+  GpVector input_mean{};   ///< μ_x per input [SI unit of the input]
+  GpVector input_scale{};  ///< s_x per input [SI unit of the input], > 0
+  double output_mean_n = 0.0;
+  double output_scale_n = 1.0;  ///< s_y [N], > 0
+};
+
+/// Probe: an input with the mean and σ the model gave when it was frozen; recomputed at load.
+struct GpProbe {
+  GpVector input{};      ///< raw input [SI units]
+  double mean_n = 0.0;   ///< predictive mean [N]
+  double sigma_n = 0.0;  ///< predictive σ of a measured force [N] (latent + noise)
+};
+
+/// One jaw's trained GP.
+struct GpJawModel {
+  std::size_t dims = 2;  ///< input dimension D
+  GpHyper hyper{};
+  GpStandardisation norm{};
+  GpVector range_min{};  ///< smallest raw training input per dimension [SI]
+  GpVector range_max{};  ///< largest raw training input per dimension [SI]
+  double range_margin = 0.1;         ///< OOD if an input is beyond the range by more than this fraction of it
+  double ood_latent_sd_n = 0.0;      ///< OOD if the latent σ exceeds this [N]
+  double log_marginal_likelihood = 0.0;  ///< of the standardised targets at hyper (GPML Eq. 2.30)
+  double train_rmse_n = 0.0;             ///< RMS of (mean − target) over the training set [N]
+  std::vector<double> inputs;   ///< N×D raw training inputs, row-major [SI]
+  std::vector<double> targets;  ///< N raw training targets [N]
+  std::vector<double> alpha;    ///< N: α = K⁻¹ y_s (GPML Alg. 2.1 line 3)
+  std::vector<double> chol;     ///< N(N+1)/2: Cholesky factor L of K, lower triangle packed by rows
+  std::vector<GpProbe> probes;  ///< at most kGpMaxProbes
+
+  [[nodiscard]] std::size_t size() const { return targets.size(); }
+};
+
+/// Where a model came from.
+struct GpProvenance {
+  std::array<std::uint8_t, 32> source_sha256{};  ///< SHA-256 of the training log file
+  std::int64_t created_unix_s = 0;               ///< creation time [s since the Unix epoch]
+  std::string tool_version;                      ///< gripforce version that trained it
+  std::string instrument;                        ///< instrument name (free text)
+  std::string source_name;                       ///< training log file name
+};
+
+/// A whole frozen model: both jaws of one instrument.
+struct GpModel {
+  GpFeatureConfig features{};
+  GpProvenance provenance{};
+  std::array<GpJawModel, kJaws> jaws{};
+};
+
+}  // namespace gripforce::est

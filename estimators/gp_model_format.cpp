@@ -1,0 +1,330 @@
+// SPDX-License-Identifier: MIT
+#include "estimators/gp_model_format.hpp"
+
+#include <Eigen/Core>
+#include <array>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+
+#include "estimators/gp_predictor.hpp"
+#include "estimators/gp_train.hpp"
+
+namespace gripforce::est {
+namespace {
+
+static_assert(std::endian::native == std::endian::little || std::endian::native == std::endian::big);
+
+constexpr std::array<std::uint32_t, 256> makeCrcTable() {
+  std::array<std::uint32_t, 256> t{};
+  for (std::uint32_t i = 0; i < 256; ++i) {
+    std::uint32_t c = i;
+    for (int k = 0; k < 8; ++k) c = (c & 1u) ? (c >> 1) ^ 0x82F63B78u : c >> 1;
+    t[i] = c;
+  }
+  return t;
+}
+constexpr auto kCrcTable = makeCrcTable();
+
+constexpr std::size_t kHeaderBytes = 16;
+constexpr std::uint8_t kFlagCoupling = 1u << 0;
+constexpr std::uint8_t kFlagWristInput = 1u << 1;
+
+class Writer {
+ public:
+  void u8(std::uint8_t v) { buf_.push_back(v); }
+  void u16(std::uint16_t v) { le(v, 2); }
+  void u32(std::uint32_t v) { le(v, 4); }
+  void i64(std::int64_t v) { le(static_cast<std::uint64_t>(v), 8); }
+  void f64(double v) { le(std::bit_cast<std::uint64_t>(v), 8); }
+  void bytes(const std::uint8_t* p, std::size_t n) { buf_.insert(buf_.end(), p, p + n); }
+  void str(const std::string& s, std::size_t max, const char* what) {
+    if (s.size() > max) throw std::invalid_argument(std::string(what) + " longer than " + std::to_string(max));
+    u16(static_cast<std::uint16_t>(s.size()));
+    bytes(reinterpret_cast<const std::uint8_t*>(s.data()), s.size());
+  }
+  std::vector<std::uint8_t>& buffer() { return buf_; }
+
+ private:
+  void le(std::uint64_t v, int n) {
+    for (int i = 0; i < n; ++i) buf_.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
+  }
+  std::vector<std::uint8_t> buf_;
+};
+
+/// Bounds-checked little-endian reader: after the first short read every read fails and returns 0.
+class Reader {
+ public:
+  Reader(const std::uint8_t* p, std::size_t n) : p_(p), n_(n) {}
+  [[nodiscard]] bool ok() const { return ok_; }
+  [[nodiscard]] std::size_t offset() const { return off_; }
+  [[nodiscard]] std::size_t remaining() const { return n_ - off_; }
+  std::uint8_t u8() { return static_cast<std::uint8_t>(le(1)); }
+  std::uint16_t u16() { return static_cast<std::uint16_t>(le(2)); }
+  std::uint32_t u32() { return static_cast<std::uint32_t>(le(4)); }
+  std::int64_t i64() { return static_cast<std::int64_t>(le(8)); }
+  double f64() { return std::bit_cast<double>(le(8)); }
+  bool bytes(std::uint8_t* out, std::size_t n) {
+    if (!take(n)) return false;
+    std::memcpy(out, p_ + off_ - n, n);
+    return true;
+  }
+  bool str(std::string& s, std::size_t max) {
+    const std::size_t len = u16();
+    if (!ok_ || len > max || !take(len)) return ok_ = false;
+    s.assign(reinterpret_cast<const char*>(p_ + off_ - len), len);
+    return true;
+  }
+  /// Reads count doubles after checking that many bytes are there (so a hostile count never allocates).
+  bool f64s(std::vector<double>& v, std::size_t count) {
+    if (!ok_ || count > remaining() / 8) return ok_ = false;
+    v.resize(count);
+    for (auto& x : v) x = f64();
+    return ok_;
+  }
+
+ private:
+  bool take(std::size_t n) {
+    if (!ok_ || n > n_ - off_) return ok_ = false;
+    off_ += n;
+    return true;
+  }
+  std::uint64_t le(int n) {
+    if (!take(static_cast<std::size_t>(n))) return 0;
+    std::uint64_t v = 0;
+    for (int i = 0; i < n; ++i) v |= static_cast<std::uint64_t>(p_[off_ - static_cast<std::size_t>(n) + i]) << (8 * i);
+    return v;
+  }
+  const std::uint8_t* p_;
+  std::size_t n_;
+  std::size_t off_ = 0;
+  bool ok_ = true;
+};
+
+bool fail(std::string& error, const std::string& what) {
+  error = what;
+  return false;
+}
+
+bool finite(double v) { return std::isfinite(v); }
+
+/// Recomputes K from the stored inputs and hyperparameters and checks L·Lᵀ = K and K·α = y_s.
+bool checkFactor(const GpJawModel& m, std::string& error) {
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd ys;
+  standardise(m.inputs, m.targets, m.dims, m.norm, xs, ys);
+  const Eigen::MatrixXd k = kernelMatrix(xs, m.hyper);
+  const std::size_t n = m.size();
+  const double kmax = m.hyper.signal_sd * m.hyper.signal_sd + m.hyper.noise_sd * m.hyper.noise_sd;
+  auto l = [&](std::size_t i, std::size_t j) { return m.chol[i * (i + 1) / 2 + j]; };
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t j = 0; j <= i; ++j) {
+      double s = 0.0;
+      for (std::size_t t = 0; t <= j; ++t) s += l(i, t) * l(j, t);
+      if (!(std::fabs(s - k(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j))) <= 1e-9 * kmax))
+        return fail(error, "Cholesky factor does not reproduce the kernel matrix at (" + std::to_string(i) + ", " +
+                               std::to_string(j) + ")");
+    }
+  }
+  const Eigen::VectorXd alpha = Eigen::Map<const Eigen::VectorXd>(m.alpha.data(), static_cast<Eigen::Index>(n));
+  const Eigen::VectorXd r = k * alpha - ys;
+  const double tol = 1e-7 * std::max(1.0, ys.cwiseAbs().maxCoeff());
+  if (!(r.cwiseAbs().maxCoeff() <= tol)) return fail(error, "α does not solve K·α = y");
+  return true;
+}
+
+}  // namespace
+
+std::uint32_t crc32c(const std::uint8_t* data, std::size_t size) {
+  std::uint32_t c = 0xFFFFFFFFu;
+  for (std::size_t i = 0; i < size; ++i) c = kCrcTable[(c ^ data[i]) & 0xFFu] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
+}
+
+std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
+  const GpFeatureConfig& f = model.features;
+  const std::size_t d = f.dims();
+  Writer w;
+  w.bytes(reinterpret_cast<const std::uint8_t*>(kGpModelMagic), kGpModelMagicSize);
+  w.u16(kGpModelFormatVersion);
+  w.u8(static_cast<std::uint8_t>(f.kind));
+  w.u8(static_cast<std::uint8_t>(kJaws));
+  w.u32(0);  // total size, patched below
+  w.u8(static_cast<std::uint8_t>(d));
+  w.u8(static_cast<std::uint8_t>((f.coupling_compensation ? kFlagCoupling : 0) | (f.wrist_input ? kFlagWristInput : 0)));
+  w.u8(f.jaw_motor[0]);
+  w.u8(f.jaw_motor[1]);
+  w.u8(f.wrist_motor);
+  w.u8(0);
+  w.u8(0);
+  w.u8(0);
+  w.f64(f.coupling_rad_rad[0]);
+  w.f64(f.coupling_rad_rad[1]);
+  w.f64(f.velocity.sample_period_s);
+  w.f64(f.velocity.accel_noise_rad_s2);
+  w.f64(f.velocity.position_noise_rad);
+  const GpProvenance& p = model.provenance;
+  w.bytes(p.source_sha256.data(), p.source_sha256.size());
+  w.i64(p.created_unix_s);
+  w.str(p.tool_version, kGpMaxToolVersionChars, "tool version");
+  w.str(p.instrument, kGpMaxInstrumentChars, "instrument name");
+  w.str(p.source_name, kGpMaxSourceNameChars, "source name");
+  for (const GpJawModel& m : model.jaws) {
+    const std::size_t n = m.size();
+    if (m.dims != d) throw std::invalid_argument("jaw model dimension differs from the feature configuration");
+    if (n < 1 || n > kGpMaxPoints) throw std::invalid_argument("jaw model N outside 1..kGpMaxPoints");
+    if (m.inputs.size() != n * d || m.alpha.size() != n || m.chol.size() != n * (n + 1) / 2)
+      throw std::invalid_argument("jaw model array sizes do not match N");
+    if (m.probes.size() > kGpMaxProbes) throw std::invalid_argument("too many probes");
+    w.u32(static_cast<std::uint32_t>(n));
+    w.u32(static_cast<std::uint32_t>(m.probes.size()));
+    for (std::size_t k = 0; k < d; ++k) w.f64(m.hyper.length_scale[k]);
+    w.f64(m.hyper.signal_sd);
+    w.f64(m.hyper.noise_sd);
+    for (std::size_t k = 0; k < d; ++k) w.f64(m.norm.input_mean[k]);
+    for (std::size_t k = 0; k < d; ++k) w.f64(m.norm.input_scale[k]);
+    w.f64(m.norm.output_mean_n);
+    w.f64(m.norm.output_scale_n);
+    for (std::size_t k = 0; k < d; ++k) w.f64(m.range_min[k]);
+    for (std::size_t k = 0; k < d; ++k) w.f64(m.range_max[k]);
+    w.f64(m.range_margin);
+    w.f64(m.ood_latent_sd_n);
+    w.f64(m.log_marginal_likelihood);
+    w.f64(m.train_rmse_n);
+    for (double v : m.inputs) w.f64(v);
+    for (double v : m.targets) w.f64(v);
+    for (double v : m.alpha) w.f64(v);
+    for (double v : m.chol) w.f64(v);
+    for (const GpProbe& q : m.probes) {
+      for (std::size_t k = 0; k < d; ++k) w.f64(q.input[k]);
+      w.f64(q.mean_n);
+      w.f64(q.sigma_n);
+    }
+  }
+  std::vector<std::uint8_t>& b = w.buffer();
+  const auto total = static_cast<std::uint32_t>(b.size() + 4);
+  for (int i = 0; i < 4; ++i) b[12 + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(total >> (8 * i));
+  const std::uint32_t crc = crc32c(b.data(), b.size());
+  w.u32(crc);
+  return std::move(b);
+}
+
+bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std::string& error) {
+  if (data == nullptr || size < kHeaderBytes + 4) return fail(error, "file too short to be a GP model");
+  if (std::memcmp(data, kGpModelMagic, kGpModelMagicSize) != 0) return fail(error, "not a gripforce GP model (bad magic)");
+  Reader r(data, size);
+  std::uint8_t magic[kGpModelMagicSize];
+  (void)r.bytes(magic, sizeof magic);
+  const std::uint16_t version = r.u16();
+  if (version != kGpModelFormatVersion)
+    return fail(error, "unsupported model format version " + std::to_string(version) + " (this build reads " +
+                           std::to_string(kGpModelFormatVersion) + ")");
+  const std::uint8_t kind = r.u8();
+  const std::uint8_t jaws = r.u8();
+  const std::uint32_t total = r.u32();
+  if (total != size)
+    return fail(error, "size field says " + std::to_string(total) + " bytes but the file has " + std::to_string(size) +
+                           " (truncated or padded)");
+  if (size > kGpModelMaxBytes) return fail(error, "file larger than the largest valid model");
+  std::uint32_t stored_crc = 0;
+  for (int i = 0; i < 4; ++i) stored_crc |= static_cast<std::uint32_t>(data[size - 4 + static_cast<std::size_t>(i)]) << (8 * i);
+  if (crc32c(data, size - 4) != stored_crc) return fail(error, "checksum mismatch: the file is corrupted");
+  if (kind != static_cast<std::uint8_t>(EstimatorKind::kGp2) && kind != static_cast<std::uint8_t>(EstimatorKind::kGp3))
+    return fail(error, "estimator kind " + std::to_string(kind) + " is not GP2 (1) or GP3 (2)");
+  if (jaws != kJaws) return fail(error, "jaw count must be 2");
+
+  GpModel m;
+  GpFeatureConfig& f = m.features;
+  f.kind = static_cast<EstimatorKind>(kind);
+  const std::size_t d = r.u8();
+  const std::uint8_t flags = r.u8();
+  if ((flags & ~(kFlagCoupling | kFlagWristInput)) != 0) return fail(error, "unknown feature flag bits");
+  f.coupling_compensation = (flags & kFlagCoupling) != 0;
+  f.wrist_input = (flags & kFlagWristInput) != 0;
+  f.jaw_motor[0] = r.u8();
+  f.jaw_motor[1] = r.u8();
+  f.wrist_motor = r.u8();
+  if (r.u8() != 0 || r.u8() != 0 || r.u8() != 0) return fail(error, "reserved header bytes are not zero");
+  if (d != f.dims()) return fail(error, "input dimension does not match the estimator kind and feature flags");
+  if (f.jaw_motor[0] >= kMotors || f.jaw_motor[1] >= kMotors || f.wrist_motor >= kMotors ||
+      f.jaw_motor[0] == f.jaw_motor[1])
+    return fail(error, "motor indices out of range or both jaws on one motor");
+  f.coupling_rad_rad[0] = r.f64();
+  f.coupling_rad_rad[1] = r.f64();
+  f.velocity.sample_period_s = r.f64();
+  f.velocity.accel_noise_rad_s2 = r.f64();
+  f.velocity.position_noise_rad = r.f64();
+  if (!finite(f.coupling_rad_rad[0]) || !finite(f.coupling_rad_rad[1]))
+    return fail(error, "coupling coefficient not finite");
+  if (!(f.velocity.sample_period_s > 0.0 && finite(f.velocity.sample_period_s)) ||
+      !(f.velocity.accel_noise_rad_s2 > 0.0 && finite(f.velocity.accel_noise_rad_s2)) ||
+      !(f.velocity.position_noise_rad > 0.0 && finite(f.velocity.position_noise_rad)))
+    return fail(error, "velocity filter configuration not positive and finite");
+  GpProvenance& p = m.provenance;
+  (void)r.bytes(p.source_sha256.data(), p.source_sha256.size());
+  p.created_unix_s = r.i64();
+  if (!r.str(p.tool_version, kGpMaxToolVersionChars) || !r.str(p.instrument, kGpMaxInstrumentChars) ||
+      !r.str(p.source_name, kGpMaxSourceNameChars))
+    return fail(error, "provenance strings truncated or too long");
+
+  for (std::size_t j = 0; j < kJaws; ++j) {
+    const std::string jaw = j == 0 ? "left jaw: " : "right jaw: ";
+    GpJawModel& jm = m.jaws[j];
+    jm.dims = d;
+    const std::size_t n = r.u32();
+    const std::size_t probes = r.u32();
+    if (!r.ok()) return fail(error, jaw + "truncated");
+    if (n < 1 || n > kGpMaxPoints)
+      return fail(error, jaw + "N = " + std::to_string(n) + " outside 1.." + std::to_string(kGpMaxPoints));
+    if (probes > kGpMaxProbes) return fail(error, jaw + "too many probes");
+    for (std::size_t k = 0; k < d; ++k) jm.hyper.length_scale[k] = r.f64();
+    jm.hyper.signal_sd = r.f64();
+    jm.hyper.noise_sd = r.f64();
+    for (std::size_t k = 0; k < d; ++k) jm.norm.input_mean[k] = r.f64();
+    for (std::size_t k = 0; k < d; ++k) jm.norm.input_scale[k] = r.f64();
+    jm.norm.output_mean_n = r.f64();
+    jm.norm.output_scale_n = r.f64();
+    for (std::size_t k = 0; k < d; ++k) jm.range_min[k] = r.f64();
+    for (std::size_t k = 0; k < d; ++k) jm.range_max[k] = r.f64();
+    jm.range_margin = r.f64();
+    jm.ood_latent_sd_n = r.f64();
+    jm.log_marginal_likelihood = r.f64();
+    jm.train_rmse_n = r.f64();
+    if (!r.f64s(jm.inputs, n * d) || !r.f64s(jm.targets, n) || !r.f64s(jm.alpha, n) ||
+        !r.f64s(jm.chol, n * (n + 1) / 2))
+      return fail(error, jaw + "truncated training arrays");
+    if (!finite(jm.log_marginal_likelihood) || !finite(jm.train_rmse_n))
+      return fail(error, jaw + "non-finite likelihood or RMSE");
+    jm.probes.resize(probes);
+    for (GpProbe& q : jm.probes) {
+      for (std::size_t k = 0; k < d; ++k) q.input[k] = r.f64();
+      q.mean_n = r.f64();
+      q.sigma_n = r.f64();
+    }
+    if (!r.ok()) return fail(error, jaw + "truncated probes");
+    // Structural checks (sizes, finiteness, positivity) are the predictor's own load checks.
+    GpJawPredictor predictor;
+    std::string why;
+    if (!predictor.load(jm, GpVarianceMode::kExact, why)) return fail(error, jaw + why);
+    if (!checkFactor(jm, why)) return fail(error, jaw + why);
+    for (std::size_t q = 0; q < jm.probes.size(); ++q) {
+      const GpProbe& pr = jm.probes[q];
+      for (std::size_t k = 0; k < d; ++k)
+        if (!finite(pr.input[k])) return fail(error, jaw + "probe input not finite");
+      GpPrediction got;
+      predictor.predict(pr.input, got);
+      const double tol_mean = 1e-9 * std::max(1.0, std::fabs(pr.mean_n));
+      const double tol_sd = 1e-9 * std::max(1.0, std::fabs(pr.sigma_n));
+      if (!(std::fabs(got.mean_n - pr.mean_n) <= tol_mean) || !(std::fabs(got.sigma_n - pr.sigma_n) <= tol_sd))
+        return fail(error, jaw + "probe " + std::to_string(q) + " gives mean " + std::to_string(got.mean_n) +
+                               " σ " + std::to_string(got.sigma_n) + ", the file says " + std::to_string(pr.mean_n) +
+                               " σ " + std::to_string(pr.sigma_n));
+    }
+  }
+  if (r.remaining() != 4) return fail(error, "bytes left over before the checksum");
+  out = std::move(m);
+  return true;
+}
+
+}  // namespace gripforce::est

@@ -1,0 +1,79 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// The run-time GP predictor of one jaw: GPML Algorithm 2.1 lines 4–6 on storage sized once at load time
+// (within kGpMaxPoints), with no heap allocation, no exceptions and no I/O per prediction.
+//
+//   z      = ((x − μ_x) / s_x) / ℓ                          (standardised and length-scaled input)
+//   k*_i   = σ_f² exp(−½ |z − z_i|²)
+//   mean   = μ_y + s_y · k*ᵀα                               (Alg. 2.1 line 4)
+//   v      = L⁻¹ k*                                         (line 5, forward substitution)
+//   var_f  = max(0, σ_f² − vᵀv)                             (line 6, the latent variance, clamped at 0)
+//   σ      = s_y · √(var_f + σ_n²)                          (σ of a *measured* force: the sensor noise included)
+//
+// Variance modes:
+//   kExact    — float64 L, forward substitution: exact to rounding.
+//   kFloat32  — float32 copy of L⁻¹ (computed in float64 at load), v = L⁻¹k* as a triangular mat-vec with
+//               float64 accumulation. Half the bytes per cycle. Its error is bounded a priori at load:
+//               |δv_i| ≤ ε_i = u·σ_f²·Σ_j |(L⁻¹)_ij| (+ rounding), so |δ(vᵀv)| ≤ 2‖v‖‖ε‖ + ‖ε‖² with ‖v‖ ≤ σ_f
+//               (vᵀv ≤ k** = σ_f²); latentVarianceBound() returns that bound in N² and the tests check it.
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "estimators/gp_model.hpp"
+
+namespace gripforce::est {
+
+enum class GpVarianceMode : std::uint8_t { kExact, kFloat32 };
+
+struct GpPrediction {
+  double mean_n = 0.0;       ///< predictive mean of the grip force [N]
+  double latent_sd_n = 0.0;  ///< σ of the latent force f(x*) [N]
+  double sigma_n = 0.0;      ///< σ of a measured force, √(var_f + σ_n²)·s_y [N]
+  bool out_of_range = false; ///< an input is outside the training range plus margin
+  bool out_of_distribution = false;  ///< out_of_range or latent σ above the model's threshold
+};
+
+class GpJawPredictor {
+ public:
+  /// Copies and prepares a model (allocates; call at load, never on the real-time path). On failure returns
+  /// false with a message and leaves the predictor unloaded.
+  [[nodiscard]] bool load(const GpJawModel& model, GpVarianceMode mode, std::string& error);
+
+  [[nodiscard]] bool loaded() const { return n_ > 0; }
+  [[nodiscard]] std::size_t size() const { return n_; }
+  [[nodiscard]] std::size_t dims() const { return d_; }
+  [[nodiscard]] GpVarianceMode mode() const { return mode_; }
+  /// A priori bound on |var_f(float32) − var_f(exact)| [N²] (0 in kExact mode).
+  [[nodiscard]] double latentVarianceBound() const { return var_bound_n2_; }
+  /// Bytes of variance factor streamed per prediction.
+  [[nodiscard]] std::size_t factorBytes() const;
+
+  /// One prediction of a raw input (first dims() entries used). Real-time safe: no allocation.
+  void predict(const GpVector& x_raw, GpPrediction& out) noexcept;
+
+ private:
+  std::size_t n_ = 0;
+  std::size_t d_ = 0;
+  GpVarianceMode mode_ = GpVarianceMode::kExact;
+  GpVector shift_{};     ///< μ_x
+  GpVector scale_{};     ///< 1 / (s_x ℓ)
+  GpVector lo_{};        ///< lowest accepted raw input (range with margin)
+  GpVector hi_{};        ///< highest accepted raw input
+  double sf2_ = 0.0;     ///< σ_f²
+  double sn2_ = 0.0;     ///< σ_n²
+  double y_mean_n_ = 0.0;
+  double y_scale_n_ = 1.0;
+  double ood_sd_n_ = 0.0;
+  double var_bound_n2_ = 0.0;
+  std::vector<double> z_;           ///< N×D scaled training inputs
+  std::vector<double> alpha_;       ///< N
+  std::vector<std::size_t> row_;    ///< N+1 row offsets into the padded packed factor
+  std::vector<double> l_off_;       ///< kExact: strictly-lower rows of L, each padded to a multiple of 8
+  std::vector<double> l_diag_;  ///< kExact: L_ii
+  std::vector<float> linv_f32_;     ///< kFloat32: rows of L⁻¹ incl. diagonal, padded to a multiple of 8
+  std::vector<double> k_;           ///< scratch k*, padded
+  std::vector<double> v_;           ///< scratch v, padded
+};
+
+}  // namespace gripforce::est

@@ -1,0 +1,88 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// Offline GP training (allocates freely; never on the real-time path): standardisation, the SE-ARD kernel,
+// the exact log marginal likelihood with its analytic gradient (GPML Alg. 2.1 and Eq. 5.9), hyperparameter
+// optimisation by L-BFGS with box bounds and random restarts (NLopt), subset selection, coupling fit, and the
+// assembly of a GpJawModel with its probes.
+#include <Eigen/Core>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "estimators/gp_model.hpp"
+
+namespace gripforce::est {
+
+/// The seed paper's hyperparameters (RA-L 2017 §III-A): ℓ = 1.2 on every input, σ_f = 0.3, σ_n = 0.6.
+[[nodiscard]] GpHyper paperHyper(std::size_t dims);
+
+/// Box bounds of the optimisation, on the standardised-space hyperparameters.
+struct GpHyperBounds {
+  double length_min = 1e-2, length_max = 1e2;  ///< ℓ_d
+  double signal_min = 1e-2, signal_max = 1e2;  ///< σ_f
+  double noise_min = 1e-3, noise_max = 1e1;    ///< σ_n
+};
+
+struct GpTrainConfig {
+  bool optimize = true;          ///< false: keep `initial` (e.g. paperHyper)
+  GpHyper initial{};             ///< the first start of the optimisation; the fixed values if !optimize
+  GpHyperBounds bounds{};
+  int restarts = 5;              ///< random restarts after the first start (uniform in the log box)
+  std::uint64_t seed = 1;        ///< restart generator seed: training is deterministic
+  int max_evaluations = 300;     ///< per start
+  double range_margin = 0.1;     ///< OOD range margin, fraction of the training range
+  double ood_latent_sd_fraction = 0.5;  ///< OOD if latent σ > this × prior σ_f·s_y
+  std::size_t probes = 8;        ///< probe inputs stored (≤ kGpMaxProbes)
+};
+
+struct GpTrainProgress {
+  int start = 0;            ///< 0 = initial point, 1.. = restarts
+  int evaluations = 0;      ///< this start
+  double lml = 0.0;         ///< current value
+  double best_lml = 0.0;    ///< best so far over all starts
+};
+using GpProgressFn = std::function<void(const GpTrainProgress&)>;
+
+/// Population mean and standard deviation (ddof = 0, as scikit-learn's normalize_y); a constant input gets
+/// scale 1 so it standardises to 0.
+[[nodiscard]] GpStandardisation computeStandardisation(const std::vector<double>& inputs,
+                                                       const std::vector<double>& targets, std::size_t dims);
+
+/// Standardised inputs (N×D) and targets.
+void standardise(const std::vector<double>& inputs, const std::vector<double>& targets, std::size_t dims,
+                 const GpStandardisation& norm, Eigen::MatrixXd& xs, Eigen::VectorXd& ys);
+
+/// K(X, X) of the SE-ARD kernel plus σ_n² I on standardised inputs xs (N×D).
+[[nodiscard]] Eigen::MatrixXd kernelMatrix(const Eigen::MatrixXd& xs, const GpHyper& hyper);
+
+/// Hyperparameters as the optimisation vector θ = (log ℓ_1..log ℓ_D, log σ_f, log σ_n) and back.
+[[nodiscard]] Eigen::VectorXd toLogParams(const GpHyper& hyper, std::size_t dims);
+[[nodiscard]] GpHyper fromLogParams(const Eigen::VectorXd& theta);
+
+/// log p(y | X, θ) = −½ yᵀα − Σ log L_ii − (N/2) log 2π (GPML Eq. 2.30, Alg. 2.1 line 7). If grad is given it
+/// receives ∂/∂θ (GPML Eq. 5.9: ½ tr((ααᵀ − K⁻¹) ∂K/∂θ_j)) over θ of toLogParams. Returns −∞ if K is not
+/// positive definite.
+[[nodiscard]] double logMarginalLikelihood(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
+                                           const GpHyper& hyper, Eigen::VectorXd* grad = nullptr);
+
+/// Maximises the LML from config.initial and config.restarts random starts; returns the best hyperparameters
+/// and their LML in best_lml.
+[[nodiscard]] GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpTrainConfig& config,
+                                    double& best_lml, const GpProgressFn& progress = {});
+
+/// Greedy farthest-point subset of at most max_points rows (in standardised input space, first row first):
+/// covers the whole input range, which a plain stride would not for long rests and short grasps.
+[[nodiscard]] std::vector<std::size_t> selectSubset(const std::vector<double>& inputs, std::size_t dims,
+                                                    const GpStandardisation& norm, std::size_t max_points);
+
+/// Least-squares slope c of q_jaw on q_wrist (q_jaw ≈ a + c·q_wrist) [rad/rad]; 0 if the wrist never moved.
+[[nodiscard]] double fitCoupling(const std::vector<double>& q_jaw_rad, const std::vector<double>& q_wrist_rad);
+
+/// Trains one jaw on raw inputs (N×D row-major) and targets [N]; N ≤ kGpMaxPoints. Throws
+/// std::invalid_argument on bad data (sizes, non-finite values, too many points).
+[[nodiscard]] GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>& targets,
+                                  std::size_t dims, const GpTrainConfig& config, const GpProgressFn& progress = {});
+
+}  // namespace gripforce::est

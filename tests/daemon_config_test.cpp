@@ -1,0 +1,99 @@
+// SPDX-License-Identifier: MIT
+#include "daemon/daemon_config.hpp"
+
+#include <gtest/gtest.h>
+
+#include "drivers/config_toml.hpp"
+
+using namespace gripforce::daemon;
+using gripforce::drv::ConfigError;
+
+namespace {
+template <typename Fn>
+std::string errorOf(Fn&& fn) {
+  try {
+    fn();
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(DaemonConfig, shippedConfigParsesToTheDefaults) {
+  const DaemonConfig c = loadDaemonConfig(std::string(GRIPFORCE_SOURCE_DIR) + "/config/gripforced.toml");
+  const DaemonConfig d;
+  EXPECT_EQ(c.can.interface, d.can.interface);
+  EXPECT_EQ(c.estimator.kind, d.estimator.kind);
+  EXPECT_EQ(c.estimator.model_path, d.estimator.model_path);
+  EXPECT_EQ(c.loop.control_period_us, d.loop.control_period_us);
+  EXPECT_EQ(c.loop.deadline_periods, d.loop.deadline_periods);
+  EXPECT_EQ(c.realtime.priority, d.realtime.priority);
+  EXPECT_EQ(c.realtime.prefault_stack_kib, d.realtime.prefault_stack_kib);
+  EXPECT_EQ(c.statistics.summary_rate_hz, d.statistics.summary_rate_hz);
+  EXPECT_EQ(c.recorder.directory, d.recorder.directory);
+  EXPECT_EQ(c.recorder.duration_s, d.recorder.duration_s);
+  EXPECT_EQ(c.protocol.motor_base_id, d.protocol.motor_base_id);
+  EXPECT_EQ(c.protocol.torque_scale_nm, d.protocol.torque_scale_nm);
+}
+
+TEST(DaemonConfig, emptyFileGivesDefaults) {
+  const DaemonConfig c = parseDaemonConfig("", "empty.toml");
+  EXPECT_EQ(c.can.interface, "can0");
+  EXPECT_EQ(c.estimator.kind, EstimatorChoice::kGp2);
+}
+
+TEST(DaemonConfig, readsEverySection) {
+  const DaemonConfig c = parseDaemonConfig(R"(
+[can]
+interface = "vcan1"
+[estimator]
+kind = "gp3"
+model_path = "/tmp/m.gpm"
+float32_variance = true
+[loop]
+control_period_us = 500
+deadline_periods = 2.0
+[realtime]
+priority = 0
+cpu = 1
+required = true
+[statistics]
+summary_rate_hz = 0
+[recorder]
+duration_s = 1.5
+directory = "/tmp/rec"
+)",
+                                           "t.toml");
+  EXPECT_EQ(c.can.interface, "vcan1");
+  EXPECT_EQ(c.estimator.kind, EstimatorChoice::kGp3);
+  EXPECT_TRUE(c.estimator.float32_variance);
+  EXPECT_EQ(c.loop.control_period_us, 500);
+  EXPECT_EQ(c.realtime.cpu, 1);
+  EXPECT_TRUE(c.realtime.required);
+  EXPECT_EQ(c.statistics.summary_rate_hz, 0.0);
+  EXPECT_EQ(c.recorder.directory, "/tmp/rec");
+}
+
+TEST(DaemonConfig, errorsNameFileLineAndKey) {
+  EXPECT_NE(errorOf([] {
+              (void)parseDaemonConfig("[loop]\n\ncontrol_period_us = 5\n", "d.toml");
+            }).find("d.toml:3:"),
+            std::string::npos);
+  EXPECT_NE(errorOf([] {
+              (void)parseDaemonConfig("[loop]\ncontrol_period = 5\n", "d.toml");
+            }).find("loop.control_period: unknown key"),
+            std::string::npos);
+  EXPECT_NE(errorOf([] {
+              (void)parseDaemonConfig("[estimator]\nkind = \"gp4\"\n", "d.toml");
+            }).find("\"gp4\" is not one of"),
+            std::string::npos);
+  EXPECT_NE(errorOf([] {
+              (void)parseDaemonConfig("[can]\ninterface = \"a_very_long_interface_name\"\n", "d.toml");
+            }).find("can.interface: must be 1..15 characters"),
+            std::string::npos);
+  EXPECT_NE(errorOf([] {
+              (void)parseDaemonConfig("[realtime]\npriority = 100\n", "d.toml");
+            }).find("realtime.priority: must be in [0, 99]"),
+            std::string::npos);
+}

@@ -1,0 +1,452 @@
+// SPDX-License-Identifier: MIT
+// GP2/GP3: kernel, training math, run-time predictor and estimator, against hand-computed references and
+// scikit-learn golden vectors (tests/tools/make_gp_golden.py → tests/data/gp_golden_*.txt).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "estimators/gp_estimator.hpp"
+#include "estimators/gp_features.hpp"
+#include "estimators/gp_predictor.hpp"
+#include "estimators/gp_train.hpp"
+#include "support/alloc_counter.hpp"
+
+namespace est = gripforce::est;
+using est::GpHyper;
+using est::GpJawModel;
+using est::GpJawPredictor;
+using est::GpPrediction;
+using est::GpTrainConfig;
+using est::GpVarianceMode;
+using est::GpVector;
+
+namespace {
+
+using Golden = std::map<std::string, std::vector<double>>;
+
+Golden loadGolden(const std::string& name) {
+  std::ifstream in(std::string(GRIPFORCE_TEST_DATA_DIR) + "/" + name);
+  EXPECT_TRUE(in.good()) << name;
+  Golden g;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream s(line);
+    std::string key;
+    s >> key;
+    double v;
+    while (s >> v) g[key].push_back(v);
+  }
+  return g;
+}
+
+GpTrainConfig fixedConfig(const GpHyper& h) {
+  GpTrainConfig c;
+  c.optimize = false;
+  c.initial = h;
+  return c;
+}
+
+GpHyper goldenHyper(const Golden& g) {
+  GpHyper h;
+  const auto d = static_cast<std::size_t>(g.at("dims")[0]);
+  for (std::size_t k = 0; k < d; ++k) h.length_scale[k] = g.at("length")[k];
+  h.signal_sd = g.at("signal_sd")[0];
+  h.noise_sd = g.at("noise_sd")[0];
+  return h;
+}
+
+GpVector row(const std::vector<double>& x, std::size_t i, std::size_t d) {
+  GpVector v{};
+  for (std::size_t k = 0; k < d; ++k) v[k] = x[i * d + k];
+  return v;
+}
+
+/// A smooth 2-D jaw-like data set for predictor tests.
+void synthetic(std::size_t n, std::uint64_t seed, std::vector<double>& x, std::vector<double>& y) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> q(-0.4, 0.6), tau(-0.05, 0.05);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  x.clear();
+  y.clear();
+  for (std::size_t i = 0; i < n; ++i) {
+    const double qi = q(rng), ti = tau(rng);
+    x.push_back(qi);
+    x.push_back(ti);
+    y.push_back(20.0 * std::max(0.0, qi - 0.1) + 30.0 * ti + noise(rng));
+  }
+}
+
+double relErr(double a, double b) { return std::fabs(a - b) / std::max(std::fabs(b), 1e-300); }
+
+}  // namespace
+
+// ---- hand-computed references ------------------------------------------------------------------------------
+
+TEST(GpPredictor, singlePointMatchesClosedForm) {
+  // N = 1, D = 1: mean = μ_y + s_y·k y_s/(σ_f²+σ_n²), var_f = σ_f² − k²/(σ_f²+σ_n²). With one point the
+  // standardisation has s = 1 (constant) and y_s = 0, so use a hand-built model instead of trainJaw.
+  GpJawModel m;
+  m.dims = 1;
+  m.hyper.length_scale = {0.5, 0, 0, 0};
+  m.hyper.signal_sd = 2.0;
+  m.hyper.noise_sd = 0.5;
+  m.norm.input_mean = {0, 0, 0, 0};
+  m.norm.input_scale = {1, 0, 0, 0};
+  m.norm.output_mean_n = 1.0;
+  m.norm.output_scale_n = 3.0;
+  m.range_min = {0.3, 0, 0, 0};
+  m.range_max = {0.3, 0, 0, 0};
+  m.ood_latent_sd_n = 100.0;
+  m.inputs = {0.3};
+  m.targets = {4.0};
+  const double kxx = 4.0 + 0.25;
+  m.chol = {std::sqrt(kxx)};
+  m.alpha = {1.0 / kxx};  // y_s = (4 − 1)/3 = 1
+  GpJawPredictor p;
+  std::string err;
+  ASSERT_TRUE(p.load(m, GpVarianceMode::kExact, err)) << err;
+  GpPrediction out;
+  p.predict({0.55, 0, 0, 0}, out);
+  const double k = 4.0 * std::exp(-0.5 * (0.25 * 0.25) / 0.25);
+  EXPECT_NEAR(out.mean_n, 1.0 + 3.0 * k / kxx, 1e-14);
+  const double var_f = 4.0 - k * k / kxx;
+  EXPECT_NEAR(out.latent_sd_n, 3.0 * std::sqrt(var_f), 1e-13);
+  EXPECT_NEAR(out.sigma_n, 3.0 * std::sqrt(var_f + 0.25), 1e-13);
+}
+
+TEST(GpTrain, twoPointsMatchClosedFormInverse) {
+  // N = 2, D = 1 with the 2×2 inverse written out: K = [a b; b a], K⁻¹ = [a −b; −b a]/(a² − b²).
+  const std::vector<double> x = {-1.0, 1.0};
+  const std::vector<double> y = {1.0, 3.0};  // standardised: μ = 0/2, s_x = 1; μ_y = 2, s_y = 1; y_s = (−1, 1)
+  GpHyper h;
+  h.length_scale = {1.5, 0, 0, 0};
+  h.signal_sd = 0.8;
+  h.noise_sd = 0.3;
+  const GpJawModel m = est::trainJaw(x, y, 1, fixedConfig(h));
+  const double a = 0.64 + 0.09, b = 0.64 * std::exp(-0.5 * 4.0 / 2.25);
+  const double det = a * a - b * b;
+  // α = K⁻¹ y_s
+  EXPECT_NEAR(m.alpha[0], (a * -1.0 - b * 1.0) / det, 1e-14);
+  EXPECT_NEAR(m.alpha[1], (-b * -1.0 + a * 1.0) / det, 1e-14);
+  // LML = −½ yᵀK⁻¹y − ½ log det K − log 2π
+  const double quad = (a * 1.0 + a * 1.0 + 2.0 * b) / det;  // y = (−1, 1): a + a − 2b(−1·1)
+  EXPECT_NEAR(m.log_marginal_likelihood, -0.5 * quad - 0.5 * std::log(det) - std::log(2.0 * M_PI), 1e-13);
+  // Prediction at x* = 0 (standardised 0): k* = (c, c), mean = c·(α0+α1), var_f = σ_f² − k*ᵀK⁻¹k*.
+  GpJawPredictor p;
+  std::string err;
+  ASSERT_TRUE(p.load(m, GpVarianceMode::kExact, err)) << err;
+  GpPrediction out;
+  p.predict({0.0, 0, 0, 0}, out);
+  const double c = 0.64 * std::exp(-0.5 * 1.0 / 2.25);
+  EXPECT_NEAR(out.mean_n, 2.0 + c * (m.alpha[0] + m.alpha[1]), 1e-14);
+  const double kik = c * c * (2.0 * a - 2.0 * b) / det;
+  EXPECT_NEAR(out.latent_sd_n, std::sqrt(0.64 - kik), 1e-13);
+  EXPECT_NEAR(out.sigma_n, std::sqrt(0.64 - kik + 0.09), 1e-13);
+}
+
+TEST(GpTrain, gradientMatchesFiniteDifferences) {
+  std::vector<double> x, y;
+  synthetic(40, 3, x, y);
+  const auto norm = est::computeStandardisation(x, y, 2);
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd ys;
+  est::standardise(x, y, 2, norm, xs, ys);
+  GpHyper h;
+  h.length_scale = {0.6, 1.7, 0, 0};
+  h.signal_sd = 1.1;
+  h.noise_sd = 0.2;
+  Eigen::VectorXd g;
+  (void)est::logMarginalLikelihood(xs, ys, h, &g);
+  const Eigen::VectorXd t = est::toLogParams(h, 2);
+  for (Eigen::Index j = 0; j < t.size(); ++j) {
+    const double step = 1e-5;
+    Eigen::VectorXd tp = t, tm = t;
+    tp(j) += step;
+    tm(j) -= step;
+    const double fd = (est::logMarginalLikelihood(xs, ys, est::fromLogParams(tp)) -
+                       est::logMarginalLikelihood(xs, ys, est::fromLogParams(tm))) /
+                      (2 * step);
+    EXPECT_NEAR(g(j), fd, 1e-5 * std::max(1.0, std::fabs(fd))) << "θ_" << j;
+  }
+}
+
+// ---- scikit-learn golden vectors -----------------------------------------------------------------------------
+
+class GpGolden : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(GpGolden, meanAndSigmaMatchSklearnTo1e9Relative) {
+  const Golden g = loadGolden(GetParam());
+  const auto d = static_cast<std::size_t>(g.at("dims")[0]);
+  const GpJawModel m = est::trainJaw(g.at("x"), g.at("y"), d, fixedConfig(goldenHyper(g)));
+  for (GpVarianceMode mode : {GpVarianceMode::kExact}) {
+    GpJawPredictor p;
+    std::string err;
+    ASSERT_TRUE(p.load(m, mode, err)) << err;
+    const auto& tx = g.at("test_x");
+    for (std::size_t i = 0; i < tx.size() / d; ++i) {
+      GpPrediction out;
+      p.predict(row(tx, i, d), out);
+      EXPECT_LE(relErr(out.mean_n, g.at("mean")[i]), 1e-9) << i << ": " << out.mean_n;
+      EXPECT_LE(relErr(out.sigma_n, g.at("std")[i]), 1e-9) << i << ": " << out.sigma_n;
+    }
+  }
+}
+
+TEST_P(GpGolden, logMarginalLikelihoodAndGradientMatchSklearnTo1e8) {
+  const Golden g = loadGolden(GetParam());
+  const auto d = static_cast<std::size_t>(g.at("dims")[0]);
+  const auto norm = est::computeStandardisation(g.at("x"), g.at("y"), d);
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd ys;
+  est::standardise(g.at("x"), g.at("y"), d, norm, xs, ys);
+  Eigen::VectorXd grad;
+  const double lml = est::logMarginalLikelihood(xs, ys, goldenHyper(g), &grad);
+  EXPECT_LE(relErr(lml, g.at("lml")[0]), 1e-8) << lml;
+  // sklearn θ = (log σ_f², log ℓ.., log σ_n²); ours = (log ℓ.., log σ_f, log σ_n): ∂/∂log σ² = ½ ∂/∂log σ.
+  const auto& gs = g.at("grad_sklearn");
+  const double scale = std::max(1.0, std::fabs(lml));
+  EXPECT_NEAR(0.5 * grad(static_cast<Eigen::Index>(d)), gs[0], 1e-8 * scale);
+  for (std::size_t k = 0; k < d; ++k) EXPECT_NEAR(grad(static_cast<Eigen::Index>(k)), gs[1 + k], 1e-8 * scale);
+  EXPECT_NEAR(0.5 * grad(static_cast<Eigen::Index>(d + 1)), gs[d + 1], 1e-8 * scale);
+}
+
+TEST_P(GpGolden, optimisedLikelihoodNotBelowSklearn) {
+  const Golden g = loadGolden(GetParam());
+  const auto d = static_cast<std::size_t>(g.at("dims")[0]);
+  GpTrainConfig c;
+  c.optimize = true;
+  c.initial = goldenHyper(g);
+  c.restarts = 5;
+  const GpJawModel m = est::trainJaw(g.at("x"), g.at("y"), d, c);
+  const double sk = g.at("opt_lml")[0];
+  EXPECT_GE(m.log_marginal_likelihood, sk - 1e-6 * std::fabs(sk))
+      << "ours " << m.log_marginal_likelihood << " sklearn " << sk;
+}
+
+INSTANTIATE_TEST_SUITE_P(Sklearn, GpGolden,
+                         ::testing::Values("gp_golden_gp2.txt", "gp_golden_gp3.txt", "gp_golden_paper.txt"));
+
+// ---- run-time predictor ------------------------------------------------------------------------------------
+
+TEST(GpPredictor, predictDoesNotAllocateInEitherMode) {
+  std::vector<double> x, y;
+  synthetic(300, 11, x, y);
+  const GpJawModel m = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
+  for (GpVarianceMode mode : {GpVarianceMode::kExact, GpVarianceMode::kFloat32}) {
+    GpJawPredictor p;
+    std::string err;
+    ASSERT_TRUE(p.load(m, mode, err)) << err;
+    GpPrediction out;
+    gripforce::test::AllocationScope scope;
+    for (int i = 0; i < 100; ++i) p.predict({0.01 * i - 0.4, 0.001 * i - 0.05, 0, 0}, out);
+    EXPECT_EQ(scope.count(), 0u);
+  }
+}
+
+TEST(GpPredictor, float32FactorStaysWithinItsStatedBound) {
+  std::vector<double> x, y;
+  synthetic(500, 12, x, y);
+  GpHyper h;
+  h.length_scale = {0.3, 0.5, 0, 0};
+  h.signal_sd = 1.0;
+  h.noise_sd = 0.05;
+  const GpJawModel m = est::trainJaw(x, y, 2, fixedConfig(h));
+  GpJawPredictor exact, f32;
+  std::string err;
+  ASSERT_TRUE(exact.load(m, GpVarianceMode::kExact, err)) << err;
+  ASSERT_TRUE(f32.load(m, GpVarianceMode::kFloat32, err)) << err;
+  const double bound = f32.latentVarianceBound();
+  EXPECT_GT(bound, 0.0);
+  // The bound must be useful: well below the prior variance (σ_f s_y)².
+  const double prior = std::pow(h.signal_sd * m.norm.output_scale_n, 2);
+  EXPECT_LT(bound, 1e-2 * prior);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> q(-0.6, 0.8), t(-0.07, 0.07);
+  double worst = 0.0;
+  for (int i = 0; i < 2000; ++i) {
+    const GpVector xi{q(rng), t(rng), 0, 0};
+    GpPrediction a, b;
+    exact.predict(xi, a);
+    f32.predict(xi, b);
+    EXPECT_EQ(a.mean_n, b.mean_n);  // the mean path is float64 in both modes
+    const double dv = std::fabs(a.latent_sd_n * a.latent_sd_n - b.latent_sd_n * b.latent_sd_n);
+    worst = std::max(worst, dv);
+    ASSERT_LE(dv, bound + 1e-12 * prior) << i;
+  }
+  RecordProperty("worst_var_err_n2", std::to_string(worst));
+  RecordProperty("bound_n2", std::to_string(bound));
+}
+
+TEST(GpPredictor, flagsInputsOutsideTrainingRangeOrWithLargeLatentSigma) {
+  std::vector<double> x, y;
+  synthetic(200, 13, x, y);
+  GpTrainConfig c = fixedConfig(est::paperHyper(2));
+  c.range_margin = 0.1;
+  const GpJawModel m = est::trainJaw(x, y, 2, c);
+  GpJawPredictor p;
+  std::string err;
+  ASSERT_TRUE(p.load(m, GpVarianceMode::kExact, err)) << err;
+  GpPrediction out;
+  p.predict({0.1, 0.0, 0, 0}, out);
+  EXPECT_FALSE(out.out_of_distribution);
+  const double w = m.range_max[0] - m.range_min[0];
+  p.predict({m.range_max[0] + 0.05 * w, 0.0, 0, 0}, out);  // inside the margin
+  EXPECT_FALSE(out.out_of_range);
+  p.predict({m.range_max[0] + 0.2 * w, 0.0, 0, 0}, out);
+  EXPECT_TRUE(out.out_of_range);
+  EXPECT_TRUE(out.out_of_distribution);
+  p.predict({std::nan(""), 0.0, 0, 0}, out);
+  EXPECT_TRUE(out.out_of_distribution);
+  // Latent σ threshold: a model with a tiny threshold flags even in-range inputs.
+  GpJawModel strict = m;
+  strict.ood_latent_sd_n = 1e-9;
+  ASSERT_TRUE(p.load(strict, GpVarianceMode::kExact, err)) << err;
+  p.predict({0.1, 0.0, 0, 0}, out);
+  EXPECT_FALSE(out.out_of_range);
+  EXPECT_TRUE(out.out_of_distribution);
+}
+
+TEST(GpPredictor, sigmaFarFromDataApproachesPriorPlusNoise) {
+  std::vector<double> x, y;
+  synthetic(100, 14, x, y);
+  const GpJawModel m = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
+  GpJawPredictor p;
+  std::string err;
+  ASSERT_TRUE(p.load(m, GpVarianceMode::kExact, err)) << err;
+  GpPrediction out;
+  p.predict({50.0, 5.0, 0, 0}, out);
+  EXPECT_NEAR(out.mean_n, m.norm.output_mean_n, 1e-9);
+  EXPECT_NEAR(out.sigma_n, m.norm.output_scale_n * std::sqrt(0.09 + 0.36), 1e-9);
+}
+
+TEST(GpPredictor, loadRejectsInconsistentModels) {
+  std::vector<double> x, y;
+  synthetic(20, 15, x, y);
+  const GpJawModel good = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
+  GpJawPredictor p;
+  std::string err;
+  GpJawModel m = good;
+  m.alpha.pop_back();
+  EXPECT_FALSE(p.load(m, GpVarianceMode::kExact, err));
+  m = good;
+  m.chol[0] = -1.0;
+  EXPECT_FALSE(p.load(m, GpVarianceMode::kExact, err));
+  m = good;
+  m.hyper.noise_sd = std::nan("");
+  EXPECT_FALSE(p.load(m, GpVarianceMode::kExact, err));
+  m = good;
+  m.dims = 5;
+  EXPECT_FALSE(p.load(m, GpVarianceMode::kExact, err));
+  EXPECT_FALSE(p.loaded());
+  EXPECT_TRUE(p.load(good, GpVarianceMode::kExact, err)) << err;
+}
+
+// ---- training helpers ----------------------------------------------------------------------------------------
+
+TEST(GpTrain, rejectsMoreThanTheCompileTimeMaximum) {
+  std::vector<double> x, y;
+  synthetic(est::kGpMaxPoints + 1, 16, x, y);
+  EXPECT_THROW((void)est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2))), std::invalid_argument);
+}
+
+TEST(GpTrain, subsetKeepsTheExtremesAndRespectsTheMaximum) {
+  std::vector<double> x, y;
+  synthetic(3000, 17, x, y);
+  const auto norm = est::computeStandardisation(x, y, 2);
+  const auto idx = est::selectSubset(x, 2, norm, 200);
+  ASSERT_EQ(idx.size(), 200u);
+  double lo = 1e9, hi = -1e9, all_lo = 1e9, all_hi = -1e9;
+  for (std::size_t i : idx) lo = std::min(lo, x[2 * i]), hi = std::max(hi, x[2 * i]);
+  for (std::size_t i = 0; i < 3000; ++i) all_lo = std::min(all_lo, x[2 * i]), all_hi = std::max(all_hi, x[2 * i]);
+  EXPECT_LT(lo - all_lo, 0.05);
+  EXPECT_LT(all_hi - hi, 0.05);
+  for (std::size_t k = 1; k < idx.size(); ++k) EXPECT_LT(idx[k - 1], idx[k]);
+}
+
+TEST(GpTrain, couplingFitRecoversTheSlope) {
+  std::mt19937_64 rng(18);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::vector<double> jaw, wrist;
+  for (int i = 0; i < 2000; ++i) {
+    const double w = 0.5 * std::sin(0.01 * i);
+    wrist.push_back(w);
+    jaw.push_back(0.3 + 0.42 * w + 0.1 * std::sin(0.037 * i) + 1e-3 * n01(rng));
+  }
+  EXPECT_NEAR(est::fitCoupling(jaw, wrist), 0.42, 0.02);
+  EXPECT_EQ(est::fitCoupling(jaw, std::vector<double>(2000, 0.1)), 0.0);
+}
+
+// ---- features and the Estimator ------------------------------------------------------------------------------
+
+TEST(GpFeatureBuilder, buildsPublishedAndCompensatedInputs) {
+  est::GpFeatureConfig c;
+  c.kind = est::EstimatorKind::kGp3;
+  c.coupling_compensation = true;
+  c.coupling_rad_rad = {0.5, -0.25};
+  c.wrist_input = true;
+  est::GpFeatureBuilder b(c);
+  EXPECT_EQ(b.dims(), 4u);
+  est::CycleInput in;
+  in.position_rad = {0.0, 0.4, 1.0, 2.0};
+  in.torque_nm = {0.0, 0.0, 0.01, 0.02};
+  std::array<GpVector, 2> x;
+  b.build(in, x);
+  EXPECT_DOUBLE_EQ(x[0][0], 1.0 - 0.5 * 0.4);
+  EXPECT_DOUBLE_EQ(x[1][0], 2.0 + 0.25 * 0.4);
+  EXPECT_DOUBLE_EQ(x[0][1], 0.01);
+  EXPECT_DOUBLE_EQ(x[0][2], 0.0);  // first filter sample: zero velocity
+  EXPECT_DOUBLE_EQ(x[1][3], 0.4);
+  for (int k = 1; k < 500; ++k) {
+    in.position_rad[2] = 1.0 + 0.3 * k * 1e-3;
+    b.build(in, x);
+  }
+  EXPECT_NEAR(x[0][2], 0.3, 1e-3);  // GP3's q̇_m from the velocity filter
+  est::GpFeatureConfig p;           // published GP2: (q_m, Γ) only
+  est::GpFeatureBuilder b2(p);
+  b2.build(in, x);
+  EXPECT_EQ(b2.dims(), 2u);
+  EXPECT_DOUBLE_EQ(x[0][0], in.position_rad[2]);
+}
+
+TEST(GpEstimator, stepIsAllocationFreeAndMatchesThePredictor) {
+  std::vector<double> x, y;
+  synthetic(200, 19, x, y);
+  est::GpModel model;
+  model.features.kind = est::EstimatorKind::kGp2;
+  model.jaws[0] = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
+  synthetic(150, 20, x, y);
+  model.jaws[1] = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
+  est::GpEstimator e;
+  std::string err;
+  ASSERT_TRUE(e.load(model, GpVarianceMode::kExact, err)) << err;
+  EXPECT_EQ(e.kind(), est::EstimatorKind::kGp2);
+  est::CycleInput in;
+  in.position_rad = {0.0, 0.0, 0.2, 0.3};
+  in.torque_nm = {0.0, 0.0, 0.01, -0.02};
+  est::CycleOutput out;
+  {
+    gripforce::test::AllocationScope scope;
+    for (int i = 0; i < 50; ++i) e.step(in, out);
+    e.skip(1e-3, out);
+    EXPECT_EQ(scope.count(), 0u);
+  }
+  EXPECT_TRUE(out[0].flags & est::est_flags::kStale);
+  EXPECT_FALSE(out[0].flags & est::est_flags::kValid);
+  e.step(in, out);
+  GpJawPredictor p;
+  ASSERT_TRUE(p.load(model.jaws[1], GpVarianceMode::kExact, err));
+  GpPrediction ref;
+  p.predict({0.3, -0.02, 0, 0}, ref);
+  EXPECT_EQ(out[1].force_n, ref.mean_n);
+  EXPECT_EQ(out[1].sigma_n, ref.sigma_n);
+  EXPECT_TRUE(out[1].flags & est::est_flags::kValid);
+  model.features.kind = est::EstimatorKind::kGp3;  // dims mismatch: 3 inputs expected
+  EXPECT_FALSE(e.load(model, GpVarianceMode::kExact, err));
+}

@@ -1,0 +1,176 @@
+// SPDX-License-Identifier: MIT
+// gripforce inspect: every stored field of a frozen GP model, as text or JSON.
+#include <cstdio>
+#include <ctime>
+#include <string>
+
+#include "estimators/gp_model_format.hpp"
+#include "estimators/gp_predictor.hpp"
+#include "tools/cli.hpp"
+#include "tools/model_file.hpp"
+
+namespace gripforce::cli {
+namespace {
+
+struct InspectOptions {
+  std::string model;
+  bool json = false;
+};
+
+const char* kindName(est::EstimatorKind k) { return k == est::EstimatorKind::kGp3 ? "gp3" : "gp2"; }
+
+std::string inputName(const est::GpFeatureConfig& f, std::size_t k) {
+  const bool gp3 = f.kind == est::EstimatorKind::kGp3;
+  if (k == 0) return f.coupling_compensation ? "q_m_minus_c_q_wrist_rad" : "q_m_rad";
+  if (k == 1) return "tau_nm";
+  if (k == 2 && gp3) return "qdot_m_rad_s";
+  return "q_wrist_rad";
+}
+
+std::string jsonString(const std::string& s) {
+  std::string o = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') {
+      o += '\\';
+      o += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", c);
+      o += buf;
+    } else {
+      o += c;
+    }
+  }
+  return o + "\"";
+}
+
+void jsonArray(const double* v, std::size_t n) {
+  std::printf("[");
+  for (std::size_t i = 0; i < n; ++i) std::printf(i ? ",%.17g" : "%.17g", v[i]);
+  std::printf("]");
+}
+
+double float32Bound(const est::GpJawModel& m) {
+  est::GpJawPredictor p;
+  std::string err;
+  return p.load(m, est::GpVarianceMode::kFloat32, err) ? p.latentVarianceBound() : -1.0;
+}
+
+void printText(const est::GpModel& model, const std::string& path, std::size_t bytes) {
+  const auto& f = model.features;
+  const auto& p = model.provenance;
+  std::printf("model:            %s (%zu bytes, format version %u)\n", path.c_str(), bytes, est::kGpModelFormatVersion);
+  std::printf("kind:             %s\n", kindName(f.kind));
+  std::printf("inputs:           %zu (", f.dims());
+  for (std::size_t k = 0; k < f.dims(); ++k) std::printf(k ? ", %s" : "%s", inputName(f, k).c_str());
+  std::printf(")\n");
+  std::printf("coupling:         %s", f.coupling_compensation ? "q_m - c*q_wrist" : "none");
+  if (f.coupling_compensation) std::printf(", c = %.9g (left), %.9g (right) rad/rad", f.coupling_rad_rad[0], f.coupling_rad_rad[1]);
+  std::printf("\nwrist input:      %s\n", f.wrist_input ? "yes" : "no");
+  std::printf("motors:           jaw left %u, jaw right %u, wrist %u\n", f.jaw_motor[0], f.jaw_motor[1], f.wrist_motor);
+  std::printf("velocity filter:  sample_period_s %.9g, accel_noise_rad_s2 %.9g, position_noise_rad %.9g\n",
+              f.velocity.sample_period_s, f.velocity.accel_noise_rad_s2, f.velocity.position_noise_rad);
+  char when[64] = "?";
+  const std::time_t t = static_cast<std::time_t>(p.created_unix_s);
+  std::tm tm{};
+  if (gmtime_r(&t, &tm)) std::strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  std::printf("created:          %s (%lld)\n", when, static_cast<long long>(p.created_unix_s));
+  std::printf("tool version:     %s\ninstrument:       %s\nsource:           %s\nsource sha256:    %s\n",
+              p.tool_version.c_str(), p.instrument.c_str(), p.source_name.c_str(), toHex(p.source_sha256).c_str());
+  const char* names[] = {"left", "right"};
+  for (std::size_t j = 0; j < est::kJaws; ++j) {
+    const auto& m = model.jaws[j];
+    std::printf("%s jaw:\n  N %zu\n  hyperparameters (standardised): sigma_f %.9g  sigma_n %.9g  l", names[j], m.size(),
+                m.hyper.signal_sd, m.hyper.noise_sd);
+    for (std::size_t k = 0; k < m.dims; ++k) std::printf(" %.9g", m.hyper.length_scale[k]);
+    std::printf("\n  log marginal likelihood %.9g, training RMSE %.6g N\n", m.log_marginal_likelihood, m.train_rmse_n);
+    for (std::size_t k = 0; k < m.dims; ++k)
+      std::printf("  input %-24s mean %-14.9g scale %-14.9g range [%.9g, %.9g]\n", inputName(f, k).c_str(),
+                  m.norm.input_mean[k], m.norm.input_scale[k], m.range_min[k], m.range_max[k]);
+    std::printf("  output force_n               mean %-14.9g scale %.9g\n", m.norm.output_mean_n, m.norm.output_scale_n);
+    std::printf("  OOD: range margin %.4g of the range, latent sigma above %.6g N\n", m.range_margin, m.ood_latent_sd_n);
+    std::printf("  float32 variance bound %.3g N^2\n", float32Bound(m));
+    std::printf("  probes (input -> mean N, sigma N):\n");
+    for (const auto& q : m.probes) {
+      std::printf("   ");
+      for (std::size_t k = 0; k < m.dims; ++k) std::printf(" %.9g", q.input[k]);
+      std::printf(" -> %.9g, %.9g\n", q.mean_n, q.sigma_n);
+    }
+  }
+}
+
+void printJson(const est::GpModel& model, std::size_t bytes) {
+  const auto& f = model.features;
+  const auto& p = model.provenance;
+  std::printf("{\"format_version\":%u,\"bytes\":%zu,\"kind\":\"%s\",\"dims\":%zu,\"inputs\":[", est::kGpModelFormatVersion,
+              bytes, kindName(f.kind), f.dims());
+  for (std::size_t k = 0; k < f.dims(); ++k) std::printf(k ? ",\"%s\"" : "\"%s\"", inputName(f, k).c_str());
+  std::printf("],\"coupling_compensation\":%s,\"coupling_rad_rad\":[%.17g,%.17g],\"wrist_input\":%s,",
+              f.coupling_compensation ? "true" : "false", f.coupling_rad_rad[0], f.coupling_rad_rad[1],
+              f.wrist_input ? "true" : "false");
+  std::printf("\"jaw_motor\":[%u,%u],\"wrist_motor\":%u,", f.jaw_motor[0], f.jaw_motor[1], f.wrist_motor);
+  std::printf("\"velocity_filter\":{\"sample_period_s\":%.17g,\"accel_noise_rad_s2\":%.17g,\"position_noise_rad\":%.17g},",
+              f.velocity.sample_period_s, f.velocity.accel_noise_rad_s2, f.velocity.position_noise_rad);
+  std::printf("\"provenance\":{\"created_unix_s\":%lld,\"tool_version\":%s,\"instrument\":%s,\"source_name\":%s,"
+              "\"source_sha256\":\"%s\"},\"jaws\":[",
+              static_cast<long long>(p.created_unix_s), jsonString(p.tool_version).c_str(),
+              jsonString(p.instrument).c_str(), jsonString(p.source_name).c_str(), toHex(p.source_sha256).c_str());
+  for (std::size_t j = 0; j < est::kJaws; ++j) {
+    const auto& m = model.jaws[j];
+    const std::size_t d = m.dims;
+    std::printf("%s{\"jaw\":\"%s\",\"n\":%zu,\"signal_sd\":%.17g,\"noise_sd\":%.17g,\"length_scale\":", j ? "," : "",
+                j ? "right" : "left", m.size(), m.hyper.signal_sd, m.hyper.noise_sd);
+    jsonArray(m.hyper.length_scale.data(), d);
+    std::printf(",\"input_mean\":");
+    jsonArray(m.norm.input_mean.data(), d);
+    std::printf(",\"input_scale\":");
+    jsonArray(m.norm.input_scale.data(), d);
+    std::printf(",\"output_mean_n\":%.17g,\"output_scale_n\":%.17g,\"range_min\":", m.norm.output_mean_n,
+                m.norm.output_scale_n);
+    jsonArray(m.range_min.data(), d);
+    std::printf(",\"range_max\":");
+    jsonArray(m.range_max.data(), d);
+    std::printf(",\"range_margin\":%.17g,\"ood_latent_sd_n\":%.17g,\"log_marginal_likelihood\":%.17g,"
+                "\"train_rmse_n\":%.17g,\"float32_variance_bound_n2\":%.17g,\"probes\":[",
+                m.range_margin, m.ood_latent_sd_n, m.log_marginal_likelihood, m.train_rmse_n, float32Bound(m));
+    for (std::size_t q = 0; q < m.probes.size(); ++q) {
+      std::printf("%s{\"input\":", q ? "," : "");
+      jsonArray(m.probes[q].input.data(), d);
+      std::printf(",\"mean_n\":%.17g,\"sigma_n\":%.17g}", m.probes[q].mean_n, m.probes[q].sigma_n);
+    }
+    std::printf("],\"training_inputs\":[");
+    for (std::size_t i = 0; i < m.size(); ++i) {
+      if (i) std::printf(",");
+      jsonArray(&m.inputs[i * d], d);
+    }
+    std::printf("],\"training_targets_n\":");
+    jsonArray(m.targets.data(), m.size());
+    std::printf("}");
+  }
+  std::printf("]}\n");
+}
+
+}  // namespace
+
+void addInspectCommand(CLI::App& app) {
+  auto opts = std::make_shared<InspectOptions>();
+  auto* cmd = app.add_subcommand("inspect", "Print every stored field of a GP model file (validated on load)");
+  cmd->add_option("model", opts->model, "model file written by 'gripforce train'")->required()->check(CLI::ExistingFile);
+  cmd->add_flag("--json", opts->json, "JSON, including the training inputs and targets");
+  cmd->callback([opts] {
+    est::GpModel model;
+    try {
+      model = readModelFile(opts->model);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "inspect: %s\n", e.what());
+      throw CLI::RuntimeError(kExitBadInput);
+    }
+    const std::size_t bytes = est::serialiseGpModel(model).size();
+    if (opts->json)
+      printJson(model, bytes);
+    else
+      printText(model, opts->model, bytes);
+  });
+}
+
+}  // namespace gripforce::cli

@@ -1,0 +1,191 @@
+// SPDX-License-Identifier: MIT
+#include "tools/import/mrdlab.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <stdexcept>
+#include <string_view>
+
+#include <fmt/format.h>
+
+#include "drivers/candump_log.hpp"
+#include "drivers/protocol.hpp"
+
+namespace gripforce::cli::mrdlab {
+
+namespace {
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.front())) != 0) s.remove_prefix(1);
+  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back())) != 0) s.remove_suffix(1);
+  return s;
+}
+
+[[noreturn]] void failAt(const std::string& path, std::size_t line, const std::string& message) {
+  throw std::runtime_error(fmt::format("{}:{}: {}", path, line, message));
+}
+
+struct FileCloser {
+  void operator()(std::FILE* f) const {
+    if (f != nullptr) std::fclose(f);
+  }
+};
+
+}  // namespace
+
+Run readRun(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(fmt::format("{}: cannot open", path));
+  Run run;
+  run.path = path;
+  std::string line;
+  std::size_t number = 0;
+  bool in_data = false;
+  while (std::getline(in, line)) {
+    ++number;
+    const std::string_view text = trim(line);
+    if (text.empty()) continue;
+    if (text.front() == '%') {
+      if (in_data) failAt(path, number, "header line ('%') after the data started");
+      run.header.emplace_back(text.substr(1));
+      continue;
+    }
+    in_data = true;
+    std::array<double, kColumns> v{};
+    std::size_t column = 0;
+    std::string_view rest = text;
+    while (true) {
+      const std::size_t comma = rest.find(',');
+      const std::string_view field = trim(rest.substr(0, comma));
+      if (column >= kColumns) failAt(path, number, fmt::format("more than {} columns", kColumns));
+      double value = 0.0;
+      const char* end = field.data() + field.size();
+      const auto [ptr, ec] = std::from_chars(field.data(), end, value);
+      if (field.empty() || ec != std::errc() || ptr != end || !std::isfinite(value)) {
+        failAt(path, number, fmt::format("column {}: '{}' is not a finite number", column + 1, field));
+      }
+      v[column++] = value;
+      if (comma == std::string_view::npos) break;
+      rest.remove_prefix(comma + 1);
+    }
+    if (column != kColumns) failAt(path, number, fmt::format("{} columns, expected {}", column, kColumns));
+    const Row row{v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9]};
+    if (!run.rows.empty() && !(row.time_s > run.rows.back().time_s)) {
+      failAt(path, number,
+             fmt::format("time {} s does not increase (previous row: {} s)", row.time_s, run.rows.back().time_s));
+    }
+    if (run.rows.empty() && row.time_s < 0.0) failAt(path, number, fmt::format("negative time {} s", row.time_s));
+    run.rows.push_back(row);
+    run.line_of_row.push_back(number);
+  }
+  if (in.bad()) throw std::runtime_error(fmt::format("{}: read error", path));
+  if (run.rows.empty()) throw std::runtime_error(fmt::format("{}: no data rows", path));
+  return run;
+}
+
+std::vector<std::string> listRuns(const std::string& folder) {
+  std::vector<std::string> runs;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(folder, ec)) {
+    if (!entry.is_regular_file()) continue;
+    const std::string name = entry.path().filename().string();
+    const std::size_t dot = name.rfind('.');
+    if (dot == std::string::npos || dot == 0) continue;
+    std::string ext = name.substr(dot + 1);
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    const bool digits = std::all_of(name.begin(), name.begin() + static_cast<std::ptrdiff_t>(dot),
+                                    [](unsigned char c) { return std::isdigit(c) != 0; });
+    if (ext == "txt" && digits) runs.push_back(entry.path().string());
+  }
+  if (ec) throw std::runtime_error(fmt::format("{}: {}", folder, ec.message()));
+  std::sort(runs.begin(), runs.end());
+  return runs;
+}
+
+Converted convert(const Row& row, const ImportOptions& o) {
+  Converted c;
+  c.motor_position_rad = row.spindle_counts * kSpindleRadPerCount;
+  c.surrogates_nm = {row.current_a * o.torque_constant_nm_per_a,
+                     row.drive_command * o.command_current_a * o.torque_constant_nm_per_a,
+                     row.spindle_torque_counts * kFutekNmPerCount};
+  c.motor_torque_nm = c.surrogates_nm[static_cast<std::size_t>(o.torque)];
+  c.jaw_rad = row.jaw_counts * kJawRadPerCount;
+  c.jaw_torque_nm = row.jaw_torque_counts * kFutekNmPerCount;
+  c.force_n = o.force_sign * c.jaw_torque_nm / o.lever_arm_m;
+  return c;
+}
+
+ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::string& log_path) {
+  if (!(o.lever_arm_m > 0.0)) throw std::runtime_error("lever arm must be positive");
+  drv::CandumpWriter log;
+  if (!log.open(log_path)) throw std::runtime_error(log.error());
+  const std::string csv_path = log_path + ".truth.csv";
+  std::unique_ptr<std::FILE, FileCloser> csv(std::fopen(csv_path.c_str(), "w"));
+  if (!csv) throw std::runtime_error(fmt::format("{}: cannot create", csv_path));
+  std::fputs(
+      "time_s,seq,q_m_jaw_l_rad,tau_jaw_l_nm,tau_current_nm,tau_command_nm,tau_sensor_nm,jaw_l_rad,"
+      "jaw_torque_nm,force_l_n,load_command_a\n",
+      csv.get());
+  const drv::Codec codec;
+  const std::size_t jaw_motor = codec.config().jaw_motor[0];
+  ImportStats stats;
+  std::int64_t previous_cycle = -1;
+  for (std::size_t i = 0; i < run.rows.size(); ++i) {
+    const Row& row = run.rows[i];
+    const Converted c = convert(row, o);
+    // The bench's own clock gives the cycle: a lost sample shows as a sequence gap, never as shifted time.
+    const std::int64_t cycle = std::llround(row.time_s * 1000.0);
+    if (cycle <= previous_cycle) {
+      failAt(run.path, run.line_of_row[i], fmt::format("time {} s repeats a 1 ms cycle", row.time_s));
+    }
+    if (previous_cycle >= 0 && cycle - previous_cycle > 1) ++stats.gaps;
+    previous_cycle = cycle;
+    const auto sequence = static_cast<std::uint8_t>(cycle & 0xFF);
+    const std::int64_t t0 = o.start_time_us + std::llround(row.time_s * 1e6);
+    bool saturated = false;
+    drv::CanFrame frame;
+    for (std::size_t m = 0; m < drv::kMotorCount; ++m) {
+      drv::MotorFeedback fb;
+      fb.motor = static_cast<std::uint8_t>(m);
+      fb.sequence = sequence;
+      if (m == jaw_motor) {
+        fb.position_rad = c.motor_position_rad;
+        fb.torque_nm = c.motor_torque_nm;
+        fb.status = drv::motor_status::kEnabled;
+      }  // other drives do not exist on the bench: position 0, torque 0, status 0 (not enabled)
+      saturated |= codec.encodeMotor(fb, frame);
+      frame.time_us = t0 + static_cast<std::int64_t>(m) * 125;
+      if (!log.write(frame, o.interface_name)) throw std::runtime_error(fmt::format("{}: write failed", log_path));
+    }
+    drv::SensorForce force;
+    force.force_n = {c.force_n, 0.0};  // one jaw on the bench; the right force is 0 (docs/import.md)
+    force.sequence = sequence;
+    saturated |= codec.encodeSensor(force, frame);
+    frame.time_us = t0 + static_cast<std::int64_t>(drv::kMotorCount) * 125;
+    if (!log.write(frame, o.interface_name)) throw std::runtime_error(fmt::format("{}: write failed", log_path));
+    if (saturated) {
+      failAt(run.path, run.line_of_row[i],
+             fmt::format("a value does not fit its protocol field (position {:.6f} rad, torque {:.6f} N·m, "
+                         "force {:.4f} N)",
+                         c.motor_position_rad, c.motor_torque_nm, c.force_n));
+    }
+    std::fprintf(csv.get(), "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", row.time_s,
+                 static_cast<unsigned>(sequence), c.motor_position_rad, c.motor_torque_nm, c.surrogates_nm[0],
+                 c.surrogates_nm[1], c.surrogates_nm[2], c.jaw_rad, c.jaw_torque_nm, c.force_n, row.load_command_a);
+    ++stats.cycles;
+    stats.frames += drv::kMotorCount + 1;
+  }
+  if (!log.close()) throw std::runtime_error(log.error());
+  if (std::ferror(csv.get()) != 0 || std::fclose(csv.release()) != 0) {
+    throw std::runtime_error(fmt::format("{}: write failed", csv_path));
+  }
+  return stats;
+}
+
+}  // namespace gripforce::cli::mrdlab
