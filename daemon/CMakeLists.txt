@@ -4,6 +4,8 @@
 set(GRIPFORCE_DAEMON_CORE_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/cycle_assembler.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/cycle_processor.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/daemon_config.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/estimator_factory.cpp
   PARENT_SCOPE)
 set(GRIPFORCE_DAEMON_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/cycle_assembler.cpp

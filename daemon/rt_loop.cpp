@@ -177,14 +177,12 @@ void Loop::emit(rt::CycleEvent event, const rt::MotorCycle& cycle) noexcept {
 }
 
 void Loop::drainSocket(std::int64_t now_ns) noexcept {
-  for (;;) {
+  bool went_down = false;
+  // Bounded: a socket that keeps reporting down with nothing queued ends the drain after a few calls.
+  for (int down_reads = 0; down_reads < 4;) {
     std::size_t count = 0;
     const drv::CanStatus s = drv::rt::receive(parts_.socket, rx_, count);
-    if (s == drv::CanStatus::kNetDown || s == drv::CanStatus::kClosed) {
-      linkDown();
-      break;
-    }
-    if (s != drv::CanStatus::kOk) break;  // empty
+    // Frames in rx_[0, count) are valid whatever the status: handle them before acting on it.
     LoopCounters::bump(parts_.counters.frames_rx, count);
     for (std::size_t i = 0; i < count; ++i) {
       const drv::CanFrame& frame = rx_[i];
@@ -199,8 +197,19 @@ void Loop::drainSocket(std::int64_t now_ns) noexcept {
       const rt::CycleEvent e = assembler_.add(motor, now_ns, frame.time_us, cycle_);
       if (e != rt::CycleEvent::kNone) emit(e, cycle_);
     }
-    if (count < rx_.size()) break;  // the batch was not full: the queue is empty
+    if (s == drv::CanStatus::kClosed) {
+      went_down = true;
+      break;
+    }
+    if (s == drv::CanStatus::kNetDown) {
+      // vcan reports the down before the frames still queued: keep reading them, lose nothing.
+      went_down = true;
+      ++down_reads;
+      continue;
+    }
+    if (s != drv::CanStatus::kOk || count < rx_.size()) break;  // empty, or the batch was not full
   }
+  if (went_down) linkDown();
   const std::uint32_t events = parts_.socket.errors().takeEvents();
   if ((events & drv::can_event::kBusOff) != 0) {
     LoopCounters::bump(parts_.counters.bus_off);

@@ -277,11 +277,11 @@ CanStatus receive(CanSocket& s, std::span<CanFrame> out, std::size_t& count) noe
       ++s.stats_.rx_failures;
       s.last_errno_ = err;
       s.last_call_ = "recvmmsg";
-      if (count > 0) return CanStatus::kOk;  // report the failure on the next call (the socket error sticks)
+      // The kernel hands a socket error out once: report it now, with the frames already read (count).
       return isLinkGone(err) ? CanStatus::kNetDown : CanStatus::kIoError;
     }
     for (int i = 0; i < got; ++i) {
-      const mmsghdr& m = s.msgs_[static_cast<std::size_t>(i)];
+      mmsghdr& m = s.msgs_[static_cast<std::size_t>(i)];
       const canfd_frame& kf = s.rx_[static_cast<std::size_t>(i)].frame;
       bool fd_frame = false;
       if (m.msg_len == CAN_MTU) {
@@ -294,7 +294,7 @@ CanStatus receive(CanSocket& s, std::span<CanFrame> out, std::size_t& count) noe
       }
       std::int64_t time_us = 0;
       bool stamped = false;
-      auto* hdr = const_cast<msghdr*>(&m.msg_hdr);
+      msghdr* hdr = &m.msg_hdr;
       for (cmsghdr* c = CMSG_FIRSTHDR(hdr); c != nullptr; c = CMSG_NXTHDR(hdr, c)) {
         if (c->cmsg_level != SOL_SOCKET) continue;
         if (c->cmsg_type == SCM_TIMESTAMPNS) {

@@ -84,8 +84,10 @@ struct CanSocketStats {
 class CanSocket;
 
 namespace rt {
-/// Drains up to out.size() frames without blocking. count = frames written to out. kOk if count > 0,
-/// kWouldBlock if the queue was empty, kNetDown if the interface went down, kClosed, kIoError.
+/// Drains up to out.size() frames without blocking. count = frames written to out; they are valid whatever
+/// the status. kOk if count > 0 and no error, kWouldBlock if the queue was empty, kNetDown if the interface
+/// went down or away, kClosed, kIoError. The kernel reports a down once, before the frames still queued:
+/// after kNetDown, call receive() again until kWouldBlock to get them (reopen() would discard them).
 [[nodiscard]] CanStatus receive(CanSocket& socket, std::span<CanFrame> out, std::size_t& count) noexcept;
 /// Sends one frame without blocking. kWouldBlock = queue full, frame dropped and counted.
 [[nodiscard]] CanStatus send(CanSocket& socket, const CanFrame& frame) noexcept;

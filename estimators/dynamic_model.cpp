@@ -8,6 +8,24 @@ namespace gripforce::est {
 
 namespace {
 bool positiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
+
+/// sinh x. Cable stretches are sub-millimetre; below |x| = 1e-2 the odd Taylor series to x⁹ is exact in
+/// double precision (next term x¹¹/11! < 3e-30) and several times cheaper than libm's sinh.
+inline double sinhFast(double x) {
+  if (std::abs(x) >= 1e-2) return std::sinh(x);
+  const double x2 = x * x;
+  return x * (1.0 + x2 / 6.0 * (1.0 + x2 / 20.0 * (1.0 + x2 / 42.0 * (1.0 + x2 / 72.0))));
+}
+
+/// tanh x through one exp: tanh|x| = (1 − e^{−2|x|}) / (1 + e^{−2|x|}); glibc's tanh goes through expm1 and
+/// costs twice as much. Absolute error < 1e-16 (the 1 − e cancellation for tiny x is absolute, not relative,
+/// which is what a friction torque needs). Saturates exactly at |x| > 20.
+inline double tanhFast(double x) {
+  const double ax = std::abs(x);
+  if (ax > 20.0) return std::copysign(1.0, x);
+  const double e = std::exp(-2.0 * ax);
+  return std::copysign((1.0 - e) / (1.0 + e), x);
+}
 bool nonNegativeFinite(double v) { return std::isfinite(v) && v >= 0.0; }
 }  // namespace
 
@@ -62,11 +80,12 @@ JawForces JawDynamics::forces(const State& x) const noexcept {
   f.stretch_m = x(kMotorPos) * rm - x(kLinkPos) * rl;
   const double stretch_rate = x(kMotorVel) * rm - x(kLinkVel) * rl;
   // k_e (e^{Δ} − e^{−Δ}) = 2 k_e sinh Δ: same function, no cancellation for the sub-millimetre stretches.
-  f.tension_n = 2.0 * p_.cable_stiffness_n_m * std::sinh(f.stretch_m) + 2.0 * p_.cable_damping_n_s_m * stretch_rate;
-  f.motor_friction_nm = p_.motor_coulomb_nm * std::tanh(x(kMotorVel) * inv_coulomb_speed_) +
+  f.tension_n =
+      2.0 * p_.cable_stiffness_n_m * sinhFast(f.stretch_m) + 2.0 * p_.cable_damping_n_s_m * stretch_rate;
+  f.motor_friction_nm = p_.motor_coulomb_nm * tanhFast(x(kMotorVel) * inv_coulomb_speed_) +
                         p_.motor_viscous_nm_s * x(kMotorVel);
   f.link_friction_nm =
-      p_.link_coulomb_nm * std::tanh(x(kLinkVel) * inv_coulomb_speed_) + p_.link_viscous_nm_s * x(kLinkVel);
+      p_.link_coulomb_nm * tanhFast(x(kLinkVel) * inv_coulomb_speed_) + p_.link_viscous_nm_s * x(kLinkVel);
   f.external_torque_nm = p_.force_direction * p_.contact_lever_m * x(kForce);
   return f;
 }
@@ -77,7 +96,8 @@ JawDynamics::State JawDynamics::derivative(const State& x, double torque_nm) con
   dx(kMotorPos) = x(kMotorVel);
   dx(kMotorVel) = (torque_nm - p_.motor_radius_m * f.tension_n - f.motor_friction_nm) * inv_motor_inertia_;
   dx(kLinkPos) = x(kLinkVel);
-  dx(kLinkVel) = (p_.link_radius_m * f.tension_n - f.link_friction_nm + f.external_torque_nm) * inv_link_inertia_;
+  dx(kLinkVel) =
+      (p_.link_radius_m * f.tension_n - f.link_friction_nm + f.external_torque_nm) * inv_link_inertia_;
   dx(kForce) = 0.0;
   return dx;
 }

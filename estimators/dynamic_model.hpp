@@ -7,11 +7,11 @@
 // State x = [q_m, q̇_m, q_l, q̇_l, f_ex]ᵀ (paper eq. 3 for one jaw), input Γ (motor torque):
 //   Δ   = q_m r_m − q_l r_l                                   cable stretch [m]            (eq. 2)
 //   γ   = k_e (e^{Δ} − e^{−Δ}) + 2 b_e (q̇_m r_m − q̇_l r_l)    cable tension [N]            (eq. 2)
-//   F_m = F_cm tanh(q̇_m / v_c) + F_vm q̇_m                     motor friction [N·m]         (eq. 2, smooth sign)
-//   A_m q̈_m = Γ − r_m γ − F_m                                 motor side                   (eq. 2, see sign note)
-//   F_l = F_cl tanh(q̇_l / v_c) + F_vl q̇_l                     link friction [N·m]          (eq. 1, diag terms)
-//   A_l q̈_l = r_l γ − F_l + s L f_ex                          link side, Jᵀ F_ex = s L f   (eq. 1)
-//   ḟ_ex = 0 (+ white noise in the filter)                     random-walk force state
+//   F_m = F_cm tanh(q̇_m / v_c) + F_vm q̇_m                     motor friction [N·m]         (eq. 2, smooth
+//   sign) A_m q̈_m = Γ − r_m γ − F_m                                 motor side                   (eq. 2, see
+//   sign note) F_l = F_cl tanh(q̇_l / v_c) + F_vl q̇_l                     link friction [N·m]          (eq. 1,
+//   diag terms) A_l q̈_l = r_l γ − F_l + s L f_ex                          link side, Jᵀ F_ex = s L f   (eq.
+//   1) ḟ_ex = 0 (+ white noise in the filter)                     random-walk force state
 // Sign note: eq. 2 prints F_l = −r_m γ inside q̈_m = (Γ − F_l − F_m)/A_m, which makes a leading motor pull
 // itself further ahead (positive feedback, unstable). The physical reading, used here and by the simulator,
 // is that the cable's reaction on the motor is −r_m γ. The convention (as in tools/sim): positive Γ and a
@@ -33,22 +33,22 @@ namespace gripforce::est {
 /// (docs/simulator.md), with the simulator's tension-free cable-pulley friction folded into the link terms
 /// and an effective link inertia (see link_inertia_kg_m2).
 struct JawModelParams {
-  double motor_inertia_kg_m2 = 5e-5;     ///< A_m: motor + capstan inertia at the capstan [kg·m²]
-  double motor_coulomb_nm = 0.01;        ///< F_cm: motor Coulomb friction [N·m]
-  double motor_viscous_nm_s = 2e-3;      ///< F_vm: motor viscous friction [N·m·s/rad]
-  double motor_radius_m = 5e-3;          ///< r_m: motor capstan radius [m]
-  double link_radius_m = 3e-3;           ///< r_l: jaw pulley radius [m]
+  double motor_inertia_kg_m2 = 5e-5;  ///< A_m: motor + capstan inertia at the capstan [kg·m²]
+  double motor_coulomb_nm = 0.01;     ///< F_cm: motor Coulomb friction [N·m]
+  double motor_viscous_nm_s = 2e-3;   ///< F_vm: motor viscous friction [N·m·s/rad]
+  double motor_radius_m = 5e-3;       ///< r_m: motor capstan radius [m]
+  double link_radius_m = 3e-3;        ///< r_l: jaw pulley radius [m]
   /// A_l: effective jaw inertia [kg·m²]. The bare jaw (≈ 2e-6) makes the cable-relaxation mode
   /// −(2 b_e r_l² + F_cl/v_c)/A_l ≈ −3·10⁴ s⁻¹, costing ~15 RK4 sub-steps per 1 ms; 2e-5 needs 3. The
   /// inertial torque it adds, A_l q̈_l, stays below 2e-5 · 20 rad/s² = 0.4 mN·m = 0.04 N at the 10 mm lever.
   double link_inertia_kg_m2 = 2e-5;
-  double link_coulomb_nm = 2.4e-3;       ///< F_cl: jaw pivot + cable-pulley Coulomb friction [N·m]
-  double link_viscous_nm_s = 2.45e-4;    ///< F_vl: jaw pivot + cable-pulley viscous friction [N·m·s/rad]
-  double cable_stiffness_n_m = 2.2e4;    ///< k_e, exponential cable spring (paper §II-B) [N/m]
-  double cable_damping_n_s_m = 950.0;    ///< b_e, cable damping (paper §II-B) [N·s/m]
-  double coulomb_speed_rad_s = 0.05;     ///< v_c: speed scale of the tanh Coulomb smoothing [rad/s]
-  double contact_lever_m = 0.01;         ///< L: jaw pivot to the point where f_ex is referred [m]
-  double force_direction = 1.0;          ///< s: +1 when the grip force pushes the jaw towards +q_l, else −1
+  double link_coulomb_nm = 2.4e-3;     ///< F_cl: jaw pivot + cable-pulley Coulomb friction [N·m]
+  double link_viscous_nm_s = 2.45e-4;  ///< F_vl: jaw pivot + cable-pulley viscous friction [N·m·s/rad]
+  double cable_stiffness_n_m = 2.2e4;  ///< k_e, exponential cable spring (paper §II-B) [N/m]
+  double cable_damping_n_s_m = 950.0;  ///< b_e, cable damping (paper §II-B) [N·s/m]
+  double coulomb_speed_rad_s = 0.05;   ///< v_c: speed scale of the tanh Coulomb smoothing [rad/s]
+  double contact_lever_m = 0.01;       ///< L: jaw pivot to the point where f_ex is referred [m]
+  double force_direction = 1.0;        ///< s: +1 when the grip force pushes the jaw towards +q_l, else −1
 };
 
 /// Empty when the parameters are usable, else a message naming the offending key.
@@ -56,11 +56,11 @@ struct JawModelParams {
 
 /// Forces and torques of the jaw model at one state (for tests, diagnostics and documentation).
 struct JawForces {
-  double stretch_m = 0.0;             ///< Δ [m]
-  double tension_n = 0.0;             ///< γ [N]
-  double motor_friction_nm = 0.0;     ///< F_m [N·m]
-  double link_friction_nm = 0.0;      ///< F_l [N·m]
-  double external_torque_nm = 0.0;    ///< s L f_ex [N·m]
+  double stretch_m = 0.0;           ///< Δ [m]
+  double tension_n = 0.0;           ///< γ [N]
+  double motor_friction_nm = 0.0;   ///< F_m [N·m]
+  double link_friction_nm = 0.0;    ///< F_l [N·m]
+  double external_torque_nm = 0.0;  ///< s L f_ex [N·m]
 };
 
 class JawDynamics {

@@ -47,16 +47,19 @@ std::string validate(const DynamicUkfConfig& c) {
   for (std::size_t j = 0; j < kJaws; ++j) {
     if (std::string m = validate(c.jaw[j]); !m.empty()) return prefixed("jaw", j, m);
     if (std::string m = validateNoise(c.noise[j]); !m.empty()) return prefixed("noise", j, m);
-    if (!std::isfinite(c.wrist_motor_coupling[j])) return prefixed("wrist_motor_coupling", j, "must be finite");
+    if (!std::isfinite(c.wrist_motor_coupling[j]))
+      return prefixed("wrist_motor_coupling", j, "must be finite");
   }
   const BoundingFilterConfig& b = c.bounding;
   if (!positiveFinite(b.eta)) return "bounding.eta must be > 0";
   if (!(b.omega >= 0.0 && b.omega <= 1.0)) return "bounding.omega must be in [0, 1]";
-  if (!(std::isfinite(b.torque_lowpass_s) && b.torque_lowpass_s >= 0.0)) return "bounding.torque_lowpass_s must be >= 0";
+  if (!(std::isfinite(b.torque_lowpass_s) && b.torque_lowpass_s >= 0.0))
+    return "bounding.torque_lowpass_s must be >= 0";
   if (!positiveFinite(b.min_step_n)) return "bounding.min_step_n must be > 0";
   UnscentedWeights<kN> w;
   if (!w.compute(c.unscented)) return "unscented: alpha, kappa give n + lambda <= 0";
   if (!positiveFinite(c.max_dt_s)) return "max_dt_s must be > 0";
+  if (!positiveFinite(c.max_abs_torque_nm)) return "max_abs_torque_nm must be > 0";
   return {};
 }
 
@@ -65,7 +68,8 @@ DynamicUkf::DynamicUkf(const DynamicUkfConfig& config) : config_(config) {
   for (std::size_t j = 0; j < kJaws; ++j) {
     Jaw& jaw = jaws_[j];
     jaw.model = JawDynamics(config.jaw[j]);
-    if (jaw.ukf.configure(config.unscented) != UkfStatus::kOk) throw std::invalid_argument("dynamic UKF: unscented");
+    if (jaw.ukf.configure(config.unscented) != UkfStatus::kOk)
+      throw std::invalid_argument("dynamic UKF: unscented");
     const double r = config.noise[j].motor_pos_meas_rad;
     if (jaw.ukf.setMeasurementNoise(Covariance<1>::Constant(r * r)) != UkfStatus::kOk) {
       throw std::invalid_argument("dynamic UKF: noise[" + std::to_string(j) + "].motor_pos_meas_rad");
@@ -97,9 +101,9 @@ void DynamicUkf::initialise(std::size_t j, double z_rad, double torque_nm) noexc
   State x;
   x << z_rad, 0.0, (z_rad * p.motor_radius_m - stretch_m) / p.link_radius_m, 0.0, 0.0;
   Covariance<kN> p0 = Covariance<kN>::Zero();
-  p0.diagonal() << n.motor_pos_meas_rad * n.motor_pos_meas_rad, n.prior_motor_vel_rad_s * n.prior_motor_vel_rad_s,
-      n.prior_link_pos_rad * n.prior_link_pos_rad, n.prior_link_vel_rad_s * n.prior_link_vel_rad_s,
-      n.prior_force_n * n.prior_force_n;
+  p0.diagonal() << n.motor_pos_meas_rad * n.motor_pos_meas_rad,
+      n.prior_motor_vel_rad_s * n.prior_motor_vel_rad_s, n.prior_link_pos_rad * n.prior_link_pos_rad,
+      n.prior_link_vel_rad_s * n.prior_link_vel_rad_s, n.prior_force_n * n.prior_force_n;
   // A diagonal with positive finite entries (validated) always factorises; the status is kOk.
   (void)jaw.ukf.reset(x, p0);
   jaw.torque_lp_nm = torque_nm;
@@ -116,12 +120,16 @@ UkfStatus DynamicUkf::predict(std::size_t j, double torque_nm, double dt_s) noex
       n.link_pos_rw_rad_per_sqrt_s * sdt, n.link_vel_rw_rad_s_per_sqrt_s * sdt, n.force_rw_n_per_sqrt_s * sdt;
   jaw.ukf.setProcessNoiseSqrt(sq);
   // Sub-steps keep h ρ ≤ 2 inside RK4's real-axis stability limit of 2.79.
-  const int substeps = std::clamp(static_cast<int>(std::ceil(dt_s * jaw.model.stiffnessRadius() / 2.0)), 1, kMaxSubsteps);
+  const int substeps =
+      std::clamp(static_cast<int>(std::ceil(dt_s * jaw.model.stiffnessRadius() / 2.0)), 1, kMaxSubsteps);
   jaw.stats.last_substeps = substeps;
   const JawDynamics& model = jaw.model;
-  const auto ode = [&model, torque_nm](double, const State& s) -> State { return model.derivative(s, torque_nm); };
-  return jaw.ukf.predict(
-      [&ode, dt_s, substeps](const State& x) -> State { return rk4Integrate<State>(ode, 0.0, x, dt_s, substeps); });
+  const auto ode = [&model, torque_nm](double, const State& s) -> State {
+    return model.derivative(s, torque_nm);
+  };
+  return jaw.ukf.predict([&ode, dt_s, substeps](const State& x) -> State {
+    return rk4Integrate<State>(ode, 0.0, x, dt_s, substeps);
+  });
 }
 
 UkfStatus DynamicUkf::fuseMotorPosition(std::size_t j, double z_rad) noexcept {
@@ -138,7 +146,7 @@ bool DynamicUkf::boundForce(std::size_t j, double force_before_n, double torque_
   jaw.torque_lp_nm += a * (torque_nm - jaw.torque_lp_nm);
   if (!b.enabled) return false;
   const double bound_n = b.eta * (jaw.model.staticForceOfTorque(jaw.torque_lp_nm) - u_before_n);  // η Δu_t
-  const double step_n = jaw.ukf.state()(JawDynamics::kForce) - force_before_n;  // ẋ_t
+  const double step_n = jaw.ukf.state()(JawDynamics::kForce) - force_before_n;                    // ẋ_t
   const double bounded_n = boundingFilterStep(step_n, bound_n, b.omega, b.min_step_n);
   if (bounded_n == step_n) return false;
   // Projection of the estimate onto the bound (the state, not just the output, so the filter does not
@@ -160,7 +168,8 @@ void DynamicUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
     Jaw& jaw = jaws_[j];
     const double z = measuredMotor(j, in);
     const double torque = in.torque_nm[kFirstJawMotor + j];
-    if (!std::isfinite(z) || !std::isfinite(torque) || !std::isfinite(in.dt_s) || in.dt_s <= 0.0) {
+    if (!std::isfinite(z) || !(std::abs(torque) <= config_.max_abs_torque_nm) || !std::isfinite(in.dt_s) ||
+        in.dt_s <= 0.0) {
       out[j] = JawEstimate{jaw.force_n, -1.0, est_flags::kDegraded};  // unusable input: hold, never valid
       continue;
     }
@@ -203,7 +212,8 @@ void DynamicUkf::skip(double dt_s, CycleOutput& out) noexcept {
     if (status != UkfStatus::kOk) {
       ++jaw.stats.failures;
       jaw.initialised = false;
-      out[j] = JawEstimate{jaw.force_n, -1.0, static_cast<std::uint8_t>(est_flags::kStale | est_flags::kDegraded)};
+      out[j] =
+          JawEstimate{jaw.force_n, -1.0, static_cast<std::uint8_t>(est_flags::kStale | est_flags::kDegraded)};
       continue;
     }
     jaw.force_n = jaw.ukf.state()(JawDynamics::kForce);

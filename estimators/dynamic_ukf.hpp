@@ -26,16 +26,16 @@ namespace gripforce::est {
 /// Filter noise model of one jaw. Process noise is continuous-time white noise on each state's rate:
 /// Q = diag(σᵢ²)·dt, so the tuning does not depend on the cycle rate.
 struct JawNoiseConfig {
-  double motor_pos_rw_rad_per_sqrt_s = 1e-3;     ///< σ on q̇_m model error [rad/√s]
-  double motor_vel_rw_rad_s_per_sqrt_s = 5.0;    ///< σ on q̈_m model error [rad/s/√s]
-  double link_pos_rw_rad_per_sqrt_s = 1e-3;      ///< σ on q̇_l model error [rad/√s]
-  double link_vel_rw_rad_s_per_sqrt_s = 5.0;     ///< σ on q̈_l model error [rad/s/√s]
-  double force_rw_n_per_sqrt_s = 10.0;           ///< σ of the random-walk grip force [N/√s]
-  double motor_pos_meas_rad = 1e-4;              ///< encoder noise incl. quantisation, 1 σ [rad]
-  double prior_motor_vel_rad_s = 0.5;            ///< initial 1 σ of q̇_m [rad/s]
-  double prior_link_pos_rad = 0.05;              ///< initial 1 σ of q_l around the unstretched angle [rad]
-  double prior_link_vel_rad_s = 0.5;             ///< initial 1 σ of q̇_l [rad/s]
-  double prior_force_n = 2.0;                    ///< initial 1 σ of f_ex [N]
+  double motor_pos_rw_rad_per_sqrt_s = 1e-3;   ///< σ on q̇_m model error [rad/√s]
+  double motor_vel_rw_rad_s_per_sqrt_s = 5.0;  ///< σ on q̈_m model error [rad/s/√s]
+  double link_pos_rw_rad_per_sqrt_s = 1e-3;    ///< σ on q̇_l model error [rad/√s]
+  double link_vel_rw_rad_s_per_sqrt_s = 5.0;   ///< σ on q̈_l model error [rad/s/√s]
+  double force_rw_n_per_sqrt_s = 3.0;          ///< σ of the random-walk grip force [N/√s]
+  double motor_pos_meas_rad = 1e-4;            ///< encoder noise incl. quantisation, 1 σ [rad]
+  double prior_motor_vel_rad_s = 0.5;          ///< initial 1 σ of q̇_m [rad/s]
+  double prior_link_pos_rad = 0.05;            ///< initial 1 σ of q_l around the unstretched angle [rad]
+  double prior_link_vel_rad_s = 0.5;           ///< initial 1 σ of q̇_l [rad/s]
+  double prior_force_n = 2.0;                  ///< initial 1 σ of f_ex [N]
 };
 
 /// Bounding filter (paper eq. 5, ref. [20] Nahi & Weiss 1978). Per step, with ẋ the UKF's force change and
@@ -48,10 +48,10 @@ struct JawNoiseConfig {
 /// the paper's 0.1 s period (torque_lowpass_s); docs/estimators.md has the derivation.
 struct BoundingFilterConfig {
   bool enabled = true;
-  double eta = 0.3;                ///< η (paper: 0.3 at 10 Hz) [-]
-  double omega = 0.75;             ///< ω (paper: 0.75 at 10 Hz) [-]
-  double torque_lowpass_s = 0.1;   ///< time constant of the torque low-pass feeding Δu [s]
-  double min_step_n = 1e-9;        ///< |ηΔu| below this: no bound this step (avoids 0/0) [N]
+  double eta = 0.3;               ///< η (paper: 0.3 at 10 Hz) [-]
+  double omega = 0.75;            ///< ω (paper: 0.75 at 10 Hz) [-]
+  double torque_lowpass_s = 0.1;  ///< time constant of the torque low-pass feeding Δu [s]
+  double min_step_n = 1e-9;       ///< |ηΔu| below this: no bound this step (avoids 0/0) [N]
 };
 
 /// Paper eq. 5 for one step: the bounded force change ẋ'_t given the estimate's change ẋ_t [N] and the
@@ -64,12 +64,13 @@ struct BoundingFilterConfig {
 }
 
 struct DynamicUkfConfig {
-  std::array<JawModelParams, kJaws> jaw{};      ///< left, right
-  std::array<JawNoiseConfig, kJaws> noise{};    ///< left, right
+  std::array<JawModelParams, kJaws> jaw{};                   ///< left, right
+  std::array<JawNoiseConfig, kJaws> noise{};                 ///< left, right
   std::array<double, kJaws> wrist_motor_coupling{0.0, 0.0};  ///< jaw capstan rad per wrist-motor rad [-]
   BoundingFilterConfig bounding{};
-  UnscentedParams unscented{};                  ///< α, β, κ (defaults 1, 2, 0: see ukf.hpp)
-  double max_dt_s = 0.05;                       ///< longer gaps re-initialise instead of predicting [s]
+  UnscentedParams unscented{};      ///< α, β, κ (defaults 1, 2, 0: see ukf.hpp)
+  double max_dt_s = 0.05;           ///< longer gaps re-initialise instead of predicting [s]
+  double max_abs_torque_nm = 10.0;  ///< larger |Γ| is a corrupt input: held, flagged degraded [N·m]
 };
 
 /// Empty when usable, else a message naming the offending key (e.g. "jaw[1].motor_radius_m must be > 0").
@@ -77,11 +78,11 @@ struct DynamicUkfConfig {
 
 /// Diagnostics of one jaw filter.
 struct JawFilterStats {
-  std::uint64_t steps = 0;           ///< measurement updates done
-  std::uint64_t failures = 0;        ///< UKF steps that failed and re-initialised
-  std::uint64_t bounded_steps = 0;   ///< steps where the bounding filter changed the force
+  std::uint64_t steps = 0;          ///< measurement updates done
+  std::uint64_t failures = 0;       ///< UKF steps that failed and re-initialised
+  std::uint64_t bounded_steps = 0;  ///< steps where the bounding filter changed the force
   UkfStatus last_status = UkfStatus::kOk;
-  int last_substeps = 0;             ///< RK4 sub-steps of the last time update
+  int last_substeps = 0;  ///< RK4 sub-steps of the last time update
 };
 
 class DynamicUkf final : public Estimator {
@@ -108,9 +109,9 @@ class DynamicUkf final : public Estimator {
     JawUkf ukf;
     JawFilterStats stats;
     bool initialised = false;
-    double torque_lp_nm = 0.0;     ///< low-passed torque for the bounding filter [N·m]
-    double force_n = 0.0;          ///< last output force [N]
-    double last_torque_nm = 0.0;   ///< torque of the last complete cycle, held through skip() [N·m]
+    double torque_lp_nm = 0.0;    ///< low-passed torque for the bounding filter [N·m]
+    double force_n = 0.0;         ///< last output force [N]
+    double last_torque_nm = 0.0;  ///< torque of the last complete cycle, held through skip() [N·m]
   };
 
   void initialise(std::size_t j, double z_rad, double torque_nm) noexcept;

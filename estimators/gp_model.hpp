@@ -70,17 +70,17 @@ struct GpJawModel {
   std::size_t dims = 2;  ///< input dimension D
   GpHyper hyper{};
   GpStandardisation norm{};
-  GpVector range_min{};  ///< smallest raw training input per dimension [SI]
-  GpVector range_max{};  ///< largest raw training input per dimension [SI]
-  double range_margin = 0.1;         ///< OOD if an input is beyond the range by more than this fraction of it
-  double ood_latent_sd_n = 0.0;      ///< OOD if the latent σ exceeds this [N]
+  GpVector range_min{};          ///< smallest raw training input per dimension [SI]
+  GpVector range_max{};          ///< largest raw training input per dimension [SI]
+  double range_margin = 0.1;     ///< OOD if an input is beyond the range by more than this fraction of it
+  double ood_latent_sd_n = 0.0;  ///< OOD if the latent σ exceeds this [N]
   double log_marginal_likelihood = 0.0;  ///< of the standardised targets at hyper (GPML Eq. 2.30)
   double train_rmse_n = 0.0;             ///< RMS of (mean − target) over the training set [N]
-  std::vector<double> inputs;   ///< N×D raw training inputs, row-major [SI]
-  std::vector<double> targets;  ///< N raw training targets [N]
-  std::vector<double> alpha;    ///< N: α = K⁻¹ y_s (GPML Alg. 2.1 line 3)
-  std::vector<double> chol;     ///< N(N+1)/2: Cholesky factor L of K, lower triangle packed by rows
-  std::vector<GpProbe> probes;  ///< at most kGpMaxProbes
+  std::vector<double> inputs;            ///< N×D raw training inputs, row-major [SI]
+  std::vector<double> targets;           ///< N raw training targets [N]
+  std::vector<double> alpha;             ///< N: α = K⁻¹ y_s (GPML Alg. 2.1 line 3)
+  std::vector<double> chol;              ///< N(N+1)/2: Cholesky factor L of K, lower triangle packed by rows
+  std::vector<GpProbe> probes;           ///< at most kGpMaxProbes
 
   [[nodiscard]] std::size_t size() const { return targets.size(); }
 };

@@ -40,7 +40,8 @@ class Writer {
   void f64(double v) { le(std::bit_cast<std::uint64_t>(v), 8); }
   void bytes(const std::uint8_t* p, std::size_t n) { buf_.insert(buf_.end(), p, p + n); }
   void str(const std::string& s, std::size_t max, const char* what) {
-    if (s.size() > max) throw std::invalid_argument(std::string(what) + " longer than " + std::to_string(max));
+    if (s.size() > max)
+      throw std::invalid_argument(std::string(what) + " longer than " + std::to_string(max));
     u16(static_cast<std::uint16_t>(s.size()));
     bytes(reinterpret_cast<const std::uint8_t*>(s.data()), s.size());
   }
@@ -93,7 +94,8 @@ class Reader {
   std::uint64_t le(int n) {
     if (!take(static_cast<std::size_t>(n))) return 0;
     std::uint64_t v = 0;
-    for (int i = 0; i < n; ++i) v |= static_cast<std::uint64_t>(p_[off_ - static_cast<std::size_t>(n) + i]) << (8 * i);
+    for (int i = 0; i < n; ++i)
+      v |= static_cast<std::uint64_t>(p_[off_ - static_cast<std::size_t>(n) + i]) << (8 * i);
     return v;
   }
   const std::uint8_t* p_;
@@ -123,11 +125,12 @@ bool checkFactor(const GpJawModel& m, std::string& error) {
       double s = 0.0;
       for (std::size_t t = 0; t <= j; ++t) s += l(i, t) * l(j, t);
       if (!(std::fabs(s - k(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j))) <= 1e-9 * kmax))
-        return fail(error, "Cholesky factor does not reproduce the kernel matrix at (" + std::to_string(i) + ", " +
-                               std::to_string(j) + ")");
+        return fail(error, "Cholesky factor does not reproduce the kernel matrix at (" + std::to_string(i) +
+                               ", " + std::to_string(j) + ")");
     }
   }
-  const Eigen::VectorXd alpha = Eigen::Map<const Eigen::VectorXd>(m.alpha.data(), static_cast<Eigen::Index>(n));
+  const Eigen::VectorXd alpha =
+      Eigen::Map<const Eigen::VectorXd>(m.alpha.data(), static_cast<Eigen::Index>(n));
   const Eigen::VectorXd r = k * alpha - ys;
   const double tol = 1e-7 * std::max(1.0, ys.cwiseAbs().maxCoeff());
   if (!(r.cwiseAbs().maxCoeff() <= tol)) return fail(error, "α does not solve K·α = y");
@@ -152,7 +155,8 @@ std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
   w.u8(static_cast<std::uint8_t>(kJaws));
   w.u32(0);  // total size, patched below
   w.u8(static_cast<std::uint8_t>(d));
-  w.u8(static_cast<std::uint8_t>((f.coupling_compensation ? kFlagCoupling : 0) | (f.wrist_input ? kFlagWristInput : 0)));
+  w.u8(static_cast<std::uint8_t>((f.coupling_compensation ? kFlagCoupling : 0) |
+                                 (f.wrist_input ? kFlagWristInput : 0)));
   w.u8(f.jaw_motor[0]);
   w.u8(f.jaw_motor[1]);
   w.u8(f.wrist_motor);
@@ -172,7 +176,8 @@ std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
   w.str(p.source_name, kGpMaxSourceNameChars, "source name");
   for (const GpJawModel& m : model.jaws) {
     const std::size_t n = m.size();
-    if (m.dims != d) throw std::invalid_argument("jaw model dimension differs from the feature configuration");
+    if (m.dims != d)
+      throw std::invalid_argument("jaw model dimension differs from the feature configuration");
     if (n < 1 || n > kGpMaxPoints) throw std::invalid_argument("jaw model N outside 1..kGpMaxPoints");
     if (m.inputs.size() != n * d || m.alpha.size() != n || m.chol.size() != n * (n + 1) / 2)
       throw std::invalid_argument("jaw model array sizes do not match N");
@@ -204,7 +209,8 @@ std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
   }
   std::vector<std::uint8_t>& b = w.buffer();
   const auto total = static_cast<std::uint32_t>(b.size() + 4);
-  for (int i = 0; i < 4; ++i) b[12 + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(total >> (8 * i));
+  for (int i = 0; i < 4; ++i)
+    b[12 + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(total >> (8 * i));
   const std::uint32_t crc = crc32c(b.data(), b.size());
   w.u32(crc);
   return std::move(b);
@@ -212,7 +218,8 @@ std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
 
 bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std::string& error) {
   if (data == nullptr || size < kHeaderBytes + 4) return fail(error, "file too short to be a GP model");
-  if (std::memcmp(data, kGpModelMagic, kGpModelMagicSize) != 0) return fail(error, "not a gripforce GP model (bad magic)");
+  if (std::memcmp(data, kGpModelMagic, kGpModelMagicSize) != 0)
+    return fail(error, "not a gripforce GP model (bad magic)");
   Reader r(data, size);
   std::uint8_t magic[kGpModelMagicSize];
   (void)r.bytes(magic, sizeof magic);
@@ -224,13 +231,15 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
   const std::uint8_t jaws = r.u8();
   const std::uint32_t total = r.u32();
   if (total != size)
-    return fail(error, "size field says " + std::to_string(total) + " bytes but the file has " + std::to_string(size) +
-                           " (truncated or padded)");
+    return fail(error, "size field says " + std::to_string(total) + " bytes but the file has " +
+                           std::to_string(size) + " (truncated or padded)");
   if (size > kGpModelMaxBytes) return fail(error, "file larger than the largest valid model");
   std::uint32_t stored_crc = 0;
-  for (int i = 0; i < 4; ++i) stored_crc |= static_cast<std::uint32_t>(data[size - 4 + static_cast<std::size_t>(i)]) << (8 * i);
+  for (int i = 0; i < 4; ++i)
+    stored_crc |= static_cast<std::uint32_t>(data[size - 4 + static_cast<std::size_t>(i)]) << (8 * i);
   if (crc32c(data, size - 4) != stored_crc) return fail(error, "checksum mismatch: the file is corrupted");
-  if (kind != static_cast<std::uint8_t>(EstimatorKind::kGp2) && kind != static_cast<std::uint8_t>(EstimatorKind::kGp3))
+  if (kind != static_cast<std::uint8_t>(EstimatorKind::kGp2) &&
+      kind != static_cast<std::uint8_t>(EstimatorKind::kGp3))
     return fail(error, "estimator kind " + std::to_string(kind) + " is not GP2 (1) or GP3 (2)");
   if (jaws != kJaws) return fail(error, "jaw count must be 2");
 
@@ -246,7 +255,8 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
   f.jaw_motor[1] = r.u8();
   f.wrist_motor = r.u8();
   if (r.u8() != 0 || r.u8() != 0 || r.u8() != 0) return fail(error, "reserved header bytes are not zero");
-  if (d != f.dims()) return fail(error, "input dimension does not match the estimator kind and feature flags");
+  if (d != f.dims())
+    return fail(error, "input dimension does not match the estimator kind and feature flags");
   if (f.jaw_motor[0] >= kMotors || f.jaw_motor[1] >= kMotors || f.wrist_motor >= kMotors ||
       f.jaw_motor[0] == f.jaw_motor[1])
     return fail(error, "motor indices out of range or both jaws on one motor");
@@ -316,10 +326,11 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
       predictor.predict(pr.input, got);
       const double tol_mean = 1e-9 * std::max(1.0, std::fabs(pr.mean_n));
       const double tol_sd = 1e-9 * std::max(1.0, std::fabs(pr.sigma_n));
-      if (!(std::fabs(got.mean_n - pr.mean_n) <= tol_mean) || !(std::fabs(got.sigma_n - pr.sigma_n) <= tol_sd))
+      if (!(std::fabs(got.mean_n - pr.mean_n) <= tol_mean) ||
+          !(std::fabs(got.sigma_n - pr.sigma_n) <= tol_sd))
         return fail(error, jaw + "probe " + std::to_string(q) + " gives mean " + std::to_string(got.mean_n) +
-                               " σ " + std::to_string(got.sigma_n) + ", the file says " + std::to_string(pr.mean_n) +
-                               " σ " + std::to_string(pr.sigma_n));
+                               " σ " + std::to_string(got.sigma_n) + ", the file says " +
+                               std::to_string(pr.mean_n) + " σ " + std::to_string(pr.sigma_n));
     }
   }
   if (r.remaining() != 4) return fail(error, "bytes left over before the checksum");

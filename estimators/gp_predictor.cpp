@@ -9,13 +9,14 @@
 namespace gripforce::est {
 namespace {
 
-/// Rows of the packed factor are padded to this many elements so the dot kernels never need a tail loop.
+/// Rows of the packed factor (and the point arrays) are padded to this many elements so the SIMD kernels
+/// never need a scalar tail.
 constexpr std::size_t kPad = 8;
 constexpr std::size_t padded(std::size_t n) { return (n + kPad - 1) / kPad * kPad; }
 
-// Dot products over padded rows (n a multiple of kPad). Four independent accumulators break the add
-// dependency chain; the AVX2+FMA versions are chosen at load when the CPU has them (x86-64 baseline has SSE2
-// only, and the project builds for the baseline).
+// ---- portable kernels (x86-64 baseline; also the reference for the AVX2 ones)
+// --------------------------------
+
 double dotF64Generic(const double* a, const double* b, std::size_t n) noexcept {
   double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
   for (std::size_t i = 0; i < n; i += 4) {
@@ -27,16 +28,30 @@ double dotF64Generic(const double* a, const double* b, std::size_t n) noexcept {
   return (s0 + s1) + (s2 + s3);
 }
 
-double dotF32Generic(const float* a, const double* b, std::size_t n) noexcept {
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  for (std::size_t i = 0; i < n; i += 4) {
-    s0 += static_cast<double>(a[i]) * b[i];
-    s1 += static_cast<double>(a[i + 1]) * b[i + 1];
-    s2 += static_cast<double>(a[i + 2]) * b[i + 2];
-    s3 += static_cast<double>(a[i + 3]) * b[i + 3];
-  }
-  return (s0 + s1) + (s2 + s3);
+double dotF32Generic(const float* a, const float* b, std::size_t n) noexcept {
+  double s = 0.0;
+  for (std::size_t i = 0; i < n; ++i) s += static_cast<double>(a[i]) * static_cast<double>(b[i]);
+  return s;
 }
+
+/// k_i = σ_f² exp(−½ Σ_d (zq_d − z_d,i)²) for the np (padded) points of dim-major z; returns Σ k_i α_i.
+double kernelRowGeneric(const double* z, std::size_t np, std::size_t d, const double* zq, double sf2,
+                        const double* alpha, double* k) noexcept {
+  double mean = 0.0;
+  for (std::size_t i = 0; i < np; ++i) {
+    double r2 = 0.0;
+    for (std::size_t c = 0; c < d; ++c) {
+      const double dz = zq[c] - z[c * np + i];
+      r2 += dz * dz;
+    }
+    k[i] = sf2 * std::exp(-0.5 * r2);
+    mean += k[i] * alpha[i];
+  }
+  return mean;
+}
+
+// ---- AVX2 + FMA kernels, chosen at load time when the CPU has them
+// -------------------------------------------
 
 __attribute__((target("avx2,fma"))) double hsum(__m256d v) noexcept {
   const __m128d lo = _mm256_castpd256_pd128(v);
@@ -45,27 +60,146 @@ __attribute__((target("avx2,fma"))) double hsum(__m256d v) noexcept {
   return _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
 }
 
-__attribute__((target("avx2,fma"))) double dotF64Avx2(const double* a, const double* b, std::size_t n) noexcept {
-  __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd();
-  for (std::size_t i = 0; i < n; i += 8) {
+// Four accumulators: an FMA has ~4–5 cycles of latency, so fewer chains would cap the read rate below what
+// L2/L3 deliver (two chains measured 2× slower than a streaming read).
+__attribute__((target("avx2,fma"))) double dotF64Avx2(const double* a, const double* b,
+                                                      std::size_t n) noexcept {
+  __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd(), s2 = _mm256_setzero_pd(),
+          s3 = _mm256_setzero_pd();
+  std::size_t i = 0;
+  for (; i + 16 <= n; i += 16) {
+    s0 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i), _mm256_loadu_pd(b + i), s0);
+    s1 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i + 4), _mm256_loadu_pd(b + i + 4), s1);
+    s2 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i + 8), _mm256_loadu_pd(b + i + 8), s2);
+    s3 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i + 12), _mm256_loadu_pd(b + i + 12), s3);
+  }
+  if (i < n) {  // n is a multiple of 8: at most one block of 8 left
     s0 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i), _mm256_loadu_pd(b + i), s0);
     s1 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i + 4), _mm256_loadu_pd(b + i + 4), s1);
   }
-  return hsum(_mm256_add_pd(s0, s1));
+  return hsum(_mm256_add_pd(_mm256_add_pd(s0, s1), _mm256_add_pd(s2, s3)));
 }
 
-__attribute__((target("avx2,fma"))) double dotF32Avx2(const float* a, const double* b, std::size_t n) noexcept {
-  __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd();
-  for (std::size_t i = 0; i < n; i += 8) {
-    const __m256 af = _mm256_loadu_ps(a + i);
-    s0 = _mm256_fmadd_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(af)), _mm256_loadu_pd(b + i), s0);
-    s1 = _mm256_fmadd_pd(_mm256_cvtps_pd(_mm256_extractf128_ps(af, 1)), _mm256_loadu_pd(b + i + 4), s1);
+/// float32 products accumulated in float32: 4 accumulators × 8 lanes, so each lane sums at most
+/// n/32 + 3 terms, then 2 more additions and a float64 horizontal sum (kF32SumTerms bounds the count).
+__attribute__((target("avx2,fma"))) double dotF32Avx2(const float* a, const float* b,
+                                                      std::size_t n) noexcept {
+  __m256 s0 = _mm256_setzero_ps(), s1 = _mm256_setzero_ps(), s2 = _mm256_setzero_ps(),
+         s3 = _mm256_setzero_ps();
+  std::size_t i = 0;
+  for (; i + 32 <= n; i += 32) {
+    s0 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i), s0);
+    s1 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 8), _mm256_loadu_ps(b + i + 8), s1);
+    s2 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 16), _mm256_loadu_ps(b + i + 16), s2);
+    s3 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 24), _mm256_loadu_ps(b + i + 24), s3);
   }
-  return hsum(_mm256_add_pd(s0, s1));
+  for (; i < n; i += 8) s0 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i), s0);
+  const __m256 s = _mm256_add_ps(_mm256_add_ps(s0, s1), _mm256_add_ps(s2, s3));
+  return hsum(_mm256_add_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(s)),
+                            _mm256_cvtps_pd(_mm256_extractf128_ps(s, 1))));
+}
+
+/// Terms a float32 lane of dot4F32Avx2 accumulates for a row of n (dotF32Avx2 sums fewer).
+constexpr std::size_t kF32SumTerms(std::size_t n) { return n / 16 + 2; }
+
+/// exp(x) for x ≤ 0 to ~1 ulp: x = n ln2 + r, |r| ≤ ½ln2 (Cody–Waite split of ln2), e^r by its degree-12
+/// Taylor polynomial (truncation (½ln2)¹³/13! ≈ 1.7e-16 relative), times 2ⁿ built in the exponent bits.
+/// Arguments below −700 are clamped (e^−700 ≈ 1e−304: a kernel value that adds nothing to any sum).
+__attribute__((target("avx2,fma"))) __m256d expNonPositive(__m256d x) noexcept {
+  x = _mm256_max_pd(x, _mm256_set1_pd(-700.0));
+  const __m256d n = _mm256_round_pd(_mm256_mul_pd(x, _mm256_set1_pd(1.4426950408889634)),
+                                    _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m256d r = _mm256_fnmadd_pd(n, _mm256_set1_pd(6.93145751953125e-1), x);
+  r = _mm256_fnmadd_pd(n, _mm256_set1_pd(1.42860682030941723212e-6), r);
+  constexpr double kInvFact[13] = {
+      1.0,        1.0,         1.0 / 2,      1.0 / 6,       1.0 / 24,       1.0 / 120,      1.0 / 720,
+      1.0 / 5040, 1.0 / 40320, 1.0 / 362880, 1.0 / 3628800, 1.0 / 39916800, 1.0 / 479001600};
+  __m256d p = _mm256_set1_pd(kInvFact[12]);
+  for (int k = 11; k >= 0; --k) p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(kInvFact[k]));
+  // 2ⁿ: (n + 1023) in the exponent field; n + 1023 ∈ [13, 1023] after the clamp, so it is a normal number.
+  const __m256d biased =
+      _mm256_add_pd(n, _mm256_set1_pd(1023.0 + 6755399441055744.0));  // 1.5·2⁵²: integer in low bits
+  const __m256i bits = _mm256_slli_epi64(_mm256_castpd_si256(biased), 52);
+  return _mm256_mul_pd(p, _mm256_castsi256_pd(bits));
+}
+
+__attribute__((target("avx2,fma"))) double kernelRowAvx2(const double* z, std::size_t np, std::size_t d,
+                                                         const double* zq, double sf2, const double* alpha,
+                                                         double* k) noexcept {
+  const __m256d vsf2 = _mm256_set1_pd(sf2);
+  const __m256d half = _mm256_set1_pd(-0.5);
+  __m256d mean = _mm256_setzero_pd();
+  for (std::size_t i = 0; i < np; i += 4) {
+    __m256d r2 = _mm256_setzero_pd();
+    for (std::size_t c = 0; c < d; ++c) {
+      const __m256d dz = _mm256_sub_pd(_mm256_set1_pd(zq[c]), _mm256_loadu_pd(z + c * np + i));
+      r2 = _mm256_fmadd_pd(dz, dz, r2);
+    }
+    const __m256d ki = _mm256_mul_pd(vsf2, expNonPositive(_mm256_mul_pd(half, r2)));
+    _mm256_storeu_pd(k + i, ki);
+    mean = _mm256_fmadd_pd(ki, _mm256_loadu_pd(alpha + i), mean);
+  }
+  return hsum(mean);
+}
+
+/// Eight dots of length n (a multiple of 4) of rows r[0..7] with the same vector b: b is loaded once for all
+/// eight rows and the eight accumulators are independent chains.
+__attribute__((target("avx2,fma"))) void dot8F64Avx2(const double* const* r, const double* b, std::size_t n,
+                                                     double* out) noexcept {
+  __m256d s[8];
+#pragma GCC unroll 8
+  for (auto& x : s) x = _mm256_setzero_pd();
+  for (std::size_t i = 0; i < n; i += 4) {
+    const __m256d bi = _mm256_loadu_pd(b + i);
+#pragma GCC unroll 8
+    for (int k = 0; k < 8; ++k) s[k] = _mm256_fmadd_pd(_mm256_loadu_pd(r[k] + i), bi, s[k]);
+  }
+  for (int k = 0; k < 8; ++k) out[k] = hsum(s[k]);
+}
+
+/// Four float32 dots of length n (a multiple of 8... 16 in the main loop) sharing b, two accumulators per
+/// row: each lane sums at most n/16 + 1 products before the float64 reduction (kF32SumTerms).
+__attribute__((target("avx2,fma"))) void dot4F32Avx2(const float* const* r, const float* b, std::size_t n,
+                                                     double* out) noexcept {
+  __m256 s[8];
+#pragma GCC unroll 8
+  for (auto& x : s) x = _mm256_setzero_ps();
+  std::size_t i = 0;
+  for (; i + 16 <= n; i += 16) {
+    const __m256 b0 = _mm256_loadu_ps(b + i);
+    const __m256 b1 = _mm256_loadu_ps(b + i + 8);
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) {
+      s[2 * k] = _mm256_fmadd_ps(_mm256_loadu_ps(r[k] + i), b0, s[2 * k]);
+      s[2 * k + 1] = _mm256_fmadd_ps(_mm256_loadu_ps(r[k] + i + 8), b1, s[2 * k + 1]);
+    }
+  }
+  if (i < n) {
+    const __m256 b0 = _mm256_loadu_ps(b + i);
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) s[2 * k] = _mm256_fmadd_ps(_mm256_loadu_ps(r[k] + i), b0, s[2 * k]);
+  }
+  for (int k = 0; k < 4; ++k) {
+    const __m256d lo = _mm256_add_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(s[2 * k])),
+                                     _mm256_cvtps_pd(_mm256_extractf128_ps(s[2 * k], 1)));
+    const __m256d hi = _mm256_add_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(s[2 * k + 1])),
+                                     _mm256_cvtps_pd(_mm256_extractf128_ps(s[2 * k + 1], 1)));
+    out[k] = hsum(_mm256_add_pd(lo, hi));
+  }
+}
+
+void dot8F64Generic(const double* const* r, const double* b, std::size_t n, double* out) noexcept {
+  for (int k = 0; k < 8; ++k) out[k] = dotF64Generic(r[k], b, n);
+}
+
+void dot4F32Generic(const float* const* r, const float* b, std::size_t n, double* out) noexcept {
+  for (int k = 0; k < 4; ++k) out[k] = dotF32Generic(r[k], b, n);
 }
 
 using DotF64 = double (*)(const double*, const double*, std::size_t) noexcept;
-using DotF32 = double (*)(const float*, const double*, std::size_t) noexcept;
+using DotF32 = double (*)(const float*, const float*, std::size_t) noexcept;
+using KernelRow = double (*)(const double*, std::size_t, std::size_t, const double*, double, const double*,
+                             double*) noexcept;
 
 bool haveAvx2() {
   __builtin_cpu_init();
@@ -74,6 +208,11 @@ bool haveAvx2() {
 const bool kAvx2 = haveAvx2();
 const DotF64 kDotF64 = kAvx2 ? dotF64Avx2 : dotF64Generic;
 const DotF32 kDotF32 = kAvx2 ? dotF32Avx2 : dotF32Generic;
+using Dot8F64 = void (*)(const double* const*, const double*, std::size_t, double*) noexcept;
+using Dot4F32 = void (*)(const float* const*, const float*, std::size_t, double*) noexcept;
+const Dot8F64 kDot8F64 = kAvx2 ? dot8F64Avx2 : dot8F64Generic;
+const Dot4F32 kDot4F32 = kAvx2 ? dot4F32Avx2 : dot4F32Generic;
+const KernelRow kKernelRow = kAvx2 ? kernelRowAvx2 : kernelRowGeneric;
 
 bool fail(std::string& error, const char* what) {
   error = what;
@@ -105,13 +244,15 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
       m.ood_latent_sd_n < 0.0)
     return fail(error, "OOD margin or threshold negative or non-finite");
   for (std::size_t k = 0; k < d; ++k) {
-    if (!positive(h.length_scale[k]) || !positive(m.norm.input_scale[k]) || !std::isfinite(m.norm.input_mean[k]))
+    if (!positive(h.length_scale[k]) || !positive(m.norm.input_scale[k]) ||
+        !std::isfinite(m.norm.input_mean[k]))
       return fail(error, "length scale or input scale not positive and finite");
     if (!std::isfinite(m.range_min[k]) || !std::isfinite(m.range_max[k]) || m.range_min[k] > m.range_max[k])
       return fail(error, "training range not finite or min > max");
   }
   for (std::size_t i = 0; i < n; ++i) {
-    if (!(m.chol[i * (i + 1) / 2 + i] > 0.0)) return fail(error, "Cholesky factor has a non-positive diagonal");
+    if (!(m.chol[i * (i + 1) / 2 + i] > 0.0))
+      return fail(error, "Cholesky factor has a non-positive diagonal");
   }
 
   d_ = d;
@@ -132,25 +273,29 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
   y_scale_n_ = m.norm.output_scale_n;
   ood_sd_n_ = m.ood_latent_sd_n;
 
-  z_.assign(n * d, 0.0);
+  const std::size_t np = padded(n);
+  np_ = np;
+  z_.assign(d * np, 0.0);  // dim-major, so the kernel row runs over 4 points per SIMD step
   for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t k = 0; k < d; ++k) z_[i * d + k] = (m.inputs[i * d + k] - shift_[k]) * scale_[k];
-  alpha_ = m.alpha;
-  k_.assign(padded(n), 0.0);
-  v_.assign(padded(n), 0.0);
+    for (std::size_t k = 0; k < d; ++k) z_[k * np + i] = (m.inputs[i * d + k] - shift_[k]) * scale_[k];
+  alpha_.assign(np, 0.0);  // padded points have α = 0: they add nothing to the mean
+  std::copy(m.alpha.begin(), m.alpha.end(), alpha_.begin());
+  k_.assign(np, 0.0);
+  v_.assign(np, 0.0);
   row_.assign(n + 1, 0);
   l_off_.clear();
-  l_diag_.clear();
+  l_rdiag_.clear();
   linv_f32_.clear();
+  k32_.clear();
   var_bound_n2_ = 0.0;
   auto lAt = [&](std::size_t i, std::size_t j) { return m.chol[i * (i + 1) / 2 + j]; };
   if (mode == GpVarianceMode::kExact) {
     for (std::size_t i = 0; i < n; ++i) row_[i + 1] = row_[i] + padded(i);
     l_off_.assign(row_[n], 0.0);
-    l_diag_.resize(n);
+    l_rdiag_.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
       for (std::size_t j = 0; j < i; ++j) l_off_[row_[i] + j] = lAt(i, j);
-      l_diag_[i] = lAt(i, i);  // divided by, not multiplied: the exact path keeps the solve's rounding
+      l_rdiag_[i] = 1.0 / lAt(i, i);  // a multiply on the row-to-row critical path instead of a divide
     }
   } else {
     // L⁻¹ column by column (forward substitution of the unit vectors), in float64, then rounded to float32.
@@ -166,8 +311,13 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
     }
     for (std::size_t i = 0; i < n; ++i) row_[i + 1] = row_[i] + padded(i + 1);
     linv_f32_.assign(row_[n], 0.0f);
-    // ε_i = u·σ_f²·Σ_j |(L⁻¹)_ij| with u = 2⁻²³: float32 rounding of L⁻¹ (2⁻²⁴) doubled to cover the
-    // float64 errors of L⁻¹ itself and of the accumulation.
+    k32_.assign(np, 0.0f);
+    // Row i's dot Σ_j fl(L⁻¹_ij)·fl(k_j) with float32 accumulation over T_i terms per lane errs by at most
+    //   ε_i = (2u + γ_{T_i})·Σ_j |L⁻¹_ij| |k_j| ≤ u (T_i + 4) · 1.01 · σ_f² Σ_j |L⁻¹_ij|,   u = 2⁻²⁴
+    // (Higham, "Accuracy and Stability of Numerical Algorithms", §3.1; |k_j| ≤ σ_f²; the extra 2u covers the
+    // float64 error of L⁻¹ itself). Then |δ(vᵀv)| ≤ 2‖v‖‖ε‖ + ‖ε‖² with ‖v‖ ≤ σ_f, and load() below checks
+    // the bound empirically at every training input.
+    const double u = std::ldexp(1.0, -24);
     double eps2 = 0.0;
     for (std::size_t i = 0; i < n; ++i) {
       double abs_row = 0.0;
@@ -175,19 +325,22 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
         linv_f32_[row_[i] + j] = static_cast<float>(invAt(i, j));
         abs_row += std::fabs(invAt(i, j));
       }
-      const double eps_i = std::ldexp(1.0, -23) * sf2_ * abs_row;
+      const double terms = static_cast<double>(kF32SumTerms(padded(i + 1)));
+      const double eps_i = u * (terms + 4.0) * 1.01 * sf2_ * abs_row;
       eps2 += eps_i * eps_i;
     }
     if (!std::isfinite(eps2)) return fail(error, "float32 inverse factor overflows");
     const double eps = std::sqrt(eps2);
-    var_bound_n2_ = (2.0 * std::sqrt(sf2_) * eps + eps2) * y_scale_n_ * y_scale_n_;
+    // + n·2⁻⁵² σ_f² for the float64 accumulation of vᵀv itself.
+    var_bound_n2_ = (2.0 * std::sqrt(sf2_) * eps + eps2 + static_cast<double>(n) * std::ldexp(sf2_, -52)) *
+                    y_scale_n_ * y_scale_n_;
   }
   n_ = n;
   return true;
 }
 
 std::size_t GpJawPredictor::factorBytes() const {
-  return mode_ == GpVarianceMode::kExact ? l_off_.size() * sizeof(double) + l_diag_.size() * sizeof(double)
+  return mode_ == GpVarianceMode::kExact ? l_off_.size() * sizeof(double) + l_rdiag_.size() * sizeof(double)
                                          : linv_f32_.size() * sizeof(float);
 }
 
@@ -201,36 +354,45 @@ void GpJawPredictor::predict(const GpVector& x_raw, GpPrediction& out) noexcept 
     if (!(x_raw[k] >= lo_[k] && x_raw[k] <= hi_[k])) out_of_range = true;
     z[k] = (x_raw[k] - shift_[k]) * scale_[k];
   }
-  // k*_i and the mean k*ᵀα (Alg. 2.1 line 4).
-  double mean_s = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const double* zi = &z_[i * d];
-    double r2 = 0.0;
-    for (std::size_t k = 0; k < d; ++k) {
-      const double dz = z[k] - zi[k];
-      r2 += dz * dz;
-    }
-    const double ki = sf2_ * std::exp(-0.5 * r2);
-    k_[i] = ki;
-    mean_s += ki * alpha_[i];
-  }
+  // k*_i and the mean k*ᵀα (Alg. 2.1 line 4). Padded points get k = 0 so they add nothing below.
+  const double mean_s = kKernelRow(z_.data(), np_, d, z.data(), sf2_, alpha_.data(), k_.data());
+  for (std::size_t i = n; i < np_; ++i) k_[i] = 0.0;
   // vᵀv with v = L⁻¹k* (line 5).
   double vtv = 0.0;
   if (mode_ == GpVarianceMode::kExact) {
-    std::fill(v_.begin(), v_.end(), 0.0);  // entries j ≥ i are read as zero by row i's padded dot
+    // Blocked forward substitution: for rows i0..i0+7 the dots with the already solved v[0..i0) are
+    // independent (one pass over v for eight rows), then the 8×8 triangle is solved in order.
     const double* l = l_off_.data();
     double* v = v_.data();
-    for (std::size_t i = 0; i < n; ++i) {
-      const double vi = (k_[i] - kDotF64(l + row_[i], v, padded(i))) / l_diag_[i];
-      v[i] = vi;
-      vtv += vi * vi;
+    for (std::size_t i0 = 0; i0 < n; i0 += kPad) {
+      const std::size_t rows = std::min(kPad, n - i0);
+      const double* r[kPad];
+      for (std::size_t t = 0; t < kPad; ++t) r[t] = l + row_[std::min(i0 + t, n - 1)];
+      double prefix[kPad];
+      kDot8F64(r, v, i0, prefix);
+      for (std::size_t t = 0; t < rows; ++t) {
+        double s = k_[i0 + t] - prefix[t];
+        for (std::size_t c = 0; c < t; ++c) s -= r[t][i0 + c] * v[i0 + c];
+        const double vi = s * l_rdiag_[i0 + t];
+        v[i0 + t] = vi;
+        vtv += vi * vi;
+      }
     }
   } else {
+    for (std::size_t i = 0; i < np_; ++i) k32_[i] = static_cast<float>(k_[i]);
     const float* l = linv_f32_.data();
-    const double* k = k_.data();
-    for (std::size_t i = 0; i < n; ++i) {
-      const double vi = kDotF32(l + row_[i], k, padded(i + 1));
-      vtv += vi * vi;
+    const float* k = k32_.data();
+    // Rows i0..i0+7 all have the padded length i0 + 8; two groups of four share each load of k.
+    for (std::size_t i0 = 0; i0 < n; i0 += kPad) {
+      const std::size_t rows = std::min(kPad, n - i0);
+      for (std::size_t g = 0; g < kPad; g += 4) {
+        if (g >= rows) break;
+        const float* r[4];
+        for (std::size_t t = 0; t < 4; ++t) r[t] = l + row_[std::min(i0 + g + t, n - 1)];
+        double vi[4];
+        kDot4F32(r, k, i0 + kPad, vi);
+        for (std::size_t t = 0; t < 4 && g + t < rows; ++t) vtv += vi[t] * vi[t];
+      }
     }
   }
   const double var_s = std::max(0.0, sf2_ - vtv);  // line 6, clamped: rounding can make it negative

@@ -8,14 +8,16 @@
 //   mean   = μ_y + s_y · k*ᵀα                               (Alg. 2.1 line 4)
 //   v      = L⁻¹ k*                                         (line 5, forward substitution)
 //   var_f  = max(0, σ_f² − vᵀv)                             (line 6, the latent variance, clamped at 0)
-//   σ      = s_y · √(var_f + σ_n²)                          (σ of a *measured* force: the sensor noise included)
+//   σ      = s_y · √(var_f + σ_n²)                          (σ of a *measured* force: the sensor noise
+//   included)
 //
 // Variance modes:
 //   kExact    — float64 L, forward substitution: exact to rounding.
 //   kFloat32  — float32 copy of L⁻¹ (computed in float64 at load), v = L⁻¹k* as a triangular mat-vec with
 //               float64 accumulation. Half the bytes per cycle. Its error is bounded a priori at load:
-//               |δv_i| ≤ ε_i = u·σ_f²·Σ_j |(L⁻¹)_ij| (+ rounding), so |δ(vᵀv)| ≤ 2‖v‖‖ε‖ + ‖ε‖² with ‖v‖ ≤ σ_f
-//               (vᵀv ≤ k** = σ_f²); latentVarianceBound() returns that bound in N² and the tests check it.
+//               |δv_i| ≤ ε_i = u·σ_f²·Σ_j |(L⁻¹)_ij| (+ rounding), so |δ(vᵀv)| ≤ 2‖v‖‖ε‖ + ‖ε‖² with ‖v‖ ≤
+//               σ_f (vᵀv ≤ k** = σ_f²); latentVarianceBound() returns that bound in N² and the tests check
+//               it.
 #include <cstddef>
 #include <string>
 #include <vector>
@@ -27,10 +29,10 @@ namespace gripforce::est {
 enum class GpVarianceMode : std::uint8_t { kExact, kFloat32 };
 
 struct GpPrediction {
-  double mean_n = 0.0;       ///< predictive mean of the grip force [N]
-  double latent_sd_n = 0.0;  ///< σ of the latent force f(x*) [N]
-  double sigma_n = 0.0;      ///< σ of a measured force, √(var_f + σ_n²)·s_y [N]
-  bool out_of_range = false; ///< an input is outside the training range plus margin
+  double mean_n = 0.0;               ///< predictive mean of the grip force [N]
+  double latent_sd_n = 0.0;          ///< σ of the latent force f(x*) [N]
+  double sigma_n = 0.0;              ///< σ of a measured force, √(var_f + σ_n²)·s_y [N]
+  bool out_of_range = false;         ///< an input is outside the training range plus margin
   bool out_of_distribution = false;  ///< out_of_range or latent σ above the model's threshold
 };
 
@@ -56,24 +58,26 @@ class GpJawPredictor {
   std::size_t n_ = 0;
   std::size_t d_ = 0;
   GpVarianceMode mode_ = GpVarianceMode::kExact;
-  GpVector shift_{};     ///< μ_x
-  GpVector scale_{};     ///< 1 / (s_x ℓ)
-  GpVector lo_{};        ///< lowest accepted raw input (range with margin)
-  GpVector hi_{};        ///< highest accepted raw input
-  double sf2_ = 0.0;     ///< σ_f²
-  double sn2_ = 0.0;     ///< σ_n²
+  GpVector shift_{};  ///< μ_x
+  GpVector scale_{};  ///< 1 / (s_x ℓ)
+  GpVector lo_{};     ///< lowest accepted raw input (range with margin)
+  GpVector hi_{};     ///< highest accepted raw input
+  double sf2_ = 0.0;  ///< σ_f²
+  double sn2_ = 0.0;  ///< σ_n²
   double y_mean_n_ = 0.0;
   double y_scale_n_ = 1.0;
   double ood_sd_n_ = 0.0;
   double var_bound_n2_ = 0.0;
-  std::vector<double> z_;           ///< N×D scaled training inputs
-  std::vector<double> alpha_;       ///< N
-  std::vector<std::size_t> row_;    ///< N+1 row offsets into the padded packed factor
-  std::vector<double> l_off_;       ///< kExact: strictly-lower rows of L, each padded to a multiple of 8
-  std::vector<double> l_diag_;  ///< kExact: L_ii
-  std::vector<float> linv_f32_;     ///< kFloat32: rows of L⁻¹ incl. diagonal, padded to a multiple of 8
-  std::vector<double> k_;           ///< scratch k*, padded
-  std::vector<double> v_;           ///< scratch v, padded
+  std::size_t np_ = 0;            ///< N padded to a multiple of 8
+  std::vector<double> z_;         ///< D×N_padded scaled training inputs, dim-major
+  std::vector<double> alpha_;     ///< N
+  std::vector<std::size_t> row_;  ///< N+1 row offsets into the padded packed factor
+  std::vector<double> l_off_;     ///< kExact: strictly-lower rows of L, each padded to a multiple of 8
+  std::vector<double> l_rdiag_;   ///< kExact: 1 / L_ii
+  std::vector<float> linv_f32_;   ///< kFloat32: rows of L⁻¹ incl. diagonal, padded to a multiple of 8
+  std::vector<double> k_;         ///< scratch k*, padded
+  std::vector<float> k32_;        ///< kFloat32: scratch k* rounded to float32
+  std::vector<double> v_;         ///< scratch v, padded
 };
 
 }  // namespace gripforce::est

@@ -51,7 +51,8 @@ struct Objective {
 double nloptObjective(const std::vector<double>& theta, std::vector<double>& grad, void* data) {
   auto* o = static_cast<Objective*>(data);
   ++o->evaluations;
-  Eigen::VectorXd t = Eigen::Map<const Eigen::VectorXd>(theta.data(), static_cast<Eigen::Index>(theta.size()));
+  Eigen::VectorXd t =
+      Eigen::Map<const Eigen::VectorXd>(theta.data(), static_cast<Eigen::Index>(theta.size()));
   Eigen::VectorXd g;
   const double lml = logMarginalLikelihood(*o->xs, *o->ys, fromLogParams(t), grad.empty() ? nullptr : &g);
   if (!std::isfinite(lml)) {
@@ -80,8 +81,8 @@ GpHyper paperHyper(std::size_t dims) {
   return h;
 }
 
-GpStandardisation computeStandardisation(const std::vector<double>& inputs, const std::vector<double>& targets,
-                                         std::size_t dims) {
+GpStandardisation computeStandardisation(const std::vector<double>& inputs,
+                                         const std::vector<double>& targets, std::size_t dims) {
   GpStandardisation s;
   const std::size_t n = targets.size();
   auto meanSd = [n](auto&& at, double& mean, double& scale) {
@@ -155,13 +156,25 @@ double logMarginalLikelihood(const Eigen::MatrixXd& xs, const Eigen::VectorXd& y
   if (grad != nullptr) {
     // W = ααᵀ − K⁻¹; ∂lml/∂θ_j = ½ Σ_ik W_ik ∂K_ik/∂θ_j (W and ∂K symmetric: sum the lower triangle twice).
     //   ∂K/∂log σ_f = 2 σ_f² E,  ∂K/∂log σ_n = 2 σ_n² I,  ∂K/∂log ℓ_d = σ_f² E ∘ (Δ_d² / ℓ_d²).
-    Eigen::MatrixXd w = -llt.solve(Eigen::MatrixXd::Identity(n, n));
-    w.noalias() += alpha * alpha.transpose();
+    // K⁻¹ = L⁻ᵀL⁻¹ with L⁻¹ by block columns (each solves only the rows below its diagonal block: n³/3
+    // flops instead of the n³ of a full triangular solve), then a symmetric rank update into the lower
+    // triangle, the only part read below: 4/3 n³ in all, against 2 n³ for llt.solve(I).
+    const Eigen::MatrixXd& lf = llt.matrixLLT();
+    Eigen::MatrixXd linv = Eigen::MatrixXd::Zero(n, n);
+    constexpr Eigen::Index kBlock = 64;
+    for (Eigen::Index j0 = 0; j0 < n; j0 += kBlock) {
+      const Eigen::Index b = std::min(kBlock, n - j0);
+      const Eigen::Index nb = n - j0;
+      linv.block(j0, j0, nb, b) =
+          lf.block(j0, j0, nb, nb).triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(nb, b));
+    }
+    Eigen::MatrixXd w = alpha * alpha.transpose();
+    w.selfadjointView<Eigen::Lower>().rankUpdate(linv.transpose(), -1.0);
     grad->setZero(d + 2);
     GpVector inv_l2{};
     for (Eigen::Index c = 0; c < d; ++c)
-      inv_l2[static_cast<std::size_t>(c)] = 1.0 / (h.length_scale[static_cast<std::size_t>(c)] *
-                                                   h.length_scale[static_cast<std::size_t>(c)]);
+      inv_l2[static_cast<std::size_t>(c)] =
+          1.0 / (h.length_scale[static_cast<std::size_t>(c)] * h.length_scale[static_cast<std::size_t>(c)]);
     GpVector gl{};
     double gsf = 0.0;
     double trace = 0.0;
@@ -179,7 +192,8 @@ double logMarginalLikelihood(const Eigen::MatrixXd& xs, const Eigen::VectorXd& y
     }
     // Off-diagonal sums above are over i > j, i.e. half of Σ_ik; the ½ of Eq. 5.9 cancels that factor 2.
     for (Eigen::Index c = 0; c < d; ++c) (*grad)(c) = sf2 * gl[static_cast<std::size_t>(c)];
-    (*grad)(d) = 2.0 * sf2 * gsf;  // ½·Σ_ik W_ik·2σ_f² E_ik = σ_f² (Σ_diag + 2 Σ_{i>j}) = 2σ_f² (½Σ_diag + Σ_{i>j})
+    (*grad)(d) =
+        2.0 * sf2 * gsf;  // ½·Σ_ik W_ik·2σ_f² E_ik = σ_f² (Σ_diag + 2 Σ_{i>j}) = 2σ_f² (½Σ_diag + Σ_{i>j})
     (*grad)(d + 1) = sn2 * trace;
   }
   return lml;
@@ -199,8 +213,14 @@ GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
   lo[d + 1] = std::log(config.bounds.noise_min);
   hi[d + 1] = std::log(config.bounds.noise_max);
 
-  Objective obj{&xs, &ys, 0, 0, -std::numeric_limits<double>::infinity(), {},
-                -std::numeric_limits<double>::infinity(), &progress};
+  Objective obj{&xs,
+                &ys,
+                0,
+                0,
+                -std::numeric_limits<double>::infinity(),
+                {},
+                -std::numeric_limits<double>::infinity(),
+                &progress};
   std::vector<double> overall_theta;
   double overall = -std::numeric_limits<double>::infinity();
   std::mt19937_64 rng(config.seed);
@@ -209,7 +229,8 @@ GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
     std::vector<double> theta(p);
     if (start == 0) {
       const Eigen::VectorXd t0 = toLogParams(config.initial, d);
-      for (std::size_t k = 0; k < p; ++k) theta[k] = std::clamp(t0(static_cast<Eigen::Index>(k)), lo[k], hi[k]);
+      for (std::size_t k = 0; k < p; ++k)
+        theta[k] = std::clamp(t0(static_cast<Eigen::Index>(k)), lo[k], hi[k]);
     } else {
       for (std::size_t k = 0; k < p; ++k) theta[k] = lo[k] + (hi[k] - lo[k]) * unit(rng);
     }
@@ -299,8 +320,9 @@ GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>
   if (dims < 1 || dims > kGpMaxDims) throw std::invalid_argument("GP input dimension must be 1..4");
   if (n < 2) throw std::invalid_argument("GP training needs at least 2 points");
   if (n > kGpMaxPoints)
-    throw std::invalid_argument("GP training set of " + std::to_string(n) + " points exceeds the maximum of " +
-                                std::to_string(kGpMaxPoints) + " (decimate or subset it)");
+    throw std::invalid_argument("GP training set of " + std::to_string(n) +
+                                " points exceeds the maximum of " + std::to_string(kGpMaxPoints) +
+                                " (decimate or subset it)");
   if (inputs.size() != n * dims) throw std::invalid_argument("GP inputs are not N×D");
   for (double v : inputs)
     if (!std::isfinite(v)) throw std::invalid_argument("non-finite GP training input");
@@ -355,7 +377,8 @@ GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>
   // Training RMSE and probes with the run-time predictor itself, so the probes check the code that runs.
   GpJawPredictor predictor;
   std::string error;
-  if (!predictor.load(m, GpVarianceMode::kExact, error)) throw std::runtime_error("trained GP invalid: " + error);
+  if (!predictor.load(m, GpVarianceMode::kExact, error))
+    throw std::runtime_error("trained GP invalid: " + error);
   double se = 0.0;
   GpPrediction p;
   for (std::size_t i = 0; i < n; ++i) {

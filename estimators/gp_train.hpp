@@ -26,22 +26,22 @@ struct GpHyperBounds {
 };
 
 struct GpTrainConfig {
-  bool optimize = true;          ///< false: keep `initial` (e.g. paperHyper)
-  GpHyper initial{};             ///< the first start of the optimisation; the fixed values if !optimize
+  bool optimize = true;  ///< false: keep `initial` (e.g. paperHyper)
+  GpHyper initial{};     ///< the first start of the optimisation; the fixed values if !optimize
   GpHyperBounds bounds{};
-  int restarts = 5;              ///< random restarts after the first start (uniform in the log box)
-  std::uint64_t seed = 1;        ///< restart generator seed: training is deterministic
-  int max_evaluations = 300;     ///< per start
-  double range_margin = 0.1;     ///< OOD range margin, fraction of the training range
+  int restarts = 5;                     ///< random restarts after the first start (uniform in the log box)
+  std::uint64_t seed = 1;               ///< restart generator seed: training is deterministic
+  int max_evaluations = 300;            ///< per start
+  double range_margin = 0.1;            ///< OOD range margin, fraction of the training range
   double ood_latent_sd_fraction = 0.5;  ///< OOD if latent σ > this × prior σ_f·s_y
-  std::size_t probes = 8;        ///< probe inputs stored (≤ kGpMaxProbes)
+  std::size_t probes = 8;               ///< probe inputs stored (≤ kGpMaxProbes)
 };
 
 struct GpTrainProgress {
-  int start = 0;            ///< 0 = initial point, 1.. = restarts
-  int evaluations = 0;      ///< this start
-  double lml = 0.0;         ///< current value
-  double best_lml = 0.0;    ///< best so far over all starts
+  int start = 0;          ///< 0 = initial point, 1.. = restarts
+  int evaluations = 0;    ///< this start
+  double lml = 0.0;       ///< current value
+  double best_lml = 0.0;  ///< best so far over all starts
 };
 using GpProgressFn = std::function<void(const GpTrainProgress&)>;
 
@@ -69,8 +69,9 @@ void standardise(const std::vector<double>& inputs, const std::vector<double>& t
 
 /// Maximises the LML from config.initial and config.restarts random starts; returns the best hyperparameters
 /// and their LML in best_lml.
-[[nodiscard]] GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpTrainConfig& config,
-                                    double& best_lml, const GpProgressFn& progress = {});
+[[nodiscard]] GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
+                                    const GpTrainConfig& config, double& best_lml,
+                                    const GpProgressFn& progress = {});
 
 /// Greedy farthest-point subset of at most max_points rows (in standardised input space, first row first):
 /// covers the whole input range, which a plain stride would not for long rests and short grasps.
@@ -78,11 +79,13 @@ void standardise(const std::vector<double>& inputs, const std::vector<double>& t
                                                     const GpStandardisation& norm, std::size_t max_points);
 
 /// Least-squares slope c of q_jaw on q_wrist (q_jaw ≈ a + c·q_wrist) [rad/rad]; 0 if the wrist never moved.
-[[nodiscard]] double fitCoupling(const std::vector<double>& q_jaw_rad, const std::vector<double>& q_wrist_rad);
+[[nodiscard]] double fitCoupling(const std::vector<double>& q_jaw_rad,
+                                 const std::vector<double>& q_wrist_rad);
 
 /// Trains one jaw on raw inputs (N×D row-major) and targets [N]; N ≤ kGpMaxPoints. Throws
 /// std::invalid_argument on bad data (sizes, non-finite values, too many points).
 [[nodiscard]] GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>& targets,
-                                  std::size_t dims, const GpTrainConfig& config, const GpProgressFn& progress = {});
+                                  std::size_t dims, const GpTrainConfig& config,
+                                  const GpProgressFn& progress = {});
 
 }  // namespace gripforce::est

@@ -3,7 +3,8 @@
 // Classical fourth-order Runge-Kutta for ẋ = f(t, x) (Butcher tableau 0 | ½ ½ | ½ 0 ½ | 1 0 0 1 ; ⅙ ⅓ ⅓ ⅙).
 // The dynamic-model paper integrates its model with a 4th-order Runge-Kutta scheme inside the UKF time update
 // (its section III-A, ref. [19]); the classical scheme is used here. Local error O(h⁵), global error O(h⁴)
-// (tests/rk4_test.cpp measures the order). Generic over any Eigen fixed-size vector type or scalar: no allocation.
+// (tests/rk4_test.cpp measures the order). Generic over any Eigen fixed-size vector type or scalar: no
+// allocation.
 
 namespace gripforce::est {
 

@@ -145,7 +145,7 @@ void householderTriangularise(Eigen::Matrix<double, Rows, C>& a) noexcept {
 /// update or downdate with d₀ by the sign of W₀ᶜ [MW01 eqs. 20, 25]. False when not positive definite.
 template <int R, int N>
 [[nodiscard]] bool unscentedSqrtCovariance(const UnscentedWeights<N>& w, const SigmaPoints<R, N>& d,
-                                  const SquareRoot<R>& noise, SquareRoot<R>& out) noexcept {
+                                           const SquareRoot<R>& noise, SquareRoot<R>& out) noexcept {
   // Aᵀ is (2N + R) × R, so its R factor is R × R with AᵀA = RᵀR = the covariance, S = Rᵀ.
   Eigen::Matrix<double, 2 * N + R, R> at;
   const double sw = std::sqrt(w.covariance(1));
@@ -269,7 +269,8 @@ class SquareRootUkf {
     return UkfStatus::kOk;
   }
 
-  /// Overwrite one state component (state projection onto a constraint, e.g. a bounded force). Real-time safe.
+  /// Overwrite one state component (state projection onto a constraint, e.g. a bounded force). Real-time
+  /// safe.
   void setStateComponent(int i, double value) noexcept { x_(i) = value; }
 
   [[nodiscard]] const State& state() const { return x_; }
@@ -312,7 +313,7 @@ class SquareRootUkf {
   SquareRoot<N> s_ = SquareRoot<N>::Identity();
   State x_init_ = State::Zero();
   SquareRoot<N> s_init_ = SquareRoot<N>::Identity();
-  SquareRoot<N> sq_ = SquareRoot<N>::Zero();  ///< √Q, lower
+  SquareRoot<N> sq_ = SquareRoot<N>::Zero();      ///< √Q, lower
   SquareRoot<M> sr_ = SquareRoot<M>::Identity();  ///< √R, lower
   StateSigmaPoints chi_ = StateSigmaPoints::Zero();
   MeasurementSigmaPoints zeta_ = MeasurementSigmaPoints::Zero();

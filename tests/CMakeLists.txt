@@ -41,7 +41,17 @@ endfunction()
 gripforce_unit_test(velocity_filter LIBS gripforce_estimators)
 gripforce_unit_test(ukf LIBS gripforce_estimators)
 gripforce_unit_test(rk4 LIBS gripforce_estimators)
+gripforce_unit_test(dynamic_model LIBS gripforce_estimators)
+gripforce_unit_test(dynamic_ukf LIBS gripforce_estimators fmt::fmt
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp)
+gripforce_unit_test(gp_ukf LIBS gripforce_estimators fmt::fmt
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp)
 gripforce_unit_test(gp LIBS gripforce_estimators)
+gripforce_unit_test(simulator LIBS gripforce_drivers fmt::fmt
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp
+          ${CMAKE_SOURCE_DIR}/tools/sim/recording.cpp)
+gripforce_unit_test(mrdlab_import LIBS gripforce_drivers fmt::fmt SOURCES ${CMAKE_SOURCE_DIR}/tools/import/mrdlab.cpp)
+add_dependencies(mrdlab_import_test gripforce)  # its CLI cases run tools/gripforce
 gripforce_unit_test(gp_model_format LIBS gripforce_estimators)
 gripforce_unit_test(recording LIBS gripforce_estimators gripforce_drivers
   SOURCES ${CMAKE_SOURCE_DIR}/tools/recording.cpp ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp)
@@ -53,6 +63,7 @@ gripforce_unit_test(link_monitor LIBS gripforce_drivers)
 gripforce_unit_test(protocol LIBS gripforce_drivers)
 gripforce_unit_test(config_toml LIBS gripforce_drivers)
 gripforce_unit_test(cycle_assembler LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/cycle_assembler.cpp)
+gripforce_unit_test(cycle_processor LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/cycle_processor.cpp)
 gripforce_unit_test(loop_stats LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/loop_stats.cpp)
 gripforce_unit_test(flight_recorder LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/flight_recorder.cpp)
 gripforce_unit_test(daemon_config LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/daemon_config.cpp)
@@ -63,3 +74,18 @@ set_tests_properties(format_check PROPERTIES LABELS unit)
 # --- vcan -----------------------------------------------------------------------------------------------------
 gripforce_vcan_test(vcan_smoke LIBS gripforce_drivers)
 gripforce_vcan_test(socketcan_vcan LIBS gripforce_drivers)
+gripforce_vcan_test(log_replay LIBS gripforce_drivers fmt::fmt
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp
+          ${CMAKE_SOURCE_DIR}/tools/sim/recording.cpp)
+
+# --- benchmarks (Google Benchmark; not registered with ctest: docs/performance.md) ------------------------------
+find_package(benchmark REQUIRED)
+add_executable(gp_bench bench/gp_bench.cpp)
+target_link_libraries(gp_bench PRIVATE gripforce_estimators benchmark::benchmark)
+add_executable(ukf_bench bench/ukf_bench.cpp)
+target_link_libraries(ukf_bench PRIVATE gripforce_estimators benchmark::benchmark)
+
+# --- systemd ----------------------------------------------------------------------------------------------------
+add_test(NAME systemd_unit COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh ${CMAKE_SOURCE_DIR}
+                                   $<TARGET_FILE:gripforced>)
+set_tests_properties(systemd_unit PROPERTIES LABELS unit)

@@ -26,7 +26,8 @@ TEST(JawDynamics, tensionIsTheExponentialSpringDamperOfThePaper) {
   for (double stretch : {-3e-4, -1e-6, 0.0, 2e-5, 5e-4, 2e-2}) {
     State x = movingState();
     x(JawDynamics::kLinkPos) = (x(JawDynamics::kMotorPos) * p.motor_radius_m - stretch) / p.link_radius_m;
-    const double rate = x(JawDynamics::kMotorVel) * p.motor_radius_m - x(JawDynamics::kLinkVel) * p.link_radius_m;
+    const double rate =
+        x(JawDynamics::kMotorVel) * p.motor_radius_m - x(JawDynamics::kLinkVel) * p.link_radius_m;
     // ICRA 2016 eq. 2, as printed.
     const double expected =
         p.cable_stiffness_n_m * (std::exp(stretch) - std::exp(-stretch)) + 2.0 * p.cable_damping_n_s_m * rate;
@@ -45,9 +46,10 @@ TEST(JawDynamics, forceBalanceMatchesFiniteDifferenceOfEnergy) {
   const JawModelParams& p = m.params();
   const double torque = -0.03;
   const auto energy = [&](const State& x) {
-    const double d = x(JawDynamics::kMotorPos) * p.motor_radius_m - x(JawDynamics::kLinkPos) * p.link_radius_m;
+    const double d =
+        x(JawDynamics::kMotorPos) * p.motor_radius_m - x(JawDynamics::kLinkPos) * p.link_radius_m;
     return 0.5 * p.motor_inertia_kg_m2 * x(1) * x(1) + 0.5 * p.link_inertia_kg_m2 * x(3) * x(3) +
-           p.cable_stiffness_n_m * (std::exp(d) + std::exp(-d) - 2.0);
+           4.0 * p.cable_stiffness_n_m * std::sinh(0.5 * d) * std::sinh(0.5 * d);  // k_e(e^Δ + e^−Δ − 2)
   };
   const auto ode = [&](double, const State& s) -> State { return m.derivative(s, torque); };
   for (double vm : {0.4, -0.1, 0.0}) {
@@ -59,7 +61,8 @@ TEST(JawDynamics, forceBalanceMatchesFiniteDifferenceOfEnergy) {
     const double de_dt = (energy(fwd) - energy(bwd)) / (2.0 * h);
     const JawForces f = m.forces(x);
     const double rate = x(1) * p.motor_radius_m - x(3) * p.link_radius_m;
-    const double power = (torque - f.motor_friction_nm) * x(1) + (f.external_torque_nm - f.link_friction_nm) * x(3) -
+    const double power = (torque - f.motor_friction_nm) * x(1) +
+                         (f.external_torque_nm - f.link_friction_nm) * x(3) -
                          2.0 * p.cable_damping_n_s_m * rate * rate;
     EXPECT_NEAR(de_dt, power, 1e-6 * std::max(1.0, std::abs(power))) << "q̇_m " << vm;
   }
@@ -70,7 +73,8 @@ TEST(JawDynamics, accelerationsMatchFiniteDifferenceOfVelocities) {
   const auto ode = [&](double, const State& s) -> State { return m.derivative(s, 0.02); };
   const State x = movingState();
   const double h = 1e-7;
-  const State fd = (rk4Integrate<State>(ode, 0.0, x, h, 2) - rk4Integrate<State>(ode, 0.0, x, -h, 2)) / (2.0 * h);
+  const State fd =
+      (rk4Integrate<State>(ode, 0.0, x, h, 2) - rk4Integrate<State>(ode, 0.0, x, -h, 2)) / (2.0 * h);
   const State d = m.derivative(x, 0.02);
   for (int i = 0; i < JawDynamics::kStateDim; ++i) {
     EXPECT_NEAR(fd(i), d(i), 1e-6 * std::max(1.0, std::abs(d(i)))) << i;
@@ -97,24 +101,32 @@ TEST(JawDynamics, staticForceOfTorqueIsAnEquilibrium) {
 
 TEST(JawDynamics, rk4IsStableAtTheStepTheStiffnessBoundAllows) {
   for (double inertia : {2e-6, 2e-5, 2e-4}) {
-    JawModelParams p;
-    p.link_inertia_kg_m2 = inertia;
-    const JawDynamics m(p);
-    const double rho = m.stiffnessRadius();
-    ASSERT_GT(rho, 0.0);
-    const auto ode = [&](double, const State& s) -> State { return m.derivative(s, 0.0); };
-    State x;
-    x << 0.0, 0.0, 1e-3, 0.0, 0.0;  // a stretched cable released from rest
-    const double h = 2.0 / rho;
-    for (int k = 0; k < 20000; ++k) x = rk4Step<State>(ode, 0.0, x, h);
-    const JawForces f = m.forces(x);
-    EXPECT_LT(std::abs(f.stretch_m), 1e-4) << inertia;  // relaxed, not blown up
-    EXPECT_TRUE(x.allFinite());
-    // The bound is not vacuous: 4× the step (|hλ| up to 8) must blow up from the same release.
-    State y;
-    y << 0.0, 0.0, 1e-3, 0.0, 0.0;
-    for (int k = 0; k < 2000 && y.allFinite() && std::abs(y(3)) < 1e6; ++k) y = rk4Step<State>(ode, 0.0, y, 4.0 * h);
-    EXPECT_FALSE(y.allFinite() && std::abs(y(3)) < 1e6) << "bound too loose for inertia " << inertia;
+    for (double coulomb_scale : {1.0, 0.0}) {
+      JawModelParams p;
+      p.link_inertia_kg_m2 = inertia;
+      p.motor_coulomb_nm *= coulomb_scale;
+      p.link_coulomb_nm *= coulomb_scale;
+      const JawDynamics m(p);
+      const double rho = m.stiffnessRadius();
+      ASSERT_GT(rho, 0.0);
+      const auto ode = [&](double, const State& s) -> State { return m.derivative(s, 0.0); };
+      const auto release = [&](double h, int steps) {
+        State x;
+        x << 0.0, 0.0, 1e-3, 0.0, 0.0;  // a stretched cable released from rest
+        for (int k = 0; k < steps && x.allFinite() && std::abs(x(3)) < 1e6; ++k)
+          x = rk4Step<State>(ode, 0.0, x, h);
+        return x;
+      };
+      const State x = release(2.0 / rho, 20000);
+      EXPECT_TRUE(x.allFinite());
+      EXPECT_LT(std::abs(m.forces(x).stretch_m), 1e-4) << inertia;  // relaxed, not blown up
+      if (coulomb_scale == 0.0) {
+        // The bound is tight, not vacuous: at twice the step (|hλ| up to 4 > 2.79) the linear model diverges.
+        // (With Coulomb friction the tanh saturates and an unstable step ends in a bounded limit cycle.)
+        const State y = release(4.0 / rho, 20000);
+        EXPECT_FALSE(y.allFinite() && std::abs(y(3)) < 1e6) << "bound too loose for inertia " << inertia;
+      }
+    }
   }
 }
 

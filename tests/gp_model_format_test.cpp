@@ -50,7 +50,8 @@ est::GpModel makeModel(est::EstimatorKind kind = est::EstimatorKind::kGp3, std::
 
 void resealCrc(std::vector<std::uint8_t>& b) {
   const std::uint32_t crc = est::crc32c(b.data(), b.size() - 4);
-  for (int i = 0; i < 4; ++i) b[b.size() - 4 + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(crc >> (8 * i));
+  for (int i = 0; i < 4; ++i)
+    b[b.size() - 4 + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(crc >> (8 * i));
 }
 
 void putU32(std::vector<std::uint8_t>& b, std::size_t at, std::uint32_t v) {
@@ -177,13 +178,13 @@ TEST(GpModelFormat, nonFiniteOrInconsistentNumbersAreRejected) {
     const char* what;
   };
   const double nan = std::nan("");
-  for (const Case& k : {Case{jaw, nan, "ℓ NaN"}, Case{jaw, -1.0, "ℓ negative"}, Case{jaw, 1.3, "ℓ changed"},
-                        Case{jaw + 8 * d, 0.0, "σ_f zero"}, Case{jaw + 8 * (d + 1), INFINITY, "σ_n ∞"},
-                        Case{arrays, nan, "input NaN"}, Case{arrays, 0.123, "input changed"},
-                        Case{alpha0, nan, "α NaN"}, Case{alpha0 + 8, 0.5, "α changed"},
-                        Case{chol0, -1.0, "L negative diagonal"}, Case{chol0 + 8, 0.77, "L changed"},
-                        Case{probes0 + 8 * d, 99.0, "probe mean changed"}, Case{24, nan, "coupling NaN"},
-                        Case{40, 0.0, "velocity dt zero"}}) {
+  for (const Case& k :
+       {Case{jaw, nan, "ℓ NaN"}, Case{jaw, -1.0, "ℓ negative"}, Case{jaw, 1.3, "ℓ changed"},
+        Case{jaw + 8 * d, 0.0, "σ_f zero"}, Case{jaw + 8 * (d + 1), INFINITY, "σ_n ∞"},
+        Case{arrays, nan, "input NaN"}, Case{arrays, 0.123, "input changed"}, Case{alpha0, nan, "α NaN"},
+        Case{alpha0 + 8, 0.5, "α changed"}, Case{chol0, -1.0, "L negative diagonal"},
+        Case{chol0 + 8, 0.77, "L changed"}, Case{probes0 + 8 * d, 99.0, "probe mean changed"},
+        Case{24, nan, "coupling NaN"}, Case{40, 0.0, "velocity dt zero"}}) {
     auto c = b;
     putF64(c, k.at, k.value);
     resealCrc(c);
@@ -220,7 +221,8 @@ TEST(GpModelFormat, randomGarbageNeverParses) {
   std::mt19937_64 rng(7);
   const auto good = est::serialiseGpModel(makeModel(est::EstimatorKind::kGp2, 6));
   for (int t = 0; t < 2000; ++t) {
-    std::vector<std::uint8_t> b(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(rng() % good.size()));
+    std::vector<std::uint8_t> b(good.begin(),
+                                good.begin() + static_cast<std::ptrdiff_t>(rng() % good.size()));
     for (int k = 0; k < 4; ++k)
       if (!b.empty()) b[rng() % b.size()] = static_cast<std::uint8_t>(rng());
     if (b.size() >= 16) putU32(b, 12, static_cast<std::uint32_t>(b.size()));

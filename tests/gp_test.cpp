@@ -87,7 +87,8 @@ double relErr(double a, double b) { return std::fabs(a - b) / std::max(std::fabs
 
 }  // namespace
 
-// ---- hand-computed references ------------------------------------------------------------------------------
+// ---- hand-computed references
+// ------------------------------------------------------------------------------
 
 TEST(GpPredictor, singlePointMatchesClosedForm) {
   // N = 1, D = 1: mean = μ_y + s_y·k y_s/(σ_f²+σ_n²), var_f = σ_f² − k²/(σ_f²+σ_n²). With one point the
@@ -124,7 +125,8 @@ TEST(GpPredictor, singlePointMatchesClosedForm) {
 TEST(GpTrain, twoPointsMatchClosedFormInverse) {
   // N = 2, D = 1 with the 2×2 inverse written out: K = [a b; b a], K⁻¹ = [a −b; −b a]/(a² − b²).
   const std::vector<double> x = {-1.0, 1.0};
-  const std::vector<double> y = {1.0, 3.0};  // standardised: μ = 0/2, s_x = 1; μ_y = 2, s_y = 1; y_s = (−1, 1)
+  const std::vector<double> y = {1.0,
+                                 3.0};  // standardised: μ = 0/2, s_x = 1; μ_y = 2, s_y = 1; y_s = (−1, 1)
   GpHyper h;
   h.length_scale = {1.5, 0, 0, 0};
   h.signal_sd = 0.8;
@@ -177,7 +179,8 @@ TEST(GpTrain, gradientMatchesFiniteDifferences) {
   }
 }
 
-// ---- scikit-learn golden vectors -----------------------------------------------------------------------------
+// ---- scikit-learn golden vectors
+// -----------------------------------------------------------------------------
 
 class GpGolden : public ::testing::TestWithParam<const char*> {};
 
@@ -213,7 +216,8 @@ TEST_P(GpGolden, logMarginalLikelihoodAndGradientMatchSklearnTo1e8) {
   const auto& gs = g.at("grad_sklearn");
   const double scale = std::max(1.0, std::fabs(lml));
   EXPECT_NEAR(0.5 * grad(static_cast<Eigen::Index>(d)), gs[0], 1e-8 * scale);
-  for (std::size_t k = 0; k < d; ++k) EXPECT_NEAR(grad(static_cast<Eigen::Index>(k)), gs[1 + k], 1e-8 * scale);
+  for (std::size_t k = 0; k < d; ++k)
+    EXPECT_NEAR(grad(static_cast<Eigen::Index>(k)), gs[1 + k], 1e-8 * scale);
   EXPECT_NEAR(0.5 * grad(static_cast<Eigen::Index>(d + 1)), gs[d + 1], 1e-8 * scale);
 }
 
@@ -233,7 +237,8 @@ TEST_P(GpGolden, optimisedLikelihoodNotBelowSklearn) {
 INSTANTIATE_TEST_SUITE_P(Sklearn, GpGolden,
                          ::testing::Values("gp_golden_gp2.txt", "gp_golden_gp3.txt", "gp_golden_paper.txt"));
 
-// ---- run-time predictor ------------------------------------------------------------------------------------
+// ---- run-time predictor
+// ------------------------------------------------------------------------------------
 
 TEST(GpPredictor, predictDoesNotAllocateInEitherMode) {
   std::vector<double> x, y;
@@ -348,7 +353,8 @@ TEST(GpPredictor, loadRejectsInconsistentModels) {
   EXPECT_TRUE(p.load(good, GpVarianceMode::kExact, err)) << err;
 }
 
-// ---- training helpers ----------------------------------------------------------------------------------------
+// ---- training helpers
+// ----------------------------------------------------------------------------------------
 
 TEST(GpTrain, rejectsMoreThanTheCompileTimeMaximum) {
   std::vector<double> x, y;
@@ -364,7 +370,8 @@ TEST(GpTrain, subsetKeepsTheExtremesAndRespectsTheMaximum) {
   ASSERT_EQ(idx.size(), 200u);
   double lo = 1e9, hi = -1e9, all_lo = 1e9, all_hi = -1e9;
   for (std::size_t i : idx) lo = std::min(lo, x[2 * i]), hi = std::max(hi, x[2 * i]);
-  for (std::size_t i = 0; i < 3000; ++i) all_lo = std::min(all_lo, x[2 * i]), all_hi = std::max(all_hi, x[2 * i]);
+  for (std::size_t i = 0; i < 3000; ++i)
+    all_lo = std::min(all_lo, x[2 * i]), all_hi = std::max(all_hi, x[2 * i]);
   EXPECT_LT(lo - all_lo, 0.05);
   EXPECT_LT(all_hi - hi, 0.05);
   for (std::size_t k = 1; k < idx.size(); ++k) EXPECT_LT(idx[k - 1], idx[k]);
@@ -383,7 +390,8 @@ TEST(GpTrain, couplingFitRecoversTheSlope) {
   EXPECT_EQ(est::fitCoupling(jaw, std::vector<double>(2000, 0.1)), 0.0);
 }
 
-// ---- features and the Estimator ------------------------------------------------------------------------------
+// ---- features and the Estimator
+// ------------------------------------------------------------------------------
 
 TEST(GpFeatureBuilder, buildsPublishedAndCompensatedInputs) {
   est::GpFeatureConfig c;

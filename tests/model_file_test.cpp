@@ -4,10 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <cstdio>
 #include <fstream>
 #include <string>
-#include <unistd.h>
 
 #include "estimators/gp_model_format.hpp"
 #include "estimators/gp_train.hpp"
@@ -35,13 +35,15 @@ TEST(ModelFile, sha256MatchesFips180Vectors) {
   const std::string abc = "abc";
   EXPECT_EQ(cli::toHex(cli::sha256(reinterpret_cast<const std::uint8_t*>(abc.data()), abc.size())),
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
-  EXPECT_EQ(cli::toHex(cli::sha256(nullptr, 0)), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(cli::toHex(cli::sha256(nullptr, 0)),
+            "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
   const std::string two = "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq";  // two blocks
   EXPECT_EQ(cli::toHex(cli::sha256(reinterpret_cast<const std::uint8_t*>(two.data()), two.size())),
             "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
   const std::string path = tmpPath("sha.txt");
   std::ofstream(path) << abc;
-  EXPECT_EQ(cli::toHex(cli::sha256File(path)), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  EXPECT_EQ(cli::toHex(cli::sha256File(path)),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
   std::remove(path.c_str());
 }
 

@@ -36,14 +36,16 @@ Eigen::Vector2d exactOscillator(double t) {
   const double d = (s * c - b) / wd;
   const double e = std::exp(-s * t);
   const double x = a * std::cos(t) + b * std::sin(t) + e * (c * std::cos(wd * t) + d * std::sin(wd * t));
-  const double v = -a * std::sin(t) + b * std::cos(t) - s * e * (c * std::cos(wd * t) + d * std::sin(wd * t)) +
+  const double v = -a * std::sin(t) + b * std::cos(t) -
+                   s * e * (c * std::cos(wd * t) + d * std::sin(wd * t)) +
                    e * wd * (-c * std::sin(wd * t) + d * std::cos(wd * t));
   return {x, v};
 }
 
 double globalError(int steps) {
   const double t_end = 5.0;
-  const Eigen::Vector2d x = rk4Integrate<Eigen::Vector2d>(Oscillator{}, 0.0, Eigen::Vector2d::Zero(), t_end, steps);
+  const Eigen::Vector2d x =
+      rk4Integrate<Eigen::Vector2d>(Oscillator{}, 0.0, Eigen::Vector2d::Zero(), t_end, steps);
   return (x - exactOscillator(t_end)).norm();
 }
 
@@ -79,7 +81,8 @@ TEST(Rk4, scalarExponentialDecayMatchesTaylorPolynomial) {
 
 TEST(Rk4, integrationDoesNotAllocate) {
   test::AllocationScope scope;
-  const Eigen::Vector2d x = rk4Integrate<Eigen::Vector2d>(Oscillator{}, 0.0, Eigen::Vector2d(1.0, 0.0), 1.0, 100);
+  const Eigen::Vector2d x =
+      rk4Integrate<Eigen::Vector2d>(Oscillator{}, 0.0, Eigen::Vector2d(1.0, 0.0), 1.0, 100);
   EXPECT_EQ(scope.count(), 0u);
   EXPECT_TRUE(x.allFinite());
 }

@@ -66,8 +66,8 @@ std::vector<CanFrame> receiveFrames(CanSocket& socket, std::size_t want, int idl
     if (::poll(&p, 1, idle_ms) <= 0) break;
     std::size_t n = 0;
     const CanStatus s = rt::receive(socket, batch, n);
-    if (s != CanStatus::kOk && s != CanStatus::kWouldBlock) break;
     got.insert(got.end(), batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n));
+    if (s != CanStatus::kOk && s != CanStatus::kWouldBlock) break;
   }
   return got;
 }
@@ -538,11 +538,21 @@ TEST_F(VcanTest, linkDownUpAndRecreateAreSurvivedByReopening) {
   ASSERT_EQ(sh("cansend vcan0 123#01"), 0);
   ASSERT_EQ(receiveFrames(socket, 1).size(), 1u);
 
-  // Down: the socket reports it, the monitor sees it, nothing is re-opened while down.
+  // Down: the kernel reports the error first; frames queued before the down stay readable after it (drain
+  // them before reopen(), which would discard them). The monitor sees the down; nothing is re-opened while
+  // down.
+  ASSERT_EQ(sh("cansend vcan0 123#A1 && cansend vcan0 123#A2 && cansend vcan0 123#A3"), 0);
+  sleepMs(100);
   ASSERT_EQ(sh("ip link set vcan0 down"), 0);
-  std::array<CanFrame, 4> batch{};
+  std::array<CanFrame, 8> batch{};
   std::size_t n = 0;
   EXPECT_EQ(rt::receive(socket, batch, n), CanStatus::kNetDown);
+  EXPECT_EQ(n, 0u);
+  EXPECT_EQ(rt::receive(socket, batch, n), CanStatus::kOk);
+  ASSERT_EQ(n, 3u) << "no frame queued before the down is lost";
+  EXPECT_EQ(batch[0].data[0], 0xA1);
+  EXPECT_EQ(batch[2].data[0], 0xA3);
+  EXPECT_EQ(rt::receive(socket, batch, n), CanStatus::kWouldBlock);
   EXPECT_EQ(rt::send(socket, frame(0x123, {1})), CanStatus::kNetDown);
   EXPECT_EQ(monitor.service(socket, monotonicUs()), CanStatus::kNetDown);
   EXPECT_TRUE(monitor.status().went_down);

@@ -15,8 +15,8 @@
 namespace gripforce::est {
 namespace {
 
-constexpr std::array<UnscentedParams, 4> kParamSets{{{1.0, 2.0, 0.0}, {0.5, 2.0, 0.0}, {1e-3, 2.0, 0.0},
-                                                     {1.0, 0.0, -2.0}}};
+constexpr std::array<UnscentedParams, 4> kParamSets{
+    {{1.0, 2.0, 0.0}, {0.5, 2.0, 0.0}, {1e-3, 2.0, 0.0}, {1.0, 0.0, -2.0}}};
 
 template <int N>
 Covariance<N> randomSpd(std::mt19937& rng) {
@@ -74,15 +74,16 @@ TEST(UnscentedTransform, linearMapGivesExactMeanAndCovariance) {
     const Covariance<5> pcov = randomSpd<5>(rng);
     Vector<3> mean;
     Covariance<3> cov;
-    unscentedTransform<5, 3>(w, x, lower<5>(pcov), [&](const Vector<5>& v) -> Vector<3> { return a * v + b; },
-                             mean, cov);
+    unscentedTransform<5, 3>(
+        w, x, lower<5>(pcov), [&](const Vector<5>& v) -> Vector<3> { return a * v + b; }, mean, cov);
     const Vector<3> mean_exact = a * x + b;
     const Covariance<3> cov_exact = a * pcov * a.transpose();
     // α = 1e-3 puts W₀ ≈ −5·10⁶ against Wᵢ ≈ 10⁶ and loses ~6 digits to cancellation: the transform is still
     // exact, its floating-point evaluation is not, so scale the bound by the largest weight.
     const double tol = 1e-12 * std::max(1.0, w.mean.cwiseAbs().maxCoeff());
     EXPECT_LT((mean - mean_exact).cwiseAbs().maxCoeff(), tol) << "alpha " << p.alpha;
-    EXPECT_LT((cov - cov_exact).cwiseAbs().maxCoeff(), tol * cov_exact.cwiseAbs().maxCoeff()) << "alpha " << p.alpha;
+    EXPECT_LT((cov - cov_exact).cwiseAbs().maxCoeff(), tol * cov_exact.cwiseAbs().maxCoeff())
+        << "alpha " << p.alpha;
   }
 }
 
@@ -151,7 +152,8 @@ TEST(SquareRootUkf, equalsKalmanFilterOnLinearGaussianSystem) {
       x += kg * (z - sys.h * x);
       p = (Eigen::Matrix4d::Identity() - kg * sys.h) * p;
       // UKF.
-      ASSERT_EQ(ukf.predict([&](const Eigen::Vector4d& v) -> Eigen::Vector4d { return sys.f * v; }), UkfStatus::kOk);
+      ASSERT_EQ(ukf.predict([&](const Eigen::Vector4d& v) -> Eigen::Vector4d { return sys.f * v; }),
+                UkfStatus::kOk);
       ASSERT_EQ(ukf.update([&](const Eigen::Vector4d& v) -> Eigen::Vector2d { return sys.h * v; }, z),
                 UkfStatus::kOk);
       ASSERT_LT((ukf.state() - x).cwiseAbs().maxCoeff(), 1e-9) << "step " << k;

@@ -7,12 +7,18 @@ add_executable(gripforce
   sim/gripper_model.cpp
   sim/simulator.cpp
   sim/recording.cpp
+  cmd_import.cpp
+  import/mrdlab.cpp
   cmd_train.cpp
   cmd_predict.cpp
   cmd_inspect.cpp
   recording.cpp
   gp_dataset.cpp
   model_file.cpp
+  cmd_eval.cpp
+  cmd_retime.cpp
+  evaluation.cpp
+  ${GRIPFORCE_DAEMON_CORE_SOURCES}
 )
 target_include_directories(gripforce PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(gripforce PRIVATE gripforce_estimators gripforce_drivers CLI11::CLI11 fmt::fmt gripforce_options)

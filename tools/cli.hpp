@@ -10,8 +10,11 @@ inline constexpr int kExitBadInput = 2;
 
 void addVersionCommand(CLI::App& app);
 void addSimCommand(CLI::App& app);
+void addImportCommand(CLI::App& app);
 void addTrainCommand(CLI::App& app);
 void addPredictCommand(CLI::App& app);
 void addInspectCommand(CLI::App& app);
+void addEvalCommand(CLI::App& app);
+void addRetimeCommand(CLI::App& app);
 
 }  // namespace gripforce::cli

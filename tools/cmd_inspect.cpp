@@ -59,15 +59,18 @@ double float32Bound(const est::GpJawModel& m) {
 void printText(const est::GpModel& model, const std::string& path, std::size_t bytes) {
   const auto& f = model.features;
   const auto& p = model.provenance;
-  std::printf("model:            %s (%zu bytes, format version %u)\n", path.c_str(), bytes, est::kGpModelFormatVersion);
+  std::printf("model:            %s (%zu bytes, format version %u)\n", path.c_str(), bytes,
+              est::kGpModelFormatVersion);
   std::printf("kind:             %s\n", kindName(f.kind));
   std::printf("inputs:           %zu (", f.dims());
   for (std::size_t k = 0; k < f.dims(); ++k) std::printf(k ? ", %s" : "%s", inputName(f, k).c_str());
   std::printf(")\n");
   std::printf("coupling:         %s", f.coupling_compensation ? "q_m - c*q_wrist" : "none");
-  if (f.coupling_compensation) std::printf(", c = %.9g (left), %.9g (right) rad/rad", f.coupling_rad_rad[0], f.coupling_rad_rad[1]);
+  if (f.coupling_compensation)
+    std::printf(", c = %.9g (left), %.9g (right) rad/rad", f.coupling_rad_rad[0], f.coupling_rad_rad[1]);
   std::printf("\nwrist input:      %s\n", f.wrist_input ? "yes" : "no");
-  std::printf("motors:           jaw left %u, jaw right %u, wrist %u\n", f.jaw_motor[0], f.jaw_motor[1], f.wrist_motor);
+  std::printf("motors:           jaw left %u, jaw right %u, wrist %u\n", f.jaw_motor[0], f.jaw_motor[1],
+              f.wrist_motor);
   std::printf("velocity filter:  sample_period_s %.9g, accel_noise_rad_s2 %.9g, position_noise_rad %.9g\n",
               f.velocity.sample_period_s, f.velocity.accel_noise_rad_s2, f.velocity.position_noise_rad);
   char when[64] = "?";
@@ -76,19 +79,23 @@ void printText(const est::GpModel& model, const std::string& path, std::size_t b
   if (gmtime_r(&t, &tm)) std::strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", &tm);
   std::printf("created:          %s (%lld)\n", when, static_cast<long long>(p.created_unix_s));
   std::printf("tool version:     %s\ninstrument:       %s\nsource:           %s\nsource sha256:    %s\n",
-              p.tool_version.c_str(), p.instrument.c_str(), p.source_name.c_str(), toHex(p.source_sha256).c_str());
+              p.tool_version.c_str(), p.instrument.c_str(), p.source_name.c_str(),
+              toHex(p.source_sha256).c_str());
   const char* names[] = {"left", "right"};
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     const auto& m = model.jaws[j];
-    std::printf("%s jaw:\n  N %zu\n  hyperparameters (standardised): sigma_f %.9g  sigma_n %.9g  l", names[j], m.size(),
-                m.hyper.signal_sd, m.hyper.noise_sd);
+    std::printf("%s jaw:\n  N %zu\n  hyperparameters (standardised): sigma_f %.9g  sigma_n %.9g  l", names[j],
+                m.size(), m.hyper.signal_sd, m.hyper.noise_sd);
     for (std::size_t k = 0; k < m.dims; ++k) std::printf(" %.9g", m.hyper.length_scale[k]);
-    std::printf("\n  log marginal likelihood %.9g, training RMSE %.6g N\n", m.log_marginal_likelihood, m.train_rmse_n);
+    std::printf("\n  log marginal likelihood %.9g, training RMSE %.6g N\n", m.log_marginal_likelihood,
+                m.train_rmse_n);
     for (std::size_t k = 0; k < m.dims; ++k)
       std::printf("  input %-24s mean %-14.9g scale %-14.9g range [%.9g, %.9g]\n", inputName(f, k).c_str(),
                   m.norm.input_mean[k], m.norm.input_scale[k], m.range_min[k], m.range_max[k]);
-    std::printf("  output force_n               mean %-14.9g scale %.9g\n", m.norm.output_mean_n, m.norm.output_scale_n);
-    std::printf("  OOD: range margin %.4g of the range, latent sigma above %.6g N\n", m.range_margin, m.ood_latent_sd_n);
+    std::printf("  output force_n               mean %-14.9g scale %.9g\n", m.norm.output_mean_n,
+                m.norm.output_scale_n);
+    std::printf("  OOD: range margin %.4g of the range, latent sigma above %.6g N\n", m.range_margin,
+                m.ood_latent_sd_n);
     std::printf("  float32 variance bound %.3g N^2\n", float32Bound(m));
     std::printf("  probes (input -> mean N, sigma N):\n");
     for (const auto& q : m.probes) {
@@ -102,24 +109,27 @@ void printText(const est::GpModel& model, const std::string& path, std::size_t b
 void printJson(const est::GpModel& model, std::size_t bytes) {
   const auto& f = model.features;
   const auto& p = model.provenance;
-  std::printf("{\"format_version\":%u,\"bytes\":%zu,\"kind\":\"%s\",\"dims\":%zu,\"inputs\":[", est::kGpModelFormatVersion,
-              bytes, kindName(f.kind), f.dims());
+  std::printf("{\"format_version\":%u,\"bytes\":%zu,\"kind\":\"%s\",\"dims\":%zu,\"inputs\":[",
+              est::kGpModelFormatVersion, bytes, kindName(f.kind), f.dims());
   for (std::size_t k = 0; k < f.dims(); ++k) std::printf(k ? ",\"%s\"" : "\"%s\"", inputName(f, k).c_str());
   std::printf("],\"coupling_compensation\":%s,\"coupling_rad_rad\":[%.17g,%.17g],\"wrist_input\":%s,",
               f.coupling_compensation ? "true" : "false", f.coupling_rad_rad[0], f.coupling_rad_rad[1],
               f.wrist_input ? "true" : "false");
   std::printf("\"jaw_motor\":[%u,%u],\"wrist_motor\":%u,", f.jaw_motor[0], f.jaw_motor[1], f.wrist_motor);
-  std::printf("\"velocity_filter\":{\"sample_period_s\":%.17g,\"accel_noise_rad_s2\":%.17g,\"position_noise_rad\":%.17g},",
-              f.velocity.sample_period_s, f.velocity.accel_noise_rad_s2, f.velocity.position_noise_rad);
-  std::printf("\"provenance\":{\"created_unix_s\":%lld,\"tool_version\":%s,\"instrument\":%s,\"source_name\":%s,"
-              "\"source_sha256\":\"%s\"},\"jaws\":[",
-              static_cast<long long>(p.created_unix_s), jsonString(p.tool_version).c_str(),
-              jsonString(p.instrument).c_str(), jsonString(p.source_name).c_str(), toHex(p.source_sha256).c_str());
+  std::printf(
+      "\"velocity_filter\":{\"sample_period_s\":%.17g,\"accel_noise_rad_s2\":%.17g,\"position_noise_rad\":%."
+      "17g},",
+      f.velocity.sample_period_s, f.velocity.accel_noise_rad_s2, f.velocity.position_noise_rad);
+  std::printf(
+      "\"provenance\":{\"created_unix_s\":%lld,\"tool_version\":%s,\"instrument\":%s,\"source_name\":%s,"
+      "\"source_sha256\":\"%s\"},\"jaws\":[",
+      static_cast<long long>(p.created_unix_s), jsonString(p.tool_version).c_str(),
+      jsonString(p.instrument).c_str(), jsonString(p.source_name).c_str(), toHex(p.source_sha256).c_str());
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     const auto& m = model.jaws[j];
     const std::size_t d = m.dims;
-    std::printf("%s{\"jaw\":\"%s\",\"n\":%zu,\"signal_sd\":%.17g,\"noise_sd\":%.17g,\"length_scale\":", j ? "," : "",
-                j ? "right" : "left", m.size(), m.hyper.signal_sd, m.hyper.noise_sd);
+    std::printf("%s{\"jaw\":\"%s\",\"n\":%zu,\"signal_sd\":%.17g,\"noise_sd\":%.17g,\"length_scale\":",
+                j ? "," : "", j ? "right" : "left", m.size(), m.hyper.signal_sd, m.hyper.noise_sd);
     jsonArray(m.hyper.length_scale.data(), d);
     std::printf(",\"input_mean\":");
     jsonArray(m.norm.input_mean.data(), d);
@@ -130,9 +140,10 @@ void printJson(const est::GpModel& model, std::size_t bytes) {
     jsonArray(m.range_min.data(), d);
     std::printf(",\"range_max\":");
     jsonArray(m.range_max.data(), d);
-    std::printf(",\"range_margin\":%.17g,\"ood_latent_sd_n\":%.17g,\"log_marginal_likelihood\":%.17g,"
-                "\"train_rmse_n\":%.17g,\"float32_variance_bound_n2\":%.17g,\"probes\":[",
-                m.range_margin, m.ood_latent_sd_n, m.log_marginal_likelihood, m.train_rmse_n, float32Bound(m));
+    std::printf(
+        ",\"range_margin\":%.17g,\"ood_latent_sd_n\":%.17g,\"log_marginal_likelihood\":%.17g,"
+        "\"train_rmse_n\":%.17g,\"float32_variance_bound_n2\":%.17g,\"probes\":[",
+        m.range_margin, m.ood_latent_sd_n, m.log_marginal_likelihood, m.train_rmse_n, float32Bound(m));
     for (std::size_t q = 0; q < m.probes.size(); ++q) {
       std::printf("%s{\"input\":", q ? "," : "");
       jsonArray(m.probes[q].input.data(), d);
@@ -154,8 +165,11 @@ void printJson(const est::GpModel& model, std::size_t bytes) {
 
 void addInspectCommand(CLI::App& app) {
   auto opts = std::make_shared<InspectOptions>();
-  auto* cmd = app.add_subcommand("inspect", "Print every stored field of a GP model file (validated on load)");
-  cmd->add_option("model", opts->model, "model file written by 'gripforce train'")->required()->check(CLI::ExistingFile);
+  auto* cmd =
+      app.add_subcommand("inspect", "Print every stored field of a GP model file (validated on load)");
+  cmd->add_option("model", opts->model, "model file written by 'gripforce train'")
+      ->required()
+      ->check(CLI::ExistingFile);
   cmd->add_flag("--json", opts->json, "JSON, including the training inputs and targets");
   cmd->callback([opts] {
     est::GpModel model;

@@ -27,7 +27,7 @@ struct SimOptions {
   double tube_stiffness_scale = 1.0;
   double lubrication = 1.0;
   bool no_wrist = false;
-  int substeps = 50;
+  int substeps = sim::SimConfig{}.substeps;
   double torque_noise_sd_nm = sim::MeasurementParams{}.torque_noise_sd_nm;
   double force_noise_sd_n = sim::MeasurementParams{}.force_noise_sd_n;
 };
@@ -65,8 +65,8 @@ void runSim(const SimOptions& o) {
               o.scenario.c_str(), o.duration_s, static_cast<unsigned long long>(o.seed),
               static_cast<unsigned long long>(stats.cycles), static_cast<unsigned long long>(stats.frames),
               o.output.c_str(), sim::truthPath(o.output).c_str());
-  std::printf("  max true force left %.3f N, right %.3f N; took %.2f s\n", stats.max_true_force_n[0],
-              stats.max_true_force_n[1], elapsed_s);
+  std::printf("  max true force left %.3f N, right %.3f N; %d RK4 steps per 1 ms cycle; took %.2f s\n",
+              stats.max_true_force_n[0], stats.max_true_force_n[1], stats.substeps, elapsed_s);
 }
 
 }  // namespace
@@ -75,10 +75,12 @@ void addSimCommand(CLI::App& app) {
   auto opts = std::make_shared<SimOptions>();
   auto* cmd = app.add_subcommand(
       "sim",
-      "Simulate the cable-driven 10 mm gripper on a 1 kHz position loop and write a candump -l log in the default "
+      "Simulate the cable-driven 10 mm gripper on a 1 kHz position loop and write a candump -l log in the "
+      "default "
       "protocol (motor frames 0x110..0x113 + sensor frame 0x300 every 1 ms) plus LOG.truth.csv with the "
       "noise-free truth (docs/simulator.md)");
-  cmd->add_option("--scenario", opts->scenario, "grip: repeated grasps of a 10 mm latex tube; free: no tube, true force 0")
+  cmd->add_option("--scenario", opts->scenario,
+                  "grip: repeated grasps of a 10 mm latex tube; free: no tube, true force 0")
       ->check(CLI::IsMember({"grip", "free"}))
       ->capture_default_str();
   cmd->add_option("--duration-s", opts->duration_s, "Recording length [s]")
@@ -86,35 +88,43 @@ void addSimCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--seed", opts->seed, "Random seed: same seed and options give identical bytes")
       ->capture_default_str();
-  cmd->add_option("-o,--output", opts->output, "Output candump log (the truth CSV is written beside it)")->required();
+  cmd->add_option("-o,--output", opts->output, "Output candump log (the truth CSV is written beside it)")
+      ->required();
   cmd->add_option("--interface", opts->interface_name, "Interface name written on every log line")
       ->check([](const std::string& s) -> std::string {
         if (s.empty() || s.size() >= IFNAMSIZ) return "interface name must be 1..15 characters";
-        if (s.find_first_of(" \t()#") != std::string::npos) return "interface name must not contain spaces, (, ) or #";
+        if (s.find_first_of(" \t()#") != std::string::npos)
+          return "interface name must not contain spaces, (, ) or #";
         return {};
       })
       ->capture_default_str();
-  cmd->add_option("--start-time-s", opts->start_time_s, "Timestamp of the first frame [s since the Unix epoch]")
+  cmd->add_option("--start-time-s", opts->start_time_s,
+                  "Timestamp of the first frame [s since the Unix epoch]")
       ->check(CLI::Range(0.0, 9.2e9))
       ->capture_default_str();
   cmd->add_option("--friction-scale", opts->friction_scale,
                   "Multiply every friction term (motor, jaw, cable-pulley; Coulomb and viscous)")
-      ->check(CLI::Range(0.0, 100.0))
+      ->check(CLI::Range(0.0, 10.0))
       ->capture_default_str();
   cmd->add_option("--tube-stiffness-scale", opts->tube_stiffness_scale,
                   "Multiply the latex tube stiffness (the grasp planner still assumes the nominal tube)")
       ->check(CLI::Range(0.01, 100.0))
       ->capture_default_str();
-  cmd->add_option("--lubrication", opts->lubrication,
-                  "Lubrication change inside the instrument: Coulomb friction / X, viscous friction * X (1 = dry "
-                  "nominal)")
-      ->check(CLI::Range(0.01, 100.0))
+  cmd->add_option(
+         "--lubrication", opts->lubrication,
+         "Lubrication change inside the instrument: Coulomb friction / X, viscous friction * X (1 = dry "
+         "nominal)")
+      ->check(CLI::Range(0.1, 10.0))
       ->capture_default_str();
-  cmd->add_flag("--no-wrist", opts->no_wrist, "Hold the wrist at 0 rad (no wrist-to-jaw cable coupling motion)");
-  cmd->add_option("--substeps", opts->substeps, "RK4 integration steps per 1 ms cycle (convergence studies)")
+  cmd->add_flag("--no-wrist", opts->no_wrist,
+                "Hold the wrist at 0 rad (no wrist-to-jaw cable coupling motion)");
+  cmd->add_option(
+         "--substeps", opts->substeps,
+         "Minimum RK4 steps per 1 ms cycle (raised automatically when overrides stiffen the dynamics)")
       ->check(CLI::Range(1, 10000))
       ->capture_default_str();
-  cmd->add_option("--torque-noise-nm", opts->torque_noise_sd_nm, "Current-sensing torque noise, 1 sigma [N*m]")
+  cmd->add_option("--torque-noise-nm", opts->torque_noise_sd_nm,
+                  "Current-sensing torque noise, 1 sigma [N*m]")
       ->check(CLI::Range(0.0, 0.1))
       ->capture_default_str();
   cmd->add_option("--force-noise-n", opts->force_noise_sd_n, "Jaw force sensor noise, 1 sigma [N]")

@@ -25,8 +25,8 @@ struct TrainOptions {
   std::string estimator = "gp2";
   std::string hyper = "optimize";
   std::size_t max_points = 500;
-  std::size_t decimate = 0;  // 0: to the seed's 10 Hz
-  std::string coupling = "none";
+  std::size_t decimate = 0;      // 0: to the seed's 10 Hz
+  std::string coupling = "fit";  // docs/gp.md: compensation beat the wrist input in every simulated case
   bool wrist_input = false;
   int restarts = 5;
   std::uint64_t seed = 1;
@@ -58,10 +58,11 @@ int runTrain(const TrainOptions& o) {
   }
   const double period_s = rec.medianCyclePeriod_s();
   if (rec.cyclesWithForce() < 2 || !(period_s > 0.0)) {
-    std::fprintf(stderr,
-                 "train: %s: %zu complete cycles with a force-sensor frame (0x300 paired by sequence number); "
-                 "training needs at least 2\n",
-                 o.log.c_str(), rec.cyclesWithForce());
+    std::fprintf(
+        stderr,
+        "train: %s: %zu complete cycles with a force-sensor frame (0x300 paired by sequence number); "
+        "training needs at least 2\n",
+        o.log.c_str(), rec.cyclesWithForce());
     return kExitBadInput;
   }
   features.velocity.sample_period_s = period_s;  // GP3's filter runs at the recording's cycle rate
@@ -89,14 +90,17 @@ int runTrain(const TrainOptions& o) {
   }
 
   std::size_t decimate = o.decimate;
-  if (decimate == 0) decimate = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.1 / period_s)));
+  if (decimate == 0)
+    decimate = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.1 / period_s)));
   const GpDataset ds = buildGpDataset(rec, features, decimate);
-  std::printf("train: %s: %zu frames, %zu complete cycles (%zu incomplete), %zu with measured force, "
-              "%.3f ms cycle, %llu frames lost by the capture, %llu rejected, %llu orphan sensor frames\n",
-              o.log.c_str(), static_cast<std::size_t>(rec.frames), rec.completeCycles(),
-              rec.cycles.size() - rec.completeCycles(), ds.labelled, period_s * 1e3,
-              static_cast<unsigned long long>(rec.dropped_frames), static_cast<unsigned long long>(rec.rejected_frames),
-              static_cast<unsigned long long>(rec.orphan_sensor_frames));
+  std::printf(
+      "train: %s: %zu frames, %zu complete cycles (%zu incomplete), %zu with measured force, "
+      "%.3f ms cycle, %llu frames lost by the capture, %llu rejected, %llu orphan sensor frames\n",
+      o.log.c_str(), static_cast<std::size_t>(rec.frames), rec.completeCycles(),
+      rec.cycles.size() - rec.completeCycles(), ds.labelled, period_s * 1e3,
+      static_cast<unsigned long long>(rec.dropped_frames),
+      static_cast<unsigned long long>(rec.rejected_frames),
+      static_cast<unsigned long long>(rec.orphan_sensor_frames));
   if (ds.size() < 2) {
     std::fprintf(stderr, "train: only %zu samples after decimation by %zu\n", ds.size(), decimate);
     return kExitBadInput;
@@ -129,7 +133,8 @@ int runTrain(const TrainOptions& o) {
     est::GpProgressFn progress;
     if (!o.quiet)
       progress = [&](const est::GpTrainProgress& p) {
-        std::fprintf(stderr, "\rtrain: %-5s jaw  start %d/%d  evaluation %3d  log-likelihood %12.4f  best %12.4f",
+        std::fprintf(stderr,
+                     "\rtrain: %-5s jaw  start %d/%d  evaluation %3d  log-likelihood %12.4f  best %12.4f",
                      jaw_name[j], p.start + 1, o.restarts + 1, p.evaluations, p.lml, p.best_lml);
       };
     try {
@@ -156,10 +161,10 @@ int runTrain(const TrainOptions& o) {
   }
 
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("train: %s, %zu inputs (%s%s%s), decimation %zu, hyperparameters %s\n", o.estimator.c_str(), ds.dims,
-              features.kind == est::EstimatorKind::kGp3 ? "q_m, tau, qdot_m" : "q_m, tau",
-              features.wrist_input ? ", q_wrist" : "", features.coupling_compensation ? "; q_m - c*q_wrist" : "",
-              decimate, o.hyper.c_str());
+  std::printf("train: %s, %zu inputs (%s%s%s), decimation %zu, hyperparameters %s\n", o.estimator.c_str(),
+              ds.dims, features.kind == est::EstimatorKind::kGp3 ? "q_m, tau, qdot_m" : "q_m, tau",
+              features.wrist_input ? ", q_wrist" : "",
+              features.coupling_compensation ? "; q_m - c*q_wrist" : "", decimate, o.hyper.c_str());
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     const est::GpJawModel& m = model.jaws[j];
     std::printf("  %-5s N=%zu  l=(", jaw_name[j], m.size());
@@ -177,17 +182,20 @@ int runTrain(const TrainOptions& o) {
 
 void addTrainCommand(CLI::App& app) {
   auto opts = std::make_shared<TrainOptions>();
-  auto* cmd = app.add_subcommand("train", "Train a GP2/GP3 grip force model from a candump log and freeze it");
-  cmd->add_option("log", opts->log, "candump -l log with motor frames (0x110..0x113) and force-sensor frames (0x300)")
+  auto* cmd =
+      app.add_subcommand("train", "Train a GP2/GP3 grip force model from a candump log and freeze it");
+  cmd->add_option("log", opts->log,
+                  "candump -l log with motor frames (0x110..0x113) and force-sensor frames (0x300)")
       ->required()
       ->check(CLI::ExistingFile);
   cmd->add_option("-o,--output", opts->output, "model file to write (docs/model-format.md)")->required();
   cmd->add_option("--estimator", opts->estimator, "gp2: inputs (q_m, tau); gp3: (q_m, tau, qdot_m)")
       ->check(CLI::IsMember({"gp2", "gp3"}))
       ->capture_default_str();
-  cmd->add_option("--hyper", opts->hyper,
-                  "paper: l=1.2, sigma_f=0.3, sigma_n=0.6 (standardised); optimize: maximise the log marginal "
-                  "likelihood (L-BFGS, random restarts)")
+  cmd->add_option(
+         "--hyper", opts->hyper,
+         "paper: l=1.2, sigma_f=0.3, sigma_n=0.6 (standardised); optimize: maximise the log marginal "
+         "likelihood (L-BFGS, random restarts)")
       ->check(CLI::IsMember({"paper", "optimize"}))
       ->capture_default_str();
   cmd->add_option("--max-points", opts->max_points,
@@ -197,9 +205,10 @@ void addTrainCommand(CLI::App& app) {
   cmd->add_option("--decimate", opts->decimate,
                   "keep every K-th labelled cycle (0: to 10 Hz, as the seed paper trained)")
       ->capture_default_str();
-  cmd->add_option("--coupling", opts->coupling,
-                  "cable coupling compensation of the position input q_m - c*q_wrist: none, fit (least squares "
-                  "per jaw) or c [rad/rad]")
+  cmd->add_option(
+         "--coupling", opts->coupling,
+         "cable coupling compensation of the position input q_m - c*q_wrist: none, fit (least squares "
+         "per jaw) or c [rad/rad]")
       ->capture_default_str();
   cmd->add_flag("--wrist-input", opts->wrist_input, "add the wrist motor position as one more GP input");
   cmd->add_option("--restarts", opts->restarts, "random restarts of the optimiser")
@@ -214,7 +223,8 @@ void addTrainCommand(CLI::App& app) {
                   "out-of-distribution if the latent sigma exceeds this fraction of the prior sigma")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
-  cmd->add_option("--instrument", opts->instrument, "instrument name stored in the model")->capture_default_str();
+  cmd->add_option("--instrument", opts->instrument, "instrument name stored in the model")
+      ->capture_default_str();
   cmd->add_flag("-q,--quiet", opts->quiet, "no progress line");
   cmd->callback([opts] {
     const int rc = runTrain(*opts);

@@ -34,7 +34,8 @@ GpDataset buildGpDataset(const Recording& rec, const est::GpFeatureConfig& featu
   return ds;
 }
 
-std::array<double, est::kJaws> fitCouplingFromRecording(const Recording& rec, const est::GpFeatureConfig& features) {
+std::array<double, est::kJaws> fitCouplingFromRecording(const Recording& rec,
+                                                        const est::GpFeatureConfig& features) {
   std::array<double, est::kJaws> c{};
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     std::vector<double> jaw, wrist;

@@ -16,7 +16,7 @@ struct GpDataset {
   std::size_t dims = 0;
   std::array<std::vector<double>, est::kJaws> inputs;   ///< per jaw, N×D raw inputs
   std::array<std::vector<double>, est::kJaws> targets;  ///< per jaw, N measured forces [N]
-  std::size_t cycles_used = 0;     ///< complete cycles fed to the feature builder
+  std::size_t cycles_used = 0;                          ///< complete cycles fed to the feature builder
   std::size_t cycles_skipped = 0;  ///< incomplete cycles (the builder skipped them as the daemon would)
   std::size_t labelled = 0;        ///< complete cycles with a measured force, before decimation
 
@@ -29,6 +29,6 @@ struct GpDataset {
 
 /// Least-squares coupling c per jaw (jaw motor position on wrist motor position) over the complete cycles.
 [[nodiscard]] std::array<double, est::kJaws> fitCouplingFromRecording(const Recording& rec,
-                                                                       const est::GpFeatureConfig& features);
+                                                                      const est::GpFeatureConfig& features);
 
 }  // namespace gripforce::cli

@@ -11,9 +11,12 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   gripforce::cli::addVersionCommand(app);
   gripforce::cli::addSimCommand(app);
+  gripforce::cli::addImportCommand(app);
   gripforce::cli::addTrainCommand(app);
   gripforce::cli::addPredictCommand(app);
   gripforce::cli::addInspectCommand(app);
+  gripforce::cli::addEvalCommand(app);
+  gripforce::cli::addRetimeCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

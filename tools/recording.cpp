@@ -19,7 +19,8 @@ est::CycleInput RecordedCycle::input(double dt_s) const {
 }
 
 std::size_t Recording::completeCycles() const {
-  return static_cast<std::size_t>(std::count_if(cycles.begin(), cycles.end(), [](const auto& c) { return c.complete(); }));
+  return static_cast<std::size_t>(
+      std::count_if(cycles.begin(), cycles.end(), [](const auto& c) { return c.complete(); }));
 }
 
 std::size_t Recording::cyclesWithForce() const {

@@ -17,13 +17,13 @@ namespace gripforce::cli {
 
 /// One control cycle as recorded.
 struct RecordedCycle {
-  std::int64_t time_us = 0;    ///< log time of the cycle's first motor frame [µs since the epoch]
-  std::uint8_t sequence = 0;   ///< cycle sequence number (wraps at 256)
+  std::int64_t time_us = 0;      ///< log time of the cycle's first motor frame [µs since the epoch]
+  std::uint8_t sequence = 0;     ///< cycle sequence number (wraps at 256)
   std::uint8_t motors_seen = 0;  ///< bit i set: motor i's frame arrived
-  std::array<double, drv::kMotorCount> position_rad{};  ///< motor positions [rad]
-  std::array<double, drv::kMotorCount> torque_nm{};     ///< motor torques [N·m]
-  std::array<std::uint8_t, drv::kMotorCount> status{};  ///< motor_status bits
-  bool has_force = false;                               ///< the sensor frame of this cycle arrived
+  std::array<double, drv::kMotorCount> position_rad{};    ///< motor positions [rad]
+  std::array<double, drv::kMotorCount> torque_nm{};       ///< motor torques [N·m]
+  std::array<std::uint8_t, drv::kMotorCount> status{};    ///< motor_status bits
+  bool has_force = false;                                 ///< the sensor frame of this cycle arrived
   std::array<double, drv::kJawCount> measured_force_n{};  ///< measured grip force left, right [N]
 
   [[nodiscard]] bool complete() const { return motors_seen == 0x0F; }
@@ -32,13 +32,13 @@ struct RecordedCycle {
 };
 
 struct Recording {
-  std::vector<RecordedCycle> cycles;     ///< in log order
-  std::uint64_t frames = 0;              ///< frame lines read
-  std::uint64_t dropped_frames = 0;      ///< candump DROPCOUNT total: frames the capture lost
-  std::uint64_t rejected_frames = 0;     ///< frames the codec rejected (unknown ID, wrong DLC, ...)
-  std::uint64_t duplicate_frames = 0;    ///< a motor frame repeated within its cycle (the first one is kept)
+  std::vector<RecordedCycle> cycles;   ///< in log order
+  std::uint64_t frames = 0;            ///< frame lines read
+  std::uint64_t dropped_frames = 0;    ///< candump DROPCOUNT total: frames the capture lost
+  std::uint64_t rejected_frames = 0;   ///< frames the codec rejected (unknown ID, wrong DLC, ...)
+  std::uint64_t duplicate_frames = 0;  ///< a motor frame repeated within its cycle (the first one is kept)
   std::uint64_t orphan_sensor_frames = 0;  ///< sensor frames with no recent motor cycle of their sequence
-  std::uint64_t force_frames = 0;        ///< estimated-force frames (ignored here)
+  std::uint64_t force_frames = 0;          ///< estimated-force frames (ignored here)
 
   [[nodiscard]] std::size_t completeCycles() const;
   [[nodiscard]] std::size_t cyclesWithForce() const;  ///< complete cycles with a measured force
@@ -51,7 +51,8 @@ struct Recording {
 inline constexpr std::size_t kPairingWindowCycles = 32;
 
 /// Pairs the frames of already-read log records.
-[[nodiscard]] Recording pairCycles(const std::vector<drv::CandumpRecord>& records, const drv::ProtocolConfig& protocol);
+[[nodiscard]] Recording pairCycles(const std::vector<drv::CandumpRecord>& records,
+                                   const drv::ProtocolConfig& protocol);
 
 /// Reads a candump log and pairs it (throws std::runtime_error("path:line: ...") on a malformed file).
 [[nodiscard]] Recording loadRecording(const std::string& path, const drv::ProtocolConfig& protocol = {});

@@ -39,8 +39,9 @@ struct FileCloser {
 
 }  // namespace
 
-Run readRun(const std::string& path) {
-  std::ifstream in(path);
+Run readRun(const std::string& file, const std::string& display_name) {
+  const std::string& path = display_name.empty() ? file : display_name;
+  std::ifstream in(file);
   if (!in) throw std::runtime_error(fmt::format("{}: cannot open", path));
   Run run;
   run.path = path;
@@ -78,9 +79,11 @@ Run readRun(const std::string& path) {
     const Row row{v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9]};
     if (!run.rows.empty() && !(row.time_s > run.rows.back().time_s)) {
       failAt(path, number,
-             fmt::format("time {} s does not increase (previous row: {} s)", row.time_s, run.rows.back().time_s));
+             fmt::format("time {} s does not increase (previous row: {} s)", row.time_s,
+                         run.rows.back().time_s));
     }
-    if (run.rows.empty() && row.time_s < 0.0) failAt(path, number, fmt::format("negative time {} s", row.time_s));
+    if (run.rows.empty() && row.time_s < 0.0)
+      failAt(path, number, fmt::format("negative time {} s", row.time_s));
     run.rows.push_back(row);
     run.line_of_row.push_back(number);
   }
@@ -149,7 +152,7 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
     const auto sequence = static_cast<std::uint8_t>(cycle & 0xFF);
     const std::int64_t t0 = o.start_time_us + std::llround(row.time_s * 1e6);
     bool saturated = false;
-    drv::CanFrame frame;
+    std::array<drv::CanFrame, drv::kMotorCount + 1> frames{};
     for (std::size_t m = 0; m < drv::kMotorCount; ++m) {
       drv::MotorFeedback fb;
       fb.motor = static_cast<std::uint8_t>(m);
@@ -159,25 +162,30 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
         fb.torque_nm = c.motor_torque_nm;
         fb.status = drv::motor_status::kEnabled;
       }  // other drives do not exist on the bench: position 0, torque 0, status 0 (not enabled)
-      saturated |= codec.encodeMotor(fb, frame);
-      frame.time_us = t0 + static_cast<std::int64_t>(m) * 125;
-      if (!log.write(frame, o.interface_name)) throw std::runtime_error(fmt::format("{}: write failed", log_path));
+      saturated |= codec.encodeMotor(fb, frames[m]);
+      frames[m].time_us = t0 + static_cast<std::int64_t>(m) * 125;
     }
     drv::SensorForce force;
     force.force_n = {c.force_n, 0.0};  // one jaw on the bench; the right force is 0 (docs/import.md)
     force.sequence = sequence;
-    saturated |= codec.encodeSensor(force, frame);
-    frame.time_us = t0 + static_cast<std::int64_t>(drv::kMotorCount) * 125;
-    if (!log.write(frame, o.interface_name)) throw std::runtime_error(fmt::format("{}: write failed", log_path));
+    saturated |= codec.encodeSensor(force, frames[drv::kMotorCount]);
+    frames[drv::kMotorCount].time_us = t0 + static_cast<std::int64_t>(drv::kMotorCount) * 125;
     if (saturated) {
       failAt(run.path, run.line_of_row[i],
              fmt::format("a value does not fit its protocol field (position {:.6f} rad, torque {:.6f} N·m, "
                          "force {:.4f} N)",
                          c.motor_position_rad, c.motor_torque_nm, c.force_n));
     }
+    for (const drv::CanFrame& frame : frames) {
+      if (!log.write(frame, o.interface_name)) {
+        throw std::runtime_error(log.error().empty() ? fmt::format("{}: cannot write a frame", log_path)
+                                                     : log.error());
+      }
+    }
     std::fprintf(csv.get(), "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", row.time_s,
                  static_cast<unsigned>(sequence), c.motor_position_rad, c.motor_torque_nm, c.surrogates_nm[0],
-                 c.surrogates_nm[1], c.surrogates_nm[2], c.jaw_rad, c.jaw_torque_nm, c.force_n, row.load_command_a);
+                 c.surrogates_nm[1], c.surrogates_nm[2], c.jaw_rad, c.jaw_torque_nm, c.force_n,
+                 row.load_command_a);
     ++stats.cycles;
     stats.frames += drv::kMotorCount + 1;
   }

@@ -12,22 +12,22 @@
 namespace gripforce::cli::mrdlab {
 
 inline constexpr std::size_t kColumns = 10;
-inline constexpr double kSpindleRadPerCount = 0.00076699;   ///< CUI encoder, 8192 counts/rev (README col 2)
-inline constexpr double kFutekNmPerCount = 0.000039811;     ///< both Futek torque sensors (README cols 3, 6)
+inline constexpr double kSpindleRadPerCount = 0.00076699;  ///< CUI encoder, 8192 counts/rev (README col 2)
+inline constexpr double kFutekNmPerCount = 0.000039811;    ///< both Futek torque sensors (README cols 3, 6)
 inline constexpr double kJawRadPerCount = 0.09 * 3.14159265358979323846 / 180.0;  ///< Maxon 4000 counts/rev
 
 /// One sample of a run, in the file's raw units.
 struct Row {
-  double time_s = 0.0;              ///< col 1: time [s] (the upstream header says ms; it is s)
-  double spindle_counts = 0.0;      ///< col 2: drive spindle encoder [counts]
-  double spindle_torque_counts = 0; ///< col 3: drive spindle torque sensor [counts]
-  double current_a = 0.0;           ///< col 4: drive motor measured current [A]
-  double jaw_counts = 0.0;          ///< col 5: jaw encoder [counts]
-  double jaw_torque_counts = 0.0;   ///< col 6: jaw torque sensor [counts]
-  double load_command_a = 0.0;      ///< col 7: jaw-side load motor command [A]
-  double drive_command = 0.0;       ///< col 8: drive motor command [-1, 1]
-  double gearmotor_counts = 0.0;    ///< col 9: drive motor encoder before the 35:1 gearbox [counts]
-  double target_counts = 0.0;       ///< col 10: trajectory target [counts]
+  double time_s = 0.0;               ///< col 1: time [s] (the upstream header says ms; it is s)
+  double spindle_counts = 0.0;       ///< col 2: drive spindle encoder [counts]
+  double spindle_torque_counts = 0;  ///< col 3: drive spindle torque sensor [counts]
+  double current_a = 0.0;            ///< col 4: drive motor measured current [A]
+  double jaw_counts = 0.0;           ///< col 5: jaw encoder [counts]
+  double jaw_torque_counts = 0.0;    ///< col 6: jaw torque sensor [counts]
+  double load_command_a = 0.0;       ///< col 7: jaw-side load motor command [A]
+  double drive_command = 0.0;        ///< col 8: drive motor command [-1, 1]
+  double gearmotor_counts = 0.0;     ///< col 9: drive motor encoder before the 35:1 gearbox [counts]
+  double target_counts = 0.0;        ///< col 10: trajectory target [counts]
 };
 
 struct Run {
@@ -39,8 +39,9 @@ struct Run {
 
 /// Reads one run. Throws std::runtime_error("path:line: message") on a malformed line (wrong column count,
 /// a field that is not a finite number, time not increasing) and "path: message" if it cannot be read or
-/// holds no data.
-[[nodiscard]] Run readRun(const std::string& path);
+/// holds no data. `display_name` (default: path) names the file in messages and Run::path, e.g.
+/// "archive.tar.xz:folder/23.TXT" for a run extracted to a temporary directory.
+[[nodiscard]] Run readRun(const std::string& path, const std::string& display_name = {});
 
 /// The runs of a folder: files named like the dataset's runs (digits + ".TXT", any case), sorted by name.
 [[nodiscard]] std::vector<std::string> listRuns(const std::string& folder);
@@ -53,22 +54,22 @@ enum class TorqueSurrogate : std::uint8_t {
 
 struct ImportOptions {
   TorqueSurrogate torque = TorqueSurrogate::kCurrent;
-  double lever_arm_m = 0.010;                ///< nominal contact lever arm: force = torque / lever [m]
-  double torque_constant_nm_per_a = 0.6;     ///< spindle torque per motor ampere (docs/import.md) [N·m/A]
-  double command_current_a = -2.05;          ///< motor current per unit of drive command (docs/import.md) [A]
-  double force_sign = -1.0;                  ///< the left-jaw sensor reads a resistive grip negative
-  std::string interface_name = "vcan0";      ///< interface name on every log line
+  double lever_arm_m = 0.010;              ///< nominal contact lever arm: force = torque / lever [m]
+  double torque_constant_nm_per_a = 0.64;  ///< spindle torque per motor ampere (docs/import.md) [N·m/A]
+  double command_current_a = -2.05;        ///< motor current per unit of drive command (docs/import.md) [A]
+  double force_sign = -1.0;                ///< the left-jaw sensor reads a resistive grip negative
+  std::string interface_name = "vcan0";    ///< interface name on every log line
   std::int64_t start_time_us = 1'700'000'000'000'000;  ///< log time of the run's t = 0 [µs since epoch]
 };
 
 /// The converted quantities of one row, in SI units.
 struct Converted {
-  double motor_position_rad = 0.0;  ///< jaw motor (spindle) position [rad]
-  double motor_torque_nm = 0.0;     ///< the chosen surrogate [N·m]
+  double motor_position_rad = 0.0;        ///< jaw motor (spindle) position [rad]
+  double motor_torque_nm = 0.0;           ///< the chosen surrogate [N·m]
   std::array<double, 3> surrogates_nm{};  ///< current, command, sensor surrogates [N·m]
-  double jaw_rad = 0.0;             ///< jaw angle truth [rad]
-  double jaw_torque_nm = 0.0;       ///< jaw torque sensor [N·m]
-  double force_n = 0.0;             ///< force_sign · jaw torque / lever arm [N]
+  double jaw_rad = 0.0;                   ///< jaw angle truth [rad]
+  double jaw_torque_nm = 0.0;             ///< jaw torque sensor [N·m]
+  double force_n = 0.0;                   ///< force_sign · jaw torque / lever arm [N]
 };
 
 [[nodiscard]] Converted convert(const Row& row, const ImportOptions& options);
@@ -76,7 +77,8 @@ struct Converted {
 struct ImportStats {
   std::uint64_t cycles = 0;
   std::uint64_t frames = 0;
-  std::uint64_t gaps = 0;  ///< time steps longer than 1.5 ms (kept: the sequence number skips the lost cycles)
+  std::uint64_t gaps =
+      0;  ///< time steps longer than 1.5 ms (kept: the sequence number skips the lost cycles)
 };
 
 /// Converts a run to a candump log (default protocol) at log_path and its truth CSV at log_path.truth.csv.

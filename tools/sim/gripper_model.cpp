@@ -118,12 +118,13 @@ void GripperModel::derivative(const State& x, const Torques& tau, State& dx) con
     const double wl = linkVel(x, j);
     const double motor_friction = jp.motor_coulomb_nm * smoothSign(wm, ws) + jp.motor_viscous_nm_s * wm;
     // Cable-pulley friction grows with the tension pressing the cable on its pulleys (Miyasaka et al. 2015).
-    const double pulley_friction_n = (jp.pulley_coulomb_n + jp.pulley_tension_coeff * std::abs(gamma)) *
-                                         smoothSign(wl, ws) +
-                                     jp.pulley_viscous_n_s_m * jp.link_radius_m * wl;
+    const double pulley_friction_n =
+        (jp.pulley_coulomb_n + jp.pulley_tension_coeff * std::abs(gamma)) * smoothSign(wl, ws) +
+        jp.pulley_viscous_n_s_m * jp.link_radius_m * wl;
     const double link_friction = jp.link_coulomb_nm * smoothSign(wl, ws) + jp.link_viscous_nm_s * wl;
     dx[kStatesPerJoint * j] = wm;
-    dx[kStatesPerJoint * j + 1] = (tau[j] - jp.motor_radius_m * gamma - motor_friction) / jp.motor_inertia_kg_m2;
+    dx[kStatesPerJoint * j + 1] =
+        (tau[j] - jp.motor_radius_m * gamma - motor_friction) / jp.motor_inertia_kg_m2;
     dx[kStatesPerJoint * j + 2] = wl;
     link_torque_nm[j] = jp.link_radius_m * (gamma - pulley_friction_n) - link_friction;
     wrist_reaction_nm += jp.wrist_coupling * jp.motor_radius_m * gamma;  // −∂U/∂ψ of the coupled cables
@@ -157,6 +158,22 @@ Outputs GripperModel::outputs(const State& x) const {
   o.sensor_force_n = {c.force_n * c.arm_m[0] / p_.tube.sensor_lever_m,
                       c.force_n * c.arm_m[1] / p_.tube.sensor_lever_m};
   return o;
+}
+
+double GripperModel::stiffestRate_1_s() const {
+  const double ws = p_.friction_speed_rad_s;
+  double rate = 0.0;
+  for (const JointParams& jp : p_.joint) {
+    const double cable_m = 2.0 * p_.cable_damping_n_s_m * jp.motor_radius_m * jp.motor_radius_m;
+    const double cable_l = 2.0 * p_.cable_damping_n_s_m * jp.link_radius_m * jp.link_radius_m;
+    const double motor = cable_m + jp.motor_coulomb_nm / ws + jp.motor_viscous_nm_s;
+    const double link =
+        cable_l + jp.link_coulomb_nm / ws + jp.link_viscous_nm_s +
+        (jp.pulley_coulomb_n + jp.pulley_tension_coeff * kRateTensionN) * jp.link_radius_m / ws +
+        jp.pulley_viscous_n_s_m * jp.link_radius_m * jp.link_radius_m;
+    rate = std::max({rate, motor / jp.motor_inertia_kg_m2, link / jp.link_inertia_kg_m2});
+  }
+  return rate;
 }
 
 double GripperModel::motorForLink(std::size_t j, double link_rad, double wrist_rad) const {

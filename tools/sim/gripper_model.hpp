@@ -8,40 +8,40 @@
 
 namespace gripforce::cli::sim {
 
-inline constexpr std::size_t kJoints = 4;      ///< roll, wrist, jaw left, jaw right
-inline constexpr std::size_t kRoll = 0;        ///< joint index of the roll axis
-inline constexpr std::size_t kWrist = 1;       ///< joint index of the wrist
-inline constexpr std::size_t kJawLeft = 2;     ///< joint index of the left jaw
-inline constexpr std::size_t kJawRight = 3;    ///< joint index of the right jaw
+inline constexpr std::size_t kJoints = 4;          ///< roll, wrist, jaw left, jaw right
+inline constexpr std::size_t kRoll = 0;            ///< joint index of the roll axis
+inline constexpr std::size_t kWrist = 1;           ///< joint index of the wrist
+inline constexpr std::size_t kJawLeft = 2;         ///< joint index of the left jaw
+inline constexpr std::size_t kJawRight = 3;        ///< joint index of the right jaw
 inline constexpr std::size_t kStatesPerJoint = 4;  ///< q_m, q̇_m, q_l, q̇_l
 inline constexpr std::size_t kStates = kJoints * kStatesPerJoint;
 
 /// One joint's drive train: motor/capstan, cable (ICRA 2016 eq. 2) and link. Units: SI, angles in rad.
 struct JointParams {
-  double motor_inertia_kg_m2 = 5e-5;        ///< A_m: motor + gearbox + capstan, at the capstan [kg·m²]
-  double motor_coulomb_nm = 0.01;           ///< F_cm: motor-side Coulomb friction [N·m]
-  double motor_viscous_nm_s = 2e-3;         ///< F_vm: motor-side viscous friction [N·m·s/rad]
-  double motor_radius_m = 5e-3;             ///< r_m: motor capstan radius [m]
-  double link_radius_m = 3e-3;              ///< r_l: link (jaw / wrist / roll) pulley radius [m]
-  double link_inertia_kg_m2 = 2e-6;         ///< effective link inertia incl. pulley and distal cable [kg·m²]
-  double link_coulomb_nm = 1.5e-3;          ///< link pivot Coulomb friction [N·m]
-  double link_viscous_nm_s = 2e-4;          ///< link pivot viscous friction [N·m·s/rad]
-  double pulley_coulomb_n = 0.3;            ///< cable-pulley Coulomb friction at zero tension [N]
-  double pulley_tension_coeff = 0.04;       ///< growth of cable-pulley friction with |cable tension| [N/N]
-  double pulley_viscous_n_s_m = 5.0;        ///< cable-pulley viscous friction [N·s/m of cable speed]
-  double wrist_coupling = 0.0;              ///< c: capstan rad needed per wrist rad at a fixed link angle [-]
+  double motor_inertia_kg_m2 = 5e-5;   ///< A_m: motor + gearbox + capstan, at the capstan [kg·m²]
+  double motor_coulomb_nm = 0.01;      ///< F_cm: motor-side Coulomb friction [N·m]
+  double motor_viscous_nm_s = 2e-3;    ///< F_vm: motor-side viscous friction [N·m·s/rad]
+  double motor_radius_m = 5e-3;        ///< r_m: motor capstan radius [m]
+  double link_radius_m = 3e-3;         ///< r_l: link (jaw / wrist / roll) pulley radius [m]
+  double link_inertia_kg_m2 = 2e-6;    ///< effective link inertia incl. pulley and distal cable [kg·m²]
+  double link_coulomb_nm = 1.5e-3;     ///< link pivot Coulomb friction [N·m]
+  double link_viscous_nm_s = 2e-4;     ///< link pivot viscous friction [N·m·s/rad]
+  double pulley_coulomb_n = 0.3;       ///< cable-pulley Coulomb friction at zero tension [N]
+  double pulley_tension_coeff = 0.04;  ///< growth of cable-pulley friction with |cable tension| [N/N]
+  double pulley_viscous_n_s_m = 5.0;   ///< cable-pulley viscous friction [N·s/m of cable speed]
+  double wrist_coupling = 0.0;         ///< c: capstan rad needed per wrist rad at a fixed link angle [-]
 };
 
 /// Latex tube between the jaws: Hunt–Crossley contact F = k δ^n (1 + 3/2 α δ̇), δ ≥ 0.
 struct TubeParams {
-  bool present = true;                 ///< false: free motion, the jaws touch nothing
-  double diameter_m = 10e-3;           ///< D: uncompressed outer diameter [m] (seed: 10 mm latex tube)
-  double stiffness_n_m_pow = 1.8e4;    ///< k [N/m^n]
-  double exponent = 1.5;               ///< n [-] (Hertzian-like stiffening)
-  double damping_s_m = 0.4;            ///< α, Hunt–Crossley damping factor [s/m]
-  double contact_left_m = 9.0e-3;      ///< d_L: pivot-to-contact distance on the left jaw [m]
-  double contact_right_m = 10.5e-3;    ///< d_R: pivot-to-contact distance on the right jaw [m]
-  double sensor_lever_m = 10e-3;       ///< d_s: jaw force sensor distance from the pivot [m]
+  bool present = true;               ///< false: free motion, the jaws touch nothing
+  double diameter_m = 10e-3;         ///< D: uncompressed outer diameter [m] (seed: 10 mm latex tube)
+  double stiffness_n_m_pow = 1.8e4;  ///< k [N/m^n]
+  double exponent = 1.5;             ///< n [-] (Hertzian-like stiffening)
+  double damping_s_m = 0.4;          ///< α, Hunt–Crossley damping factor [s/m]
+  double contact_left_m = 9.0e-3;    ///< d_L: pivot-to-contact distance on the left jaw [m]
+  double contact_right_m = 10.5e-3;  ///< d_R: pivot-to-contact distance on the right jaw [m]
+  double sensor_lever_m = 10e-3;     ///< d_s: jaw force sensor distance from the pivot [m]
 };
 
 struct GripperParams {
@@ -91,13 +91,18 @@ class GripperModel {
   [[nodiscard]] Outputs outputs(const State& x) const;
   /// A state at rest with the given link angles and every cable unstretched.
   [[nodiscard]] State restState(const std::array<double, kJoints>& link_rad) const;
+  /// Upper bound of the fastest decay rate |λ| of the linearised dynamics [1/s]: per body, the sum of every
+  /// damping-like slope (cable 2 b_e r², Coulomb F/ω_s, viscous) over its inertia, for tensions up to
+  /// kRateTensionN. RK4 is stable for |λ| h < 2.78; the simulator keeps |λ| h ≤ 2.
+  [[nodiscard]] double stiffestRate_1_s() const;
+  static constexpr double kRateTensionN = 20.0;  ///< cable tension assumed by stiffestRate_1_s [N]
   /// Capstan angle that leaves joint j's cable unstretched at link angle q_l and wrist angle ψ.
   [[nodiscard]] double motorForLink(std::size_t j, double link_rad, double wrist_rad) const;
 
  private:
   struct Contact {
-    double force_n = 0.0;          ///< along the line of contacts [N]
-    double compression_m = 0.0;    ///< δ [m]
+    double force_n = 0.0;           ///< along the line of contacts [N]
+    double compression_m = 0.0;     ///< δ [m]
     std::array<double, 2> arm_m{};  ///< ∂gap/∂θ_j: moment arm of the contact force about each jaw pivot [m]
   };
   [[nodiscard]] Contact contact(const State& x) const;

@@ -55,25 +55,44 @@ bool encodeCycle(const SimSample& sample, const drv::Codec& codec, std::int64_t 
   return !saturated;
 }
 
+namespace {
+bool writeFiles(const SimConfig& config, const RecordingOptions& options, RecordingStats& stats,
+                std::string& error, int& created);
+}  // namespace
+
 bool writeRecording(const SimConfig& config, const RecordingOptions& options, RecordingStats& stats,
                     std::string& error) {
+  int created = 0;  // 1: the log was created, 2: the truth CSV too
+  if (writeFiles(config, options, stats, error, created)) return true;
+  // Never leave half a recording that looks like a whole one (but only remove what this call created).
+  if (created >= 1) std::remove(options.log_path.c_str());
+  if (created >= 2) std::remove(truthPath(options.log_path).c_str());
+  return false;
+}
+
+namespace {
+bool writeFiles(const SimConfig& config, const RecordingOptions& options, RecordingStats& stats,
+                std::string& error, int& created) {
   stats = {};
   if (options.start_time_us < 0) {
     error = "start time must not be negative";
     return false;
   }
   Simulator sim(config);  // validated config: throws std::invalid_argument otherwise
+  stats.substeps = sim.effectiveSubsteps();
   drv::CandumpWriter log;
   if (!log.open(options.log_path)) {
     error = log.error();
     return false;
   }
+  created = 1;
   const std::string csv_path = truthPath(options.log_path);
   std::unique_ptr<std::FILE, FileCloser> csv(std::fopen(csv_path.c_str(), "w"));
   if (!csv) {
     error = fmt::format("{}: {}", csv_path, std::strerror(errno));
     return false;
   }
+  created = 2;
   std::fputs(kTruthHeader, csv.get());
   const drv::Codec codec;
   std::array<drv::CanFrame, kFramesPerCycle> frames{};
@@ -91,16 +110,18 @@ bool writeRecording(const SimConfig& config, const RecordingOptions& options, Re
         return false;
       }
     }
-    std::fprintf(csv.get(),
-                 "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.6f,%.6f,%.6f,%.6f,%.6f\n",
-                 s.time_s, static_cast<unsigned>(s.sequence), s.motor_position_rad[0], s.motor_position_rad[1],
-                 s.motor_position_rad[2], s.motor_position_rad[3], s.applied_torque_nm[0], s.applied_torque_nm[1],
-                 s.applied_torque_nm[2], s.applied_torque_nm[3], s.link_position_rad[0], s.link_position_rad[1],
-                 s.link_position_rad[2], s.link_position_rad[3], s.true_force_n[0], s.true_force_n[1],
-                 s.measured_force_n[0], s.measured_force_n[1], s.contact_force_n);
+    std::fprintf(
+        csv.get(),
+        "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.6f,%.6f,%.6f,%.6f,%.6f\n",
+        s.time_s, static_cast<unsigned>(s.sequence), s.motor_position_rad[0], s.motor_position_rad[1],
+        s.motor_position_rad[2], s.motor_position_rad[3], s.applied_torque_nm[0], s.applied_torque_nm[1],
+        s.applied_torque_nm[2], s.applied_torque_nm[3], s.link_position_rad[0], s.link_position_rad[1],
+        s.link_position_rad[2], s.link_position_rad[3], s.true_force_n[0], s.true_force_n[1],
+        s.measured_force_n[0], s.measured_force_n[1], s.contact_force_n);
     ++stats.cycles;
     stats.frames += frames.size();
-    for (std::size_t j = 0; j < 2; ++j) stats.max_true_force_n[j] = std::max(stats.max_true_force_n[j], s.true_force_n[j]);
+    for (std::size_t j = 0; j < 2; ++j)
+      stats.max_true_force_n[j] = std::max(stats.max_true_force_n[j], s.true_force_n[j]);
   }
   if (!log.close()) {
     error = log.error();
@@ -112,5 +133,7 @@ bool writeRecording(const SimConfig& config, const RecordingOptions& options, Re
   }
   return true;
 }
+
+}  // namespace
 
 }  // namespace gripforce::cli::sim

@@ -21,8 +21,8 @@ static_assert(kFramesPerCycle * kFrameSpacingUs < 1000, "a cycle's frames must f
 inline constexpr std::int64_t kDefaultStartTimeUs = 1'700'000'000'000'000;
 
 struct RecordingOptions {
-  std::string log_path;                          ///< candump log; the truth goes to log_path + ".truth.csv"
-  std::string interface_name = "vcan0";          ///< interface name written on every log line
+  std::string log_path;                  ///< candump log; the truth goes to log_path + ".truth.csv"
+  std::string interface_name = "vcan0";  ///< interface name written on every log line
   std::int64_t start_time_us = kDefaultStartTimeUs;  ///< timestamp of cycle 0's first frame [µs since epoch]
 };
 
@@ -30,6 +30,7 @@ struct RecordingStats {
   std::uint64_t cycles = 0;
   std::uint64_t frames = 0;
   std::array<double, 2> max_true_force_n{};  ///< largest noise-free force, left, right [N]
+  int substeps = 0;                          ///< RK4 steps per cycle used (Simulator::effectiveSubsteps)
 };
 
 /// The five frames of one cycle (motor 0..3, sensor), timestamped start + cycle·1 ms + i·kFrameSpacingUs.
@@ -41,7 +42,7 @@ struct RecordingStats {
 [[nodiscard]] std::string truthPath(const std::string& log_path);
 
 /// Simulates `config` and writes both files. On failure returns false and sets error (file, reason).
-[[nodiscard]] bool writeRecording(const SimConfig& config, const RecordingOptions& options, RecordingStats& stats,
-                                  std::string& error);
+[[nodiscard]] bool writeRecording(const SimConfig& config, const RecordingOptions& options,
+                                  RecordingStats& stats, std::string& error);
 
 }  // namespace gripforce::cli::sim

@@ -15,7 +15,9 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 /// Largest squeeze the planner asks of the nominal tube [N]. Cable stretch, friction and the slow integral
 /// action leave the true force at 40-70 % of it, so recorded grasps peak between about 0.2 and 3.7 N.
-constexpr double kSqueezeMaxN = 5.0;
+constexpr double kSqueezeMaxN = 4.6;
+/// |λ| h bound for the RK4 sub-step (stability limit 2.78 on the negative real axis).
+constexpr double kMaxRateTimesStep = 2.0;
 
 /// xoshiro256** (Blackman & Vigna 2018), seeded through splitmix64: fixed output on every platform.
 class Rng {
@@ -108,18 +110,20 @@ std::string validate(const SimConfig& c) {
   };
   if (!(c.duration_s > 0.0 && c.duration_s <= 1e6)) return bad("duration_s", c.duration_s, "0 < s <= 1e6");
   if (c.substeps < 1 || c.substeps > 10000) return bad("substeps", c.substeps, "1..10000");
-  if (!(c.friction_scale >= 0.0 && c.friction_scale <= 100.0))
-    return bad("friction_scale", c.friction_scale, "0..100");
+  if (!(c.friction_scale >= 0.0 && c.friction_scale <= 10.0))
+    return bad("friction_scale", c.friction_scale, "0..10");
   if (!(c.tube_stiffness_scale > 0.0 && c.tube_stiffness_scale <= 100.0))
     return bad("tube_stiffness_scale", c.tube_stiffness_scale, "0 < x <= 100");
-  if (!(c.lubrication >= 0.01 && c.lubrication <= 100.0)) return bad("lubrication", c.lubrication, "0.01..100");
+  if (!(c.lubrication >= 0.1 && c.lubrication <= 10.0)) return bad("lubrication", c.lubrication, "0.1..10");
   const MeasurementParams& m = c.measurement;
-  if (!(m.encoder_counts_per_rev >= 1.0)) return bad("encoder_counts_per_rev", m.encoder_counts_per_rev, ">= 1");
+  if (!(m.encoder_counts_per_rev >= 1.0))
+    return bad("encoder_counts_per_rev", m.encoder_counts_per_rev, ">= 1");
   if (!(m.torque_noise_sd_nm >= 0.0)) return bad("torque_noise_sd_nm", m.torque_noise_sd_nm, ">= 0");
   if (!(m.force_noise_sd_n >= 0.0)) return bad("force_noise_sd_n", m.force_noise_sd_n, ">= 0");
   if (!(m.force_spike_probability >= 0.0 && m.force_spike_probability <= 1.0))
     return bad("force_spike_probability", m.force_spike_probability, "0..1");
-  if (!(c.controller.torque_limit_nm > 0.0)) return bad("torque_limit_nm", c.controller.torque_limit_nm, "> 0");
+  if (!(c.controller.torque_limit_nm > 0.0))
+    return bad("torque_limit_nm", c.controller.torque_limit_nm, "> 0");
   return {};
 }
 
@@ -138,6 +142,8 @@ struct Simulator::Impl {
   SimConfig config;
   GripperParams params;
   GripperModel model;
+  int substeps = static_cast<int>(
+      std::max<double>(config.substeps, std::ceil(model.stiffestRate_1_s() * kCycleS / kMaxRateTimesStep)));
   Rng rng_jaws{config.seed, kStreamJaws};
   Rng rng_wrist{config.seed, kStreamWrist};
   Rng rng_roll{config.seed, kStreamRoll};
@@ -186,15 +192,17 @@ struct Simulator::Impl {
       const JointParams& nominal = config.gripper.joint[j];
       // Link-side torque reaches the capstan divided by r_l/r_m (equal power through the cable).
       pid[j].friction_ff_nm =
-          cp.friction_feedforward * (nominal.motor_coulomb_nm + (nominal.link_coulomb_nm + nominal.pulley_coulomb_n *
-                                                                                              nominal.link_radius_m) /
-                                                                    ratio);
+          cp.friction_feedforward *
+          (nominal.motor_coulomb_nm +
+           (nominal.link_coulomb_nm + nominal.pulley_coulomb_n * nominal.link_radius_m) / ratio);
       pid[j].prev_pos_rad = quantise(motorPos(x, j));
     }
     vel_alpha = 1.0 - std::exp(-2.0 * kPi * cp.velocity_filter_hz * kCycleS);
   }
 
-  [[nodiscard]] double quantise(double q) const { return std::round(q / encoder_step_rad) * encoder_step_rad; }
+  [[nodiscard]] double quantise(double q) const {
+    return std::round(q / encoder_step_rad) * encoder_step_rad;
+  }
 
   /// Opening seen by the tube, d_L sin θ_L + d_R sin θ_R [m].
   [[nodiscard]] double gap(double th_l, double th_r) const {
@@ -218,7 +226,7 @@ struct Simulator::Impl {
   void planJaws(double t) {
     const MotionLimits& lim = config.limits;
     const double jmin = lim.jaw_min_rad * lim.margin, jmax = lim.jaw_max_rad * lim.margin;
-    const double speed = rng_jaws.uniform(0.3, 1.0) * lim.jaw_speed_rad_s * lim.speed_margin;
+    const double speed = rng_jaws.uniform(0.5, 1.0) * lim.jaw_speed_rad_s * lim.speed_margin;
     std::array<double, 2> target{};
     double hold = 0.0;
     const bool grip = params.tube.present;
@@ -238,11 +246,14 @@ struct Simulator::Impl {
           const double stretch_m = force_n * arm[s] / r_l / (2.0 * config.gripper.cable_stiffness_n_m);
           target[s] = (s == 0 ? h + yaw : h - yaw) - stretch_m / r_l;
         }
-        hold = rng_jaws.uniform(0.4, 1.5);
+        hold = rng_jaws.uniform(0.3, 1.2);
       } else {
-        const double h = rng_jaws.uniform(0.75, jmax - std::abs(yaw));
+        // Mostly a short release just clear of the tube (gap ≥ 1.2 D), one in four a wide open to the limit.
+        const double wide = jmax - std::abs(yaw);
+        const double h =
+            rng_jaws.uniform() < 0.25 ? rng_jaws.uniform(0.9, wide) : rng_jaws.uniform(0.72, 0.9);
         target = {h + yaw, h - yaw};
-        hold = rng_jaws.uniform(0.2, 0.8);
+        hold = rng_jaws.uniform(0.1, 0.5);
       }
     } else {
       // Free motion: open and near-close anywhere in the seed range; the jaws never touch each other
@@ -261,8 +272,8 @@ struct Simulator::Impl {
 
   static void planAxis(Move<1>& move, Rng& rng, double t, double limit, double speed, double margin,
                        double speed_margin) {
-    move.start(t, {rng.uniform(-limit * margin, limit * margin)}, rng.uniform(0.3, 1.0) * speed * speed_margin,
-               rng.uniform(0.0, 0.6));
+    move.start(t, {rng.uniform(-limit * margin, limit * margin)},
+               rng.uniform(0.3, 1.0) * speed * speed_margin, rng.uniform(0.0, 0.6));
   }
 
   void references(double t, std::array<double, kJoints>& ref, std::array<double, kJoints>& ref_rate) {
@@ -270,7 +281,8 @@ struct Simulator::Impl {
     if (t >= jaws.hold_until_s) planJaws(t);
     if (config.wrist_motion && t >= wrist.hold_until_s)
       planAxis(wrist, rng_wrist, t, lim.wrist_limit_rad, lim.wrist_speed_rad_s, lim.margin, lim.speed_margin);
-    if (t >= roll.hold_until_s) planAxis(roll, rng_roll, t, lim.roll_limit_rad, lim.roll_speed_rad_s, lim.margin, lim.speed_margin);
+    if (t >= roll.hold_until_s)
+      planAxis(roll, rng_roll, t, lim.roll_limit_rad, lim.roll_speed_rad_s, lim.margin, lim.speed_margin);
     std::array<double, 2> jp{}, jv{};
     std::array<double, 1> p1{}, v1{};
     jaws.eval(t, jp, jv);
@@ -341,8 +353,8 @@ struct Simulator::Impl {
       tau[j] = u_sat;
     }
 
-    const double h = kCycleS / config.substeps;
-    for (int i = 0; i < config.substeps; ++i) model.rk4Step(x, tau, h);
+    const double h = kCycleS / substeps;
+    for (int i = 0; i < substeps; ++i) model.rk4Step(x, tau, h);
     ++cycle;
   }
 };
@@ -358,6 +370,8 @@ Simulator::Simulator(const SimConfig& config) {
 Simulator::~Simulator() = default;
 
 const GripperParams& Simulator::gripper() const { return impl_->params; }
+
+int Simulator::effectiveSubsteps() const { return impl_->substeps; }
 
 bool Simulator::next(SimSample& out) {
   if (impl_->cycle >= total_cycles_) return false;

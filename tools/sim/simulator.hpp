@@ -25,20 +25,21 @@ enum class Scenario : std::uint8_t {
   kFree,  ///< the same kind of motion with no tube: the true grip force is exactly zero
 };
 
-inline constexpr double kCycleHz = 1000.0;        ///< control and sampling rate [Hz]
+inline constexpr double kCycleHz = 1000.0;         ///< control and sampling rate [Hz]
 inline constexpr double kCycleS = 1.0 / kCycleHz;  ///< control period [s]
 
 /// Seed motion ranges (RA-L 2017 §IV-B) and the assumed roll range.
 struct MotionLimits {
-  double jaw_min_rad = -0.87;           ///< seed: jaws between −0.87 …
-  double jaw_max_rad = 1.39;            ///< … and 1.39 rad
-  double jaw_speed_rad_s = 0.57;        ///< seed: jaw angular speed up to 0.57 rad/s
-  double wrist_limit_rad = 0.87;        ///< seed: wrist between −0.87 and 0.87 rad
-  double wrist_speed_rad_s = 0.75;      ///< seed: wrist speed up to 0.75 rad/s
-  double roll_limit_rad = 0.8;          ///< assumed (the seed gives no roll range)
-  double roll_speed_rad_s = 0.5;        ///< assumed
-  double margin = 0.97;                 ///< references stay within this fraction of each range
-  double speed_margin = 0.9;            ///< reference peak speeds stay within this fraction (tracking overshoot)
+  double jaw_min_rad = -0.87;       ///< seed: jaws between −0.87 …
+  double jaw_max_rad = 1.39;        ///< … and 1.39 rad
+  double jaw_speed_rad_s = 0.57;    ///< seed: jaw angular speed up to 0.57 rad/s
+  double wrist_limit_rad = 0.87;    ///< seed: wrist between −0.87 and 0.87 rad
+  double wrist_speed_rad_s = 0.75;  ///< seed: wrist speed up to 0.75 rad/s
+  double roll_limit_rad = 0.8;      ///< assumed (the seed gives no roll range)
+  double roll_speed_rad_s = 0.5;    ///< assumed
+  double margin = 0.9;              ///< references stay within this fraction of each range (under grasp
+                                    ///< loads the links deviate by their cable stretch, up to ~0.07 rad)
+  double speed_margin = 0.85;       ///< reference peak speeds stay within this fraction (tracking overshoot)
 };
 
 /// Sensor models of the recording.
@@ -53,23 +54,24 @@ struct MeasurementParams {
 
 /// 1 kHz PID on each capstan position (discrete, on the quantised encoder), torque-saturated.
 struct ControllerParams {
-  double bandwidth_hz = 25.0;        ///< closed-loop bandwidth used to place the gains [Hz]
-  double damping_ratio = 0.8;        ///< [-]
-  double integral_ratio = 0.2;       ///< integral corner as a fraction of the bandwidth [-]
-  double velocity_filter_hz = 150.0; ///< first-order low-pass on the differentiated encoder [Hz]
-  double torque_limit_nm = 0.2;      ///< drive torque saturation [N·m] (protocol field: ±0.327 N·m)
-  double friction_feedforward = 1.0; ///< fraction of the nominal Coulomb friction fed forward [-]
+  double bandwidth_hz = 25.0;         ///< closed-loop bandwidth used to place the gains [Hz]
+  double damping_ratio = 0.8;         ///< [-]
+  double integral_ratio = 0.2;        ///< integral corner as a fraction of the bandwidth [-]
+  double velocity_filter_hz = 150.0;  ///< first-order low-pass on the differentiated encoder [Hz]
+  double torque_limit_nm = 0.2;       ///< drive torque saturation [N·m] (protocol field: ±0.327 N·m)
+  double friction_feedforward = 1.0;  ///< fraction of the nominal Coulomb friction fed forward [-]
 };
 
 struct SimConfig {
   Scenario scenario = Scenario::kGrip;
-  double duration_s = 10.0;             ///< recording length [s]; cycles = round(duration_s · 1000)
-  std::uint64_t seed = 1;               ///< every random choice derives from it
-  int substeps = 50;                    ///< RK4 steps per 1 ms cycle (50 → 20 µs)
-  double friction_scale = 1.0;          ///< multiplies every friction term [-]
-  double tube_stiffness_scale = 1.0;    ///< multiplies the tube's k (the planner still assumes nominal) [-]
-  double lubrication = 1.0;             ///< >1: instrument Coulomb ÷ x, viscous × x (GripperParams) [-]
-  bool wrist_motion = true;             ///< false: the wrist reference stays at 0 rad
+  double duration_s = 10.0;           ///< recording length [s]; cycles = round(duration_s · 1000)
+  std::uint64_t seed = 1;             ///< every random choice derives from it
+  int substeps = 25;                  ///< RK4 steps per 1 ms cycle (25 → 40 µs); raised automatically
+                                      ///< when overrides make the dynamics stiffer (effectiveSubsteps())
+  double friction_scale = 1.0;        ///< multiplies every friction term [-]
+  double tube_stiffness_scale = 1.0;  ///< multiplies the tube's k (the planner still assumes nominal) [-]
+  double lubrication = 1.0;           ///< >1: instrument Coulomb ÷ x, viscous × x (GripperParams) [-]
+  bool wrist_motion = true;           ///< false: the wrist reference stays at 0 rad
   GripperParams gripper = GripperParams::nominal();  ///< before the scale factors above are applied
   MotionLimits limits{};
   MeasurementParams measurement{};
@@ -81,19 +83,19 @@ struct SimConfig {
 
 /// One 1 kHz cycle: what the drives and the force sensor report, and the truth behind it.
 struct SimSample {
-  std::uint64_t cycle = 0;                         ///< 0, 1, 2, …
-  double time_s = 0.0;                             ///< cycle · 1 ms [s]
-  std::uint8_t sequence = 0;                       ///< cycle mod 256
+  std::uint64_t cycle = 0;                              ///< 0, 1, 2, …
+  double time_s = 0.0;                                  ///< cycle · 1 ms [s]
+  std::uint8_t sequence = 0;                            ///< cycle mod 256
   std::array<double, kJoints> measured_position_rad{};  ///< quantised capstan encoders [rad]
   std::array<double, kJoints> measured_torque_nm{};     ///< applied torque + current-sensing noise [N·m]
-  std::array<double, 2> measured_force_n{};        ///< jaw force sensor, left, right, with noise [N]
+  std::array<double, 2> measured_force_n{};             ///< jaw force sensor, left, right, with noise [N]
   std::array<double, kJoints> motor_position_rad{};     ///< true capstan angle [rad]
   std::array<double, kJoints> applied_torque_nm{};      ///< Γ held over the cycle ending now [N·m]
   std::array<double, kJoints> link_position_rad{};      ///< true roll, wrist, jaw L, jaw R angles [rad]
   std::array<double, kJoints> link_velocity_rad_s{};    ///< their rates [rad/s]
   std::array<double, kJoints> reference_rad{};          ///< controller's link-angle reference [rad]
-  std::array<double, 2> true_force_n{};            ///< noise-free sensor-referred grip force L, R [N]
-  double contact_force_n = 0.0;                    ///< tube contact force along the line of contacts [N]
+  std::array<double, 2> true_force_n{};                 ///< noise-free sensor-referred grip force L, R [N]
+  double contact_force_n = 0.0;                         ///< tube contact force along the line of contacts [N]
 };
 
 class Simulator {
@@ -106,6 +108,8 @@ class Simulator {
   [[nodiscard]] std::uint64_t totalCycles() const { return total_cycles_; }
   /// The effective physics parameters (scales applied).
   [[nodiscard]] const GripperParams& gripper() const;
+  /// RK4 steps per cycle actually used: max(config.substeps, ⌈λ_max · 1 ms / 2⌉).
+  [[nodiscard]] int effectiveSubsteps() const;
   /// Produces the next cycle; false once totalCycles() have been produced.
   bool next(SimSample& out);
 

@@ -1,0 +1,210 @@
+// SPDX-License-Identifier: MIT
+#include "estimators/gp_ukf.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace gripforce::est {
+
+namespace {
+bool positiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
+
+template <int D>
+bool weightsFor(const UnscentedParams& p, double& w0m, double& w0c, double& wi, double& gamma) {
+  UnscentedWeights<D> w;
+  if (!w.compute(p)) return false;
+  w0m = w.mean(0);
+  w0c = w.covariance(0);
+  wi = w.mean(1);
+  gamma = w.gamma;
+  return true;
+}
+}  // namespace
+
+std::string validate(const GpUkfConfig& c) {
+  for (std::size_t k = 0; k < kGpMaxDims; ++k) {
+    if (!positiveFinite(c.input_sd[k])) return "input_sd[" + std::to_string(k) + "] must be > 0";
+  }
+  if (!positiveFinite(c.force_rw_n_per_sqrt_s)) return "force_rw_n_per_sqrt_s must be > 0";
+  if (!positiveFinite(c.max_dt_s)) return "max_dt_s must be > 0";
+  double a, b, e, g;
+  if (!weightsFor<kGpMaxDims>(c.unscented, a, b, e, g) || !weightsFor<2>(c.unscented, a, b, e, g)) {
+    return "unscented: alpha, kappa give n + lambda <= 0";
+  }
+  return {};
+}
+
+bool GpMeanEvaluator::load(const GpJawModel& m, std::string& error) {
+  n_ = 0;
+  const std::size_t n = m.size();
+  const std::size_t d = m.dims;
+  if (d < 1 || d > kGpMaxDims || n < 1 || n > kGpMaxPoints || m.inputs.size() != n * d ||
+      m.alpha.size() != n) {
+    error = "GP mean: model sizes inconsistent";
+    return false;
+  }
+  d_ = d;
+  shift_.fill(0.0);
+  scale_.fill(0.0);
+  for (std::size_t k = 0; k < d; ++k) {
+    shift_[k] = m.norm.input_mean[k];
+    scale_[k] = 1.0 / (m.norm.input_scale[k] * m.hyper.length_scale[k]);
+  }
+  sf2_ = m.hyper.signal_sd * m.hyper.signal_sd;
+  y_mean_n_ = m.norm.output_mean_n;
+  y_scale_n_ = m.norm.output_scale_n;
+  z_.assign(n * d, 0.0);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t k = 0; k < d; ++k) z_[i * d + k] = (m.inputs[i * d + k] - shift_[k]) * scale_[k];
+  alpha_ = m.alpha;
+  n_ = n;
+  return true;
+}
+
+double GpMeanEvaluator::mean(const GpVector& x_raw) const noexcept {
+  // GPML Alg. 2.1 line 4 in the standardised space: μ = μ_y + s_y Σᵢ αᵢ σ_f² exp(−½ |z − zᵢ|²).
+  GpVector z{};
+  for (std::size_t k = 0; k < d_; ++k) z[k] = (x_raw[k] - shift_[k]) * scale_[k];
+  double acc = 0.0;
+  const double* zi = z_.data();
+  for (std::size_t i = 0; i < n_; ++i, zi += d_) {
+    double r2 = 0.0;
+    for (std::size_t k = 0; k < d_; ++k) {
+      const double dz = z[k] - zi[k];
+      r2 += dz * dz;
+    }
+    acc += alpha_[i] * std::exp(-0.5 * r2);
+  }
+  return y_mean_n_ + y_scale_n_ * sf2_ * acc;
+}
+
+bool GpUkf::load(const GpModel& model, GpVarianceMode mode, const GpUkfConfig& config, std::string& error) {
+  loaded_ = false;
+  if (std::string m = validate(config); !m.empty()) {
+    error = "GP-UKF config: " + m;
+    return false;
+  }
+  const EstimatorKind k = model.features.kind;
+  if (k != EstimatorKind::kGp2 && k != EstimatorKind::kGp3) {
+    error = "GP-UKF needs a GP2 or GP3 model";
+    return false;
+  }
+  for (std::size_t j = 0; j < kJaws; ++j) {
+    if (model.jaws[j].dims != model.features.dims()) {
+      error = "GP-UKF: jaw " + std::to_string(j) + " input dimension does not match the feature config";
+      return false;
+    }
+    if (!jaws_[j].predictor.load(model.jaws[j], mode, error)) return false;
+    if (!jaws_[j].mean.load(model.jaws[j], error)) return false;
+  }
+  dims_ = model.features.dims();
+  bool ok = false;
+  switch (dims_) {
+    case 1:
+      ok = weightsFor<1>(config.unscented, w0m_, w0c_, wi_, gamma_);
+      break;
+    case 2:
+      ok = weightsFor<2>(config.unscented, w0m_, w0c_, wi_, gamma_);
+      break;
+    case 3:
+      ok = weightsFor<3>(config.unscented, w0m_, w0c_, wi_, gamma_);
+      break;
+    case 4:
+      ok = weightsFor<4>(config.unscented, w0m_, w0c_, wi_, gamma_);
+      break;
+    default:
+      break;
+  }
+  if (!ok) {
+    error = "GP-UKF: no valid sigma points for this input dimension";
+    return false;
+  }
+  config_ = config;
+  builder_ = GpFeatureBuilder(model.features);
+  kind_ = k == EstimatorKind::kGp2 ? EstimatorKind::kGp2Ukf : EstimatorKind::kGp3Ukf;
+  loaded_ = true;
+  reset();
+  return true;
+}
+
+void GpUkf::reset() {
+  builder_.reset();
+  for (Jaw& jaw : jaws_) {
+    jaw.initialised = false;
+    jaw.force_n = 0.0;
+    jaw.p_n2 = 0.0;
+  }
+}
+
+void GpUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
+  if (!loaded_) {
+    for (JawEstimate& e : out) e = JawEstimate{0.0, -1.0, est_flags::kDegraded};
+    return;
+  }
+  std::array<GpVector, kJaws> x{};
+  builder_.build(in, x);
+  const bool dt_ok = std::isfinite(in.dt_s) && in.dt_s > 0.0;
+  for (std::size_t j = 0; j < kJaws; ++j) {
+    Jaw& jaw = jaws_[j];
+    bool finite = dt_ok;
+    for (std::size_t k = 0; k < dims_; ++k) finite = finite && std::isfinite(x[j][k]);
+    if (!finite) {
+      out[j] = JawEstimate{jaw.force_n, -1.0, est_flags::kDegraded};
+      continue;
+    }
+    // Centre point: the full prediction (mean, latent σ, OOD) of GP2/GP3.
+    GpPrediction c;
+    jaw.predictor.predict(x[j], c);
+    // Sigma points of N(x, diag(σ_u²)): χ±ₖ = x ± γ σ_k e_k (the columns of the diagonal factor) [WM00 eq.
+    // 15].
+    double sum = 0.0;
+    std::array<double, 2 * kGpMaxDims> mu{};
+    for (std::size_t k = 0; k < dims_; ++k) {
+      GpVector xp = x[j];
+      GpVector xm = x[j];
+      xp[k] += gamma_ * config_.input_sd[k];
+      xm[k] -= gamma_ * config_.input_sd[k];
+      mu[2 * k] = jaw.mean.mean(xp);
+      mu[2 * k + 1] = jaw.mean.mean(xm);
+      sum += mu[2 * k] + mu[2 * k + 1];
+    }
+    const double y = w0m_ * c.mean_n + wi_ * sum;
+    double var_ut = w0c_ * (c.mean_n - y) * (c.mean_n - y);
+    for (std::size_t i = 0; i < 2 * dims_; ++i) var_ut += wi_ * (mu[i] - y) * (mu[i] - y);
+    const double r = std::max(0.0, var_ut) + c.latent_sd_n * c.latent_sd_n + 1e-12;  // R = var_ut + var_gp
+    jaw.noise_n2 = std::max(0.0, c.sigma_n * c.sigma_n - c.latent_sd_n * c.latent_sd_n);
+    jaw.y_n = y;
+    jaw.r_n2 = r;
+    if (!jaw.initialised || in.dt_s > config_.max_dt_s) {
+      jaw.force_n = y;
+      jaw.p_n2 = r;
+      jaw.initialised = true;
+    } else {
+      // Random-walk force state (Algorithm 1: P_q = P + Q), then the scalar Kalman update with (y, R).
+      const double q = config_.force_rw_n_per_sqrt_s;
+      const double p_pred = jaw.p_n2 + q * q * in.dt_s;
+      const double gain = p_pred / (p_pred + r);
+      jaw.force_n += gain * (y - jaw.force_n);
+      jaw.p_n2 = (1.0 - gain) * p_pred;
+    }
+    std::uint8_t flags = est_flags::kValid;
+    if (c.out_of_distribution) flags |= est_flags::kOutOfDistribution;
+    out[j] = JawEstimate{jaw.force_n, std::sqrt(jaw.p_n2 + jaw.noise_n2), flags};
+  }
+}
+
+void GpUkf::skip(double dt_s, CycleOutput& out) noexcept {
+  for (std::size_t j = 0; j < kJaws; ++j) {
+    Jaw& jaw = jaws_[j];
+    if (!loaded_ || !jaw.initialised || !std::isfinite(dt_s) || dt_s <= 0.0 || dt_s > config_.max_dt_s) {
+      jaw.initialised = false;
+      out[j] = JawEstimate{jaw.force_n, -1.0, est_flags::kStale};
+      continue;
+    }
+    const double q = config_.force_rw_n_per_sqrt_s;
+    jaw.p_n2 += q * q * dt_s;
+    out[j] = JawEstimate{jaw.force_n, std::sqrt(jaw.p_n2 + jaw.noise_n2), est_flags::kStale};
+  }
+}
+
+}  // namespace gripforce::est

@@ -1,0 +1,104 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// GP2UKF / GP3UKF: the GP-based UKF of Li & Hannaford (RA-L 2017, Algorithm 1) on the frozen GP2/GP3 model.
+//
+// Algorithm 1 draws sigma points of "X_s", passes them through the trained GP and recovers a mean and a
+// covariance (eqs. 3-4 and the two sums after them), but leaves open what X_s is. The choice made here:
+//   1. X_s is the GP input u (q_m, Γ[, q̇_m]) *as measured*: u ~ N(u_meas, Σ_u), Σ_u = diag(σ_u²) from the
+//      encoder quantisation, the current-sensing noise and the velocity filter's σ (GpUkfConfig).
+//   2. Unscented transform of that Gaussian through the frozen GP mean μ(·): 2D + 1 sigma points,
+//      y = Σ Wᵐ μ(χᵢ), var_ut = Σ Wᶜ (μ(χᵢ) − y)² — how much the input noise moves the force.
+//   3. The GP's own latent variance at the measured input, var_gp, is added: R = var_ut + var_gp is the
+//      variance of y as a pseudo-measurement of the true force.
+//   4. A random-walk force state f (Algorithm 1's "P_q = P_{t−1} + Q_t"): P⁻ = P + q² dt, then the scalar
+//      Kalman update with (y, R). Its output is smoother than GP2 and lags where the force turns quickly,
+//      the seed's qualitative finding (tests/gp_ukf_test.cpp). The GP's latent error is correlated in time,
+//      not white as the update assumes, so the filter is over-confident in averaging, i.e. "conservative".
+// The σ reported is that of a measured force, as for GP2: √(P + s_y² σ_n²).
+//
+// load() allocates (model-sized storage); step() and skip() never do.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "estimators/estimator.hpp"
+#include "estimators/gp_features.hpp"
+#include "estimators/gp_model.hpp"
+#include "estimators/gp_predictor.hpp"
+#include "estimators/ukf.hpp"
+
+namespace gripforce::est {
+
+struct GpUkfConfig {
+  /// 1 σ of each raw GP input, in the order of gp_features.hpp: position [rad], torque [N·m], velocity
+  /// [rad/s], wrist position [rad]. Defaults: 16-bit encoder quantum/√12 ≈ 3e-5 rad rounded up to 1e-4 for
+  /// timing jitter, the simulator's 1.5e-3 N·m current-sensing noise, a 0.05 rad/s velocity-filter σ.
+  GpVector input_sd{1e-4, 1.5e-3, 0.05, 1e-4};
+  double force_rw_n_per_sqrt_s = 1.0;  ///< q: random walk of the grip force [N/√s]
+  UnscentedParams unscented{};         ///< α, β, κ of the input sigma points (defaults 1, 2, 0)
+  double max_dt_s = 0.05;              ///< longer gaps restart the force state at the next cycle [s]
+};
+
+/// Empty when usable, else a message naming the offending key.
+[[nodiscard]] std::string validate(const GpUkfConfig& config);
+
+/// The GP predictive mean alone (GPML Alg. 2.1 line 4), O(N·D) per input: what the sigma points need.
+/// Matches GpJawPredictor::predict's mean (tests check 1e-12).
+class GpMeanEvaluator {
+ public:
+  [[nodiscard]] bool load(const GpJawModel& model, std::string& error);
+  [[nodiscard]] double mean(const GpVector& x_raw) const noexcept;
+  [[nodiscard]] std::size_t size() const { return n_; }
+
+ private:
+  std::size_t n_ = 0;
+  std::size_t d_ = 0;
+  GpVector shift_{};
+  GpVector scale_{};
+  double sf2_ = 0.0;
+  double y_mean_n_ = 0.0;
+  double y_scale_n_ = 1.0;
+  std::vector<double> z_;      ///< N×D scaled inputs, row-major
+  std::vector<double> alpha_;  ///< N
+};
+
+class GpUkf final : public Estimator {
+ public:
+  /// Prepares both jaws; the kind follows the model (GP2 → GP2UKF, GP3 → GP3UKF). False with a message on a
+  /// bad model or config.
+  [[nodiscard]] bool load(const GpModel& model, GpVarianceMode mode, const GpUkfConfig& config,
+                          std::string& error);
+  [[nodiscard]] bool loaded() const { return loaded_; }
+  [[nodiscard]] EstimatorKind kind() const override { return kind_; }
+  void reset() override;
+  void step(const CycleInput& in, CycleOutput& out) noexcept override;
+  /// Predict only: the force is held, its variance grows by q² dt; the output is stale, never valid.
+  void skip(double dt_s, CycleOutput& out) noexcept override;
+
+  /// Last pseudo-measurement of a jaw: UT mean and its variance R = var_ut + var_gp [N, N²].
+  [[nodiscard]] double lastMeasurement(std::size_t jaw) const { return jaws_[jaw].y_n; }
+  [[nodiscard]] double lastMeasurementVariance(std::size_t jaw) const { return jaws_[jaw].r_n2; }
+
+ private:
+  struct Jaw {
+    GpJawPredictor predictor;
+    GpMeanEvaluator mean;
+    bool initialised = false;
+    double force_n = 0.0;   ///< f
+    double p_n2 = 0.0;      ///< P
+    double noise_n2 = 0.0;  ///< s_y² σ_n² of the last prediction
+    double y_n = 0.0;
+    double r_n2 = 0.0;
+  };
+
+  GpUkfConfig config_{};
+  GpFeatureBuilder builder_{};
+  std::array<Jaw, kJaws> jaws_{};
+  EstimatorKind kind_ = EstimatorKind::kGp2Ukf;
+  std::size_t dims_ = 2;
+  double w0m_ = 0.0, w0c_ = 0.0, wi_ = 0.0, gamma_ = 1.0;  ///< UT weights for D = dims_ [WM00 eq. 15]
+  bool loaded_ = false;
+};
+
+}  // namespace gripforce::est

@@ -1,0 +1,186 @@
+// SPDX-License-Identifier: MIT
+#include "daemon/cycle_processor.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "support/alloc_counter.hpp"
+
+using namespace gripforce;
+using daemon::rt::CycleEvent;
+using daemon::rt::CycleProcessor;
+using daemon::rt::ForceFrames;
+using daemon::rt::MotorCycle;
+
+namespace {
+// A transparent estimator: force = jaw motor torque × 10, σ = 0.1; records what it was called with.
+class FakeEstimator final : public est::Estimator {
+ public:
+  est::EstimatorKind kind() const override { return est::EstimatorKind::kGp3; }
+  void reset() override { ++resets; }
+  void step(const est::CycleInput& in, est::CycleOutput& out) noexcept override {
+    ++steps;
+    last_dt = in.dt_s;
+    for (std::size_t j = 0; j < 2; ++j) {
+      out[j] = est::JawEstimate{in.torque_nm[2 + j] * 10.0, 0.1,
+                                static_cast<std::uint8_t>(est::est_flags::kValid | extra_flags)};
+    }
+    if (nan) out[0].force_n = std::nan("");
+  }
+  void skip(double dt_s, est::CycleOutput& out) noexcept override {
+    ++skips;
+    last_dt = dt_s;
+    out = est::CycleOutput{};
+  }
+  int steps = 0, skips = 0, resets = 0;
+  double last_dt = 0.0;
+  std::uint8_t extra_flags = 0;
+  bool nan = false;
+};
+
+MotorCycle cycle(std::uint8_t seq, double tau_left, double tau_right, std::uint8_t mask = 0x0F) {
+  MotorCycle c;
+  c.sequence = seq;
+  c.received_mask = mask;
+  for (std::uint8_t m = 0; m < 4; ++m)
+    c.motor[m] = drv::MotorFeedback{m, 0.0, 0.0, seq, drv::motor_status::kEnabled};
+  c.motor[2].torque_nm = tau_left;
+  c.motor[3].torque_nm = tau_right;
+  return c;
+}
+
+drv::ForceEstimate decode(const drv::CanFrame& f) {
+  drv::Codec codec;
+  drv::Jaw jaw{};
+  drv::ForceEstimate fe;
+  EXPECT_EQ(codec.decodeForce(f, jaw, fe), drv::DecodeStatus::kOk);
+  return fe;
+}
+}  // namespace
+
+TEST(CycleProcessor, completeCycleRunsTheEstimatorAndEncodesBothJaws) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  (void)p.process(CycleEvent::kComplete, cycle(42, 0.1, 0.2), false, 0.0, frames);
+  EXPECT_EQ(e.steps, 1);
+  EXPECT_DOUBLE_EQ(e.last_dt, 1e-3);
+  EXPECT_EQ(frames[0].id, 0x210u);
+  EXPECT_EQ(frames[1].id, 0x211u);
+  const auto l = decode(frames[0]);
+  const auto r = decode(frames[1]);
+  EXPECT_NEAR(l.force_n, 1.0, 1e-3);
+  EXPECT_NEAR(r.force_n, 2.0, 1e-3);
+  EXPECT_NEAR(l.sigma_n, 0.1, 1e-3);
+  EXPECT_EQ(l.sequence, 42);
+  EXPECT_EQ(l.flags, drv::force_flags::kValid);
+  EXPECT_EQ(l.estimator, drv::EstimatorId::kGp3);
+}
+
+TEST(CycleProcessor, staleCycleHoldsLastGoodForceAndIsNeverValid) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  (void)p.process(CycleEvent::kComplete, cycle(1, 0.1, 0.2), false, 0.0, frames);
+  (void)p.process(CycleEvent::kStale, cycle(2, 0.3, 0.3, 0x03), false, 0.0, frames);
+  EXPECT_EQ(e.skips, 1);
+  const auto l = decode(frames[0]);
+  EXPECT_NEAR(l.force_n, 1.0, 1e-3);  // held
+  EXPECT_EQ(l.sequence, 2);
+  EXPECT_EQ(l.flags & drv::force_flags::kValid, 0);
+  EXPECT_NE(l.flags & drv::force_flags::kStale, 0);
+}
+
+TEST(CycleProcessor, skippedCyclesLengthenTheTimeStep) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  MotorCycle c = cycle(9, 0.0, 0.0);
+  c.skipped_before = 3;
+  (void)p.process(CycleEvent::kComplete, c, false, 0.0, frames);
+  EXPECT_DOUBLE_EQ(e.last_dt, 4e-3);
+}
+
+TEST(CycleProcessor, driveFaultMakesTheOutputInvalidAndDegraded) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  MotorCycle c = cycle(5, 0.1, 0.1);
+  c.motor[3].status |= drv::motor_status::kFault;
+  (void)p.process(CycleEvent::kComplete, c, false, 0.0, frames);
+  for (const auto& f : frames) {
+    EXPECT_EQ(decode(f).flags & drv::force_flags::kValid, 0);
+    EXPECT_NE(decode(f).flags & drv::force_flags::kDegraded, 0);
+  }
+}
+
+TEST(CycleProcessor, noEstimatorGivesDegradedInvalidFrames) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  ForceFrames frames;
+  (void)p.process(CycleEvent::kComplete, cycle(5, 0.1, 0.1), false, 0.0, frames);
+  const auto l = decode(frames[0]);
+  EXPECT_EQ(l.flags & drv::force_flags::kValid, 0);
+  EXPECT_NE(l.flags & drv::force_flags::kDegraded, 0);
+  EXPECT_EQ(l.estimator, drv::EstimatorId::kNone);
+  EXPECT_LT(l.sigma_n, 0.0);
+}
+
+TEST(CycleProcessor, nonFiniteEstimateIsNeverValid) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  e.nan = true;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  (void)p.process(CycleEvent::kComplete, cycle(5, 0.1, 0.1), false, 0.0, frames);
+  EXPECT_EQ(decode(frames[0]).flags & drv::force_flags::kValid, 0);
+  EXPECT_NE(decode(frames[1]).flags & drv::force_flags::kValid, 0);
+}
+
+TEST(CycleProcessor, overrunAndEstimatorFlagsAreCarried) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  e.extra_flags = est::est_flags::kOutOfDistribution;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  (void)p.process(CycleEvent::kComplete, cycle(5, 0.1, 0.1), true, 0.0, frames);
+  const auto l = decode(frames[0]);
+  EXPECT_NE(l.flags & drv::force_flags::kOverrun, 0);
+  EXPECT_NE(l.flags & drv::force_flags::kOutOfDistribution, 0);
+  EXPECT_NE(l.flags & drv::force_flags::kValid, 0);
+}
+
+TEST(CycleProcessor, latencyByteIsSetAfterEncoding) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  ForceFrames frames;
+  (void)p.process(CycleEvent::kComplete, cycle(5, 0.1, 0.1), false, 0.0, frames);
+  p.setLatency(frames, 123.0);
+  EXPECT_EQ(frames[0].data[7], 12);
+  p.setLatency(frames, 1e6);
+  EXPECT_EQ(frames[1].data[7], 255);
+}
+
+TEST(CycleProcessor, processDoesNotAllocate) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  const MotorCycle c = cycle(5, 0.1, 0.1);
+  test::AllocationScope scope;
+  for (int i = 0; i < 1000; ++i)
+    (void)p.process(i % 3 ? CycleEvent::kComplete : CycleEvent::kStale, c, false, 0.0, frames);
+  EXPECT_EQ(scope.count(), 0u);
+}

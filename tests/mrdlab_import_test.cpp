@@ -1,0 +1,267 @@
+// SPDX-License-Identifier: MIT
+// `gripforce import mrdlab` (tools/import/mrdlab.*, tools/cmd_import.cpp): the column mapping and scales on a
+// tiny synthetic run, clear errors for malformed files, and the real archives of ../shared/datasets read in
+// place (decompressed to a temporary directory; a visible skip where they are absent).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "drivers/candump_log.hpp"
+#include "drivers/protocol.hpp"
+#include "tools/import/mrdlab.hpp"
+
+namespace mrdlab = gripforce::cli::mrdlab;
+namespace drv = gripforce::drv;
+namespace fs = std::filesystem;
+
+namespace {
+
+class TempDir {
+ public:
+  TempDir() {
+    std::string pattern = (fs::temp_directory_path() / "mrdlab_import_test.XXXXXX").string();
+    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+    path_ = pattern;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  [[nodiscard]] const std::string& path() const { return path_; }
+  [[nodiscard]] std::string file(const std::string& name) const { return (fs::path(path_) / name).string(); }
+
+ private:
+  std::string path_;
+};
+
+void writeFile(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+}
+
+std::string errorOf(const std::string& path) {
+  try {
+    (void)mrdlab::readRun(path);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+int run(const std::string& command) {
+  const int status = std::system(command.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+const std::string kHeader =
+    "%This file containts data collection\n"
+    "%torque0AverageTorque=224.67\n"
+    "%Back-end Time [ms], Back-end CUI Encoder [counts], ...\n";
+
+const std::string kGripforce = std::string(GRIPFORCE_BINARY_DIR) + "/tools/gripforce";
+const std::string kDataset = std::string(GRIPFORCE_SHARED_DIR) + "/datasets/mrdlab-mis-tool";
+
+}  // namespace
+
+TEST(MrdlabImport, tinySyntheticRunMapsColumnsToTheProtocolWithDocumentedScales) {
+  TempDir dir;
+  // time, spindle enc, spindle torque, current, jaw enc, jaw torque, load cmd, drive cmd, gear enc, target
+  writeFile(dir.file("12.TXT"), kHeader +
+                                    "0.000,100.00,2000.00,0.100,800.00,-1000.00,0.40,0.05,1259.00,0.00\n"
+                                    "0.001,110.00,2100.00,0.120,801.00,-1200.00,0.40,0.06,1258.00,0.00\r\n"
+                                    "0.002,-120.00,-2200.00,-0.140,802.00,-1400.00,0.40,-0.07,1253.00,0.00\n"
+                                    "\n");
+  const mrdlab::Run r = mrdlab::readRun(dir.file("12.TXT"));
+  ASSERT_EQ(r.rows.size(), 3u);
+  EXPECT_EQ(r.header.size(), 3u);
+  EXPECT_EQ(r.line_of_row[2], 6u);
+
+  for (const auto surrogate : {mrdlab::TorqueSurrogate::kCurrent, mrdlab::TorqueSurrogate::kCommand,
+                               mrdlab::TorqueSurrogate::kSensor}) {
+    mrdlab::ImportOptions o;
+    o.torque = surrogate;
+    o.lever_arm_m = 0.008;
+    o.start_time_us = 5'000'000;
+    const std::string log = dir.file("12.log");
+    const mrdlab::ImportStats stats = mrdlab::writeRunLog(r, o, log);
+    EXPECT_EQ(stats.cycles, 3u);
+    EXPECT_EQ(stats.frames, 15u);
+    const auto records = drv::readCandumpLog(log);
+    ASSERT_EQ(records.size(), 15u);
+    const drv::Codec codec;
+    for (std::size_t k = 0; k < 3; ++k) {
+      const mrdlab::Row& row = r.rows[k];
+      for (std::size_t m = 0; m < 4; ++m) {
+        const auto& rec = records[5 * k + m];
+        EXPECT_EQ(rec.ifaceName(), "vcan0");
+        EXPECT_EQ(rec.frame.time_us,
+                  5'000'000 + static_cast<std::int64_t>(k) * 1000 + static_cast<std::int64_t>(m) * 125);
+        drv::MotorFeedback fb;
+        ASSERT_EQ(codec.decodeMotor(rec.frame, fb), drv::DecodeStatus::kOk);
+        EXPECT_EQ(fb.sequence, k);
+        if (m != 2) {  // drives the bench does not have: zero, not enabled
+          EXPECT_EQ(fb.status, 0);
+          EXPECT_EQ(fb.position_rad, 0.0);
+          EXPECT_EQ(fb.torque_nm, 0.0);
+          continue;
+        }
+        EXPECT_EQ(fb.status, drv::motor_status::kEnabled);
+        EXPECT_NEAR(fb.position_rad, row.spindle_counts * 0.00076699, 0.6e-6);
+        const double expected = surrogate == mrdlab::TorqueSurrogate::kCurrent ? row.current_a * 0.64
+                                : surrogate == mrdlab::TorqueSurrogate::kCommand
+                                    ? row.drive_command * -2.05 * 0.64
+                                    : row.spindle_torque_counts * 0.000039811;
+        EXPECT_NEAR(fb.torque_nm, expected, 0.6e-5) << "cycle " << k;
+      }
+      drv::SensorForce f;
+      ASSERT_EQ(codec.decodeSensor(records[5 * k + 4].frame, f), drv::DecodeStatus::kOk);
+      EXPECT_EQ(f.sequence, k);
+      // Grip force = −(jaw torque) / lever arm: the resistive load reads positive.
+      EXPECT_NEAR(f.force_n[0], -row.jaw_torque_counts * 0.000039811 / 0.008, 0.6e-3);
+      EXPECT_EQ(f.force_n[1], 0.0);
+    }
+    // Truth CSV beside the log: header with units and the jaw angle truth in rad.
+    std::ifstream csv(log + ".truth.csv");
+    std::string header, first;
+    std::getline(csv, header);
+    std::getline(csv, first);
+    EXPECT_EQ(header.rfind("time_s,seq,q_m_jaw_l_rad,tau_jaw_l_nm,", 0), 0u) << header;
+    EXPECT_NE(first.find(",1.25663706"), std::string::npos)
+        << "800 counts × 0.09° = 1.25663706 rad: " << first;
+  }
+}
+
+TEST(MrdlabImport, timeGapsAreKeptAsSequenceGaps) {
+  TempDir dir;
+  writeFile(dir.file("00.TXT"), kHeader +
+                                    "0.254,1,1,0.1,1,1,0.4,0.1,1,0\n"
+                                    "0.255,1,1,0.1,1,1,0.4,0.1,1,0\n"
+                                    "0.258,1,1,0.1,1,1,0.4,0.1,1,0\n");
+  const mrdlab::ImportStats stats =
+      mrdlab::writeRunLog(mrdlab::readRun(dir.file("00.TXT")), {}, dir.file("g.log"));
+  EXPECT_EQ(stats.gaps, 1u);
+  const auto records = drv::readCandumpLog(dir.file("g.log"));
+  drv::SensorForce f;
+  const drv::Codec codec;
+  const std::array<unsigned, 3> expected_seq{254, 255, 2};  // cycle 258 wraps to 2
+  for (std::size_t k = 0; k < 3; ++k) {
+    ASSERT_EQ(codec.decodeSensor(records[5 * k + 4].frame, f), drv::DecodeStatus::kOk);
+    EXPECT_EQ(f.sequence, expected_seq[k]);
+  }
+  EXPECT_EQ(records[10].frame.time_us, 1'700'000'000'000'000 + 258'000);
+}
+
+TEST(MrdlabImport, malformedFilesAreRejectedNamingFileAndLine) {
+  TempDir dir;
+  const std::string good = "0.000,1,2,3,4,5,6,7,8,9\n";
+  struct Case {
+    std::string body;
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {good + "0.001,1,2,3,4,5,6,7,8\n", ":5: 9 columns, expected 10"},
+      {good + "0.001,1,2,3,4,5,6,7,8,9,10\n", ":5: more than 10 columns"},
+      {good + "0.001,1,2,abc,4,5,6,7,8,9\n", ":5: column 4: 'abc' is not a finite number"},
+      {good + "0.001,1,2,,4,5,6,7,8,9\n", ":5: column 4: '' is not a finite number"},
+      {good + "0.001,1,2,nan,4,5,6,7,8,9\n", ":5: column 4"},
+      {good + "0.000,1,2,3,4,5,6,7,8,9\n", ":5: time 0 s does not increase"},
+      {good + "%late header\n", ":5: header line"},
+      {"", ": no data rows"},
+  };
+  for (std::size_t i = 0; i < cases.size(); ++i) {
+    const std::string path = dir.file("bad" + std::to_string(i) + ".TXT");
+    writeFile(path, kHeader + cases[i].body);
+    const std::string message = errorOf(path);
+    EXPECT_EQ(message.rfind(path, 0), 0u) << message;
+    EXPECT_NE(message.find(cases[i].expected), std::string::npos) << message;
+  }
+  EXPECT_NE(errorOf(dir.file("missing.TXT")).find("missing.TXT: cannot open"), std::string::npos);
+}
+
+TEST(MrdlabImport, cliRejectsBadInputWithExitCode2AndLeavesNoPartialLog) {
+  TempDir dir;
+  writeFile(dir.file("01.TXT"), kHeader + "0.000,1,2,3,4,5,6,7,8,9\n0.001,1,2,3,4,5,6,7\n");
+  EXPECT_EQ(
+      run(kGripforce + " import mrdlab " + dir.file("01.TXT") + " -o " + dir.file("o.log") + " 2>/dev/null"),
+      2);
+  EXPECT_FALSE(fs::exists(dir.file("o.log")));
+  EXPECT_FALSE(fs::exists(dir.file("o.log.truth.csv")));
+  EXPECT_NE(
+      run(kGripforce + " import mrdlab " + dir.file("01.TXT") + " -o x.log --lever-arm-m 0 2>/dev/null"), 0);
+  EXPECT_NE(run(kGripforce + " import mrdlab " + dir.file("01.TXT") + " -o x.log --torque volts 2>/dev/null"),
+            0);
+  EXPECT_EQ(run(kGripforce + " import mrdlab --help >/dev/null"), 0);
+}
+
+TEST(MrdlabImport, realArchivesReadAndConvertInPlace) {
+  const std::vector<std::string> archives = {kDataset + "/Tool_4_Maryland_L_2.tar.xz",
+                                             kDataset + "/Tool_4_Maryland_L_4.tar.xz"};
+  for (const std::string& archive : archives) {
+    if (!fs::exists(archive)) GTEST_SKIP() << "dataset absent: " << archive << " (CI has ../shared/datasets)";
+  }
+  for (const std::string& archive : archives) {
+    TempDir dir;
+    ASSERT_EQ(run("tar -xJf '" + archive + "' -C '" + dir.path() + "'"), 0) << archive;
+    const std::string folder = (fs::path(dir.path()) / fs::path(archive).stem().stem()).string();
+    const std::vector<std::string> runs = mrdlab::listRuns(folder);
+    ASSERT_GE(runs.size(), 20u) << folder;
+    std::size_t converted = 0;
+    for (std::size_t i = 0; i < runs.size(); ++i) {
+      const mrdlab::Run r = mrdlab::readRun(runs[i]);
+      ASSERT_GE(r.rows.size(), 19'000u) << runs[i];
+      // 1 kHz: the median step is 1 ms.
+      std::vector<double> dt;
+      for (std::size_t k = 1; k < r.rows.size(); ++k) dt.push_back(r.rows[k].time_s - r.rows[k - 1].time_s);
+      std::nth_element(dt.begin(), dt.begin() + static_cast<std::ptrdiff_t>(dt.size() / 2), dt.end());
+      EXPECT_NEAR(dt[dt.size() / 2], 1e-3, 1e-6) << runs[i];
+      if (i % 5 != 0) continue;  // convert a spread of runs (every torque level of some frequencies)
+      const std::string log = dir.file("run.log");
+      const mrdlab::ImportStats stats = mrdlab::writeRunLog(r, {}, log);
+      EXPECT_EQ(stats.cycles, r.rows.size());
+      EXPECT_EQ(stats.gaps, 0u) << runs[i];
+      const auto records = drv::readCandumpLog(log);
+      ASSERT_EQ(records.size(), 5 * r.rows.size());
+      const drv::Codec codec;
+      double force_sum = 0.0;
+      for (std::size_t k = 0; k < r.rows.size(); ++k) {
+        drv::SensorForce f;
+        ASSERT_EQ(codec.decodeSensor(records[5 * k + 4].frame, f), drv::DecodeStatus::kOk);
+        force_sum += f.force_n[0];
+        ASSERT_LT(std::abs(f.force_n[0]), 30.0);
+      }
+      // The documented sign: the bench's resistive load is a positive grip force on average.
+      EXPECT_GT(force_sum / static_cast<double>(r.rows.size()), 0.0) << runs[i];
+      ++converted;
+    }
+    EXPECT_GE(converted, 4u);
+  }
+}
+
+TEST(MrdlabImport, cliConvertsAWholeArchive) {
+  const std::string archive = kDataset + "/Tool_4_Maryland_L_2.tar.xz";
+  if (!fs::exists(archive)) GTEST_SKIP() << "dataset absent: " << archive << " (CI has ../shared/datasets)";
+  TempDir dir;
+  const std::string out = dir.file("out");
+  ASSERT_EQ(run(kGripforce + " import mrdlab '" + archive + "' -o '" + out + "' --torque sensor >/dev/null"),
+            0);
+  std::size_t logs = 0, csvs = 0;
+  for (const auto& e : fs::directory_iterator(out)) {
+    const std::string name = e.path().filename().string();
+    if (name.size() > 4 && name.compare(name.size() - 4, 4, ".log") == 0) ++logs;
+    if (name.find(".log.truth.csv") != std::string::npos) ++csvs;
+  }
+  EXPECT_EQ(logs, 20u);
+  EXPECT_EQ(csvs, 20u);
+  // The output directory holds the logs and their truth files only.
+  EXPECT_EQ(logs + csvs,
+            static_cast<std::size_t>(std::distance(fs::directory_iterator(out), fs::directory_iterator{})));
+}

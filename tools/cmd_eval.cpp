@@ -1,0 +1,162 @@
+// SPDX-License-Identifier: MIT
+// gripforce eval: accuracy of an estimator on a recording (the seed's Table II), either run offline through
+// the daemon's own cycle code, or read from the force frames gripforced wrote into a capture.
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "daemon/daemon_config.hpp"
+#include "daemon/estimator_factory.hpp"
+#include "drivers/candump_log.hpp"
+#include "drivers/config_toml.hpp"
+#include "estimators/gp_model.hpp"
+#include "tools/cli.hpp"
+#include "tools/evaluation.hpp"
+#include "tools/model_file.hpp"
+
+namespace gripforce::cli {
+namespace {
+
+struct EvalOptions {
+  std::string log;
+  std::string model;
+  std::string config;
+  std::string estimator = "auto";
+  std::string forces;
+  std::string truth;
+  bool sensor_truth = false;
+  std::string write_forces;
+  std::string write_csv;
+};
+
+int runEval(const EvalOptions& o) {
+  daemon::DaemonConfig config;
+  if (!o.config.empty()) config = daemon::loadDaemonConfig(o.config);
+  const std::vector<drv::CandumpRecord> records = drv::readCandumpLog(o.log);
+
+  std::vector<EstimateRow> outputs;
+  std::unique_ptr<est::Estimator> estimator;
+  if (!o.forces.empty()) {
+    std::uint64_t unpaired = 0;
+    outputs = readCapturedForces(drv::readCandumpLog(o.forces), config.protocol, unpaired);
+    std::printf("capture %s: %zu force-frame pairs, %llu unpaired frames\n", o.forces.c_str(), outputs.size(),
+                static_cast<unsigned long long>(unpaired));
+  } else {
+    if (o.model.empty() && o.estimator != "dynamic_ukf") {
+      std::fprintf(stderr, "eval: give --model MODEL (or --forces CAPTURE to score a daemon's output)\n");
+      return kExitBadInput;
+    }
+    if (!o.model.empty()) config.estimator.model_path = o.model;
+    if (o.estimator == "auto") {
+      const est::GpModel m = readModelFile(config.estimator.model_path);
+      config.estimator.kind = m.features.kind == est::EstimatorKind::kGp3 ? daemon::EstimatorChoice::kGp3
+                                                                          : daemon::EstimatorChoice::kGp2;
+    } else {
+      const char* names[] = {"gp2", "gp3", "gp2ukf", "gp3ukf", "dynamic_ukf"};
+      bool found = false;
+      for (int i = 0; i < 5; ++i) {
+        if (o.estimator == names[i]) {
+          config.estimator.kind = static_cast<daemon::EstimatorChoice>(i);
+          found = true;
+        }
+      }
+      if (!found) {
+        std::fprintf(stderr, "eval: --estimator %s: expected auto, gp2, gp3, gp2ukf, gp3ukf or dynamic_ukf\n",
+                     o.estimator.c_str());
+        return kExitBadInput;
+      }
+    }
+    std::string error;
+    estimator = daemon::buildEstimator(config, config.estimator.model_path, error);
+    if (!estimator) {
+      std::fprintf(stderr, "eval: %s\n", error.c_str());
+      return kExitBadInput;
+    }
+    outputs = replayOffline(records, config, estimator.get());
+    std::printf("offline %s over %s: %zu output cycles\n", daemon::toString(config.estimator.kind),
+                o.log.c_str(), outputs.size());
+  }
+
+  std::vector<TruthRow> truth;
+  std::string truth_name = o.truth;
+  if (truth_name.empty() && !o.sensor_truth && std::filesystem::exists(o.log + ".truth.csv")) {
+    truth_name = o.log + ".truth.csv";
+  }
+  if (!truth_name.empty()) {
+    truth = readTruthCsv(truth_name);
+    std::printf("truth: %s (noise-free simulated force)\n", truth_name.c_str());
+  } else {
+    truth = truthFromSensorFrames(records, config.protocol);
+    std::printf("truth: the force-sensor frames (0x%X) of %s (measured, with sensor noise)\n",
+                config.protocol.sensor_id, o.log.c_str());
+  }
+  const Evaluation e = evaluate(outputs, truth);
+  std::printf("%s", formatEvaluation(e).c_str());
+
+  if (!o.write_forces.empty()) {
+    drv::CandumpWriter writer;
+    if (!writer.open(o.write_forces)) throw std::runtime_error(writer.error());
+    for (const EstimateRow& row : outputs) {
+      for (const auto& f : row.frames) {
+        drv::CanFrame stamped = f;
+        stamped.time_us = row.time_us;
+        if (!writer.write(stamped, "vcan0")) throw std::runtime_error(writer.error());
+      }
+    }
+    if (!writer.close()) throw std::runtime_error(writer.error());
+  }
+  if (!o.write_csv.empty()) {
+    std::FILE* f = std::fopen(o.write_csv.c_str(), "w");
+    if (f == nullptr) throw std::runtime_error(o.write_csv + ": cannot write");
+    std::fprintf(f, "time_us,seq,force_l_n,sigma_l_n,flags_l,force_r_n,sigma_r_n,flags_r\n");
+    for (const EstimateRow& row : outputs) {
+      std::fprintf(f, "%lld,%u,%.3f,%.3f,%u,%.3f,%.3f,%u\n", static_cast<long long>(row.time_us),
+                   row.sequence, row.jaw[0].force_n, row.jaw[0].sigma_n, row.jaw[0].flags, row.jaw[1].force_n,
+                   row.jaw[1].sigma_n, row.jaw[1].flags);
+    }
+    std::fclose(f);
+  }
+  return (e.jaw[0].valid + e.jaw[1].valid) > 0 ? 0 : 1;
+}
+
+}  // namespace
+
+void addEvalCommand(CLI::App& app) {
+  auto o = std::make_shared<EvalOptions>();
+  auto* cmd = app.add_subcommand("eval",
+                                 "Accuracy on a recording: mean, SD, 99th percentile and max of |estimate - "
+                                 "truth| per jaw (seed Table II).\n"
+                                 "Offline: runs the estimator over LOG with gripforced's own cycle code. "
+                                 "With --forces: scores the force\n"
+                                 "frames gripforced wrote into a capture. Truth: LOG.truth.csv if present, "
+                                 "else LOG's force-sensor frames.");
+  cmd->add_option("log", o->log, "Input recording (candump -l log with motor and force-sensor frames)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("-m,--model", o->model, "Frozen model (gripforce train)")->check(CLI::ExistingFile);
+  cmd->add_option("-c,--config", o->config, "gripforced.toml for the protocol map and estimator settings")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--estimator", o->estimator, "auto (from the model), gp2, gp3, gp2ukf, gp3ukf, dynamic_ukf")
+      ->capture_default_str();
+  cmd->add_option("--forces", o->forces, "Score this capture of gripforced's force frames instead of running")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--truth", o->truth, "Truth CSV (columns seq, force_true_l_n, force_true_r_n)")
+      ->check(CLI::ExistingFile);
+  cmd->add_flag("--sensor-truth", o->sensor_truth,
+                "Score against the force-sensor frames even if a truth CSV exists");
+  cmd->add_option("--write-forces", o->write_forces, "Write the offline force frames as a candump -l log");
+  cmd->add_option("--write-csv", o->write_csv, "Write one CSV row per output cycle");
+  cmd->callback([o] {
+    int rc = 0;
+    try {
+      rc = runEval(*o);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "eval: %s\n", e.what());
+      rc = kExitBadInput;
+    }
+    if (rc != 0) throw CLI::RuntimeError(rc);
+  });
+}
+
+}  // namespace gripforce::cli

@@ -1,0 +1,221 @@
+// SPDX-License-Identifier: MIT
+// `gripforce import mrdlab`: real da Vinci tool recordings to candump logs (docs/import.md).
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "tools/cli.hpp"
+#include "tools/import/mrdlab.hpp"
+
+extern char** environ;
+
+namespace gripforce::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ImportCliOptions {
+  std::string input;
+  std::string output;
+  std::string torque = "current";
+  double lever_arm_m = 0.010;
+  double torque_constant_nm_per_a = mrdlab::ImportOptions{}.torque_constant_nm_per_a;
+  double command_current_a = mrdlab::ImportOptions{}.command_current_a;
+  std::string interface_name = "vcan0";
+  double start_time_s = 1.7e9;
+};
+
+/// A temporary directory removed with everything in it when this goes out of scope.
+class TempDir {
+ public:
+  TempDir() {
+    const char* base = std::getenv("TMPDIR");
+    std::string pattern =
+        std::string(base != nullptr && *base != '\0' ? base : "/tmp") + "/gripforce-import.XXXXXX";
+    if (::mkdtemp(pattern.data()) == nullptr) {
+      throw std::runtime_error(
+          fmt::format("{}: cannot create a temporary directory: {}", pattern, std::strerror(errno)));
+    }
+    path_ = pattern;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  [[nodiscard]] const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+bool endsWith(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+/// tar -xJf archive -C dir, without a shell.
+void extractArchive(const std::string& archive, const std::string& dir) {
+  std::vector<std::string> args = {"tar", "-xJf", archive, "-C", dir};
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  const int rc = ::posix_spawnp(&pid, "tar", nullptr, nullptr, argv.data(), environ);
+  if (rc != 0) throw std::runtime_error(fmt::format("{}: cannot run tar: {}", archive, std::strerror(rc)));
+  int status = 0;
+  if (::waitpid(pid, &status, 0) < 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    throw std::runtime_error(fmt::format("{}: tar -xJf failed (not an .tar.xz archive?)", archive));
+  }
+}
+
+void convertOne(const std::string& run_path, const std::string& display_name, const std::string& log_path,
+                const mrdlab::ImportOptions& options) {
+  const mrdlab::Run run = mrdlab::readRun(run_path, display_name);  // a bad run touches no output
+  try {
+    const mrdlab::ImportStats stats = mrdlab::writeRunLog(run, options, log_path);
+    std::printf(
+        "%s -> %s: %llu cycles, %llu frames%s\n", run.path.c_str(), log_path.c_str(),
+        static_cast<unsigned long long>(stats.cycles), static_cast<unsigned long long>(stats.frames),
+        stats.gaps > 0 ? fmt::format(", {} time gaps kept as sequence gaps", stats.gaps).c_str() : "");
+  } catch (...) {
+    std::error_code ec;  // never leave a half-written log that looks like a recording
+    fs::remove(log_path, ec);
+    fs::remove(log_path + ".truth.csv", ec);
+    throw;
+  }
+}
+
+/// Every folder under root (root included) that holds runs, in name order.
+std::vector<std::string> foldersWithRuns(const std::string& root) {
+  std::vector<std::string> folders;
+  if (!mrdlab::listRuns(root).empty()) folders.push_back(root);
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (entry.is_directory() && !mrdlab::listRuns(entry.path().string()).empty()) {
+      folders.push_back(entry.path().string());
+    }
+  }
+  std::sort(folders.begin(), folders.end());
+  return folders;
+}
+
+/// `root` is where the folders are on disk; messages name runs as `shown_root` + the path below root.
+void convertFolders(const std::vector<std::string>& folders, const std::string& out_dir,
+                    const mrdlab::ImportOptions& options, const std::string& input, const std::string& root,
+                    const std::string& shown_root) {
+  if (folders.empty()) throw std::runtime_error(fmt::format("{}: no run files (digits.TXT) found", input));
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec || !fs::is_directory(out_dir)) {
+    throw std::runtime_error(
+        fmt::format("{}: cannot create the output directory: {}", out_dir, ec.message()));
+  }
+  for (const std::string& folder : folders) {
+    const std::string prefix = folders.size() > 1 ? fs::path(folder).filename().string() + "_" : "";
+    for (const std::string& run : mrdlab::listRuns(folder)) {
+      const std::string shown = shown_root + fs::path(run).lexically_relative(root).string();
+      convertOne(run, shown, (fs::path(out_dir) / (prefix + fs::path(run).stem().string() + ".log")).string(),
+                 options);
+    }
+  }
+}
+
+void runImport(const ImportCliOptions& o) {
+  mrdlab::ImportOptions options;
+  options.torque = o.torque == "command"  ? mrdlab::TorqueSurrogate::kCommand
+                   : o.torque == "sensor" ? mrdlab::TorqueSurrogate::kSensor
+                                          : mrdlab::TorqueSurrogate::kCurrent;
+  options.lever_arm_m = o.lever_arm_m;
+  options.torque_constant_nm_per_a = o.torque_constant_nm_per_a;
+  options.command_current_a = o.command_current_a;
+  options.interface_name = o.interface_name;
+  options.start_time_us = std::llround(o.start_time_s * 1e6);
+  try {
+    if (endsWith(o.input, ".tar.xz") || endsWith(o.input, ".txz")) {
+      if (!fs::is_regular_file(o.input))
+        throw std::runtime_error(fmt::format("{}: no such archive", o.input));
+      const TempDir tmp;
+      extractArchive(o.input, tmp.path());
+      convertFolders(foldersWithRuns(tmp.path()), o.output, options, o.input, tmp.path(), o.input + ":");
+    } else if (fs::is_directory(o.input)) {
+      convertFolders(foldersWithRuns(o.input), o.output, options, o.input, o.input,
+                     (fs::path(o.input) / "").string());
+    } else {
+      convertOne(o.input, o.input, o.output, options);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "gripforce import mrdlab: %s\n", e.what());
+    throw CLI::RuntimeError(kExitBadInput);
+  }
+}
+
+}  // namespace
+
+void addImportCommand(CLI::App& app) {
+  auto* import =
+      app.add_subcommand("import", "Convert real recordings to candump logs in the default protocol");
+  import->require_subcommand(1);
+  auto opts = std::make_shared<ImportCliOptions>();
+  auto* cmd =
+      import->add_subcommand("mrdlab",
+                             "MRDLab mis-tool-characterization runs (da Vinci tool bench, 1 kHz): the drive "
+                             "spindle becomes jaw motor 2, "
+                             "the jaw torque sensor becomes the left force of frame 0x300 (docs/import.md)");
+  cmd->add_option(
+         "input", opts->input,
+         "A run file (XY.TXT), a folder of runs, or a .tar.xz archive of folders (extracted to a temporary "
+         "directory)")
+      ->required();
+  cmd->add_option(
+         "-o,--output", opts->output,
+         "Output candump log for a run file; output directory (one LOG per run) for a folder or archive")
+      ->required();
+  cmd->add_option(
+         "--torque", opts->torque,
+         "Motor torque surrogate: current (measured current x torque constant), command (drive command x "
+         "command current x torque constant) or sensor (drive spindle torque sensor)")
+      ->check(CLI::IsMember({"current", "command", "sensor"}))
+      ->capture_default_str();
+  cmd->add_option("--lever-arm-m", opts->lever_arm_m,
+                  "Nominal contact lever arm: force = jaw torque / lever [m]")
+      ->check(CLI::Range(1e-4, 0.1))
+      ->capture_default_str();
+  cmd->add_option("--torque-constant-nm-per-a", opts->torque_constant_nm_per_a,
+                  "Spindle torque per drive motor ampere [N*m/A]")
+      ->check(CLI::Range(1e-3, 100.0))
+      ->capture_default_str();
+  cmd->add_option("--command-current-a", opts->command_current_a,
+                  "Drive motor current per unit of drive command [A] (negative: the bench's command sign)")
+      ->check(CLI::Range(-100.0, 100.0))
+      ->capture_default_str();
+  cmd->add_option("--interface", opts->interface_name, "Interface name written on every log line")
+      ->check([](const std::string& s) -> std::string {
+        if (s.empty() || s.size() > 15) return "interface name must be 1..15 characters";
+        if (s.find_first_of(" \t()#") != std::string::npos)
+          return "interface name must not contain spaces, (, ) or #";
+        return {};
+      })
+      ->capture_default_str();
+  cmd->add_option("--start-time-s", opts->start_time_s,
+                  "Log time of the run's t = 0 [s since the Unix epoch]")
+      ->check(CLI::Range(0.0, 9.2e9))
+      ->capture_default_str();
+  cmd->callback([opts] { runImport(*opts); });
+}
+
+}  // namespace gripforce::cli

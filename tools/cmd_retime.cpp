@@ -1,0 +1,104 @@
+// SPDX-License-Identifier: MIT
+// gripforce retime: rewrite a candump log's timestamps for paced replay (canplayer -I) on slow interfaces.
+// Cycle k of the input (its motor frames) is placed at start + k·period; the frames of one cycle keep their
+// order, spread by --frame-spacing-us. Frames other than motor frames can be dropped (--motor-only): the
+// daemon needs only those, and a smaller load keeps a slow vcan (User-Mode Linux) from dropping frames.
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "drivers/candump_log.hpp"
+#include "drivers/protocol.hpp"
+#include "tools/cli.hpp"
+
+namespace gripforce::cli {
+namespace {
+
+struct RetimeOptions {
+  std::string input;
+  std::string output;
+  std::int64_t period_us = 4000;
+  std::int64_t frame_spacing_us = 100;
+  bool motor_only = false;
+  double start_s = -1.0;
+};
+
+int runRetime(const RetimeOptions& o) {
+  const std::vector<drv::CandumpRecord> records = drv::readCandumpLog(o.input);
+  const drv::Codec codec;
+  if (o.frame_spacing_us * static_cast<std::int64_t>(drv::kMotorCount + 1) >= o.period_us) {
+    std::fprintf(stderr, "retime: --frame-spacing-us %lld: a cycle's frames must fit in --period-us %lld\n",
+                 static_cast<long long>(o.frame_spacing_us), static_cast<long long>(o.period_us));
+    return kExitBadInput;
+  }
+  drv::CandumpWriter writer;
+  if (!writer.open(o.output)) {
+    std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+    return kExitBadInput;
+  }
+  const std::int64_t start_us = o.start_s >= 0 ? static_cast<std::int64_t>(o.start_s * 1e6)
+                                               : (records.empty() ? 0 : records[0].frame.time_us);
+  // A new cycle starts whenever a motor frame's sequence differs from the previous motor frame's.
+  std::int64_t cycle = -1;
+  int last_seq = -1;
+  std::int64_t in_cycle = 0;
+  std::uint64_t written = 0;
+  for (const drv::CandumpRecord& r : records) {
+    drv::MotorFeedback m;
+    const bool is_motor = codec.decodeMotor(r.frame, m) == drv::DecodeStatus::kOk;
+    if (is_motor && m.sequence != last_seq) {
+      ++cycle;
+      in_cycle = 0;
+      last_seq = m.sequence;
+    }
+    if (!is_motor && o.motor_only) continue;
+    if (cycle < 0) continue;  // frames before the first cycle have no place
+    drv::CanFrame f = r.frame;
+    f.time_us = start_us + cycle * o.period_us + in_cycle * o.frame_spacing_us;
+    ++in_cycle;
+    if (!writer.write(f, r.ifaceName())) {
+      std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+      return kExitBadInput;
+    }
+    ++written;
+  }
+  if (!writer.close()) {
+    std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+    return kExitBadInput;
+  }
+  std::printf("retime: %s -> %s: %lld cycles, %llu frames, period %lld us\n", o.input.c_str(),
+              o.output.c_str(), static_cast<long long>(cycle + 1), static_cast<unsigned long long>(written),
+              static_cast<long long>(o.period_us));
+  return 0;
+}
+
+}  // namespace
+
+void addRetimeCommand(CLI::App& app) {
+  auto o = std::make_shared<RetimeOptions>();
+  auto* cmd =
+      app.add_subcommand("retime", "Rewrite a candump log's timestamps for paced replay with canplayer -I");
+  cmd->add_option("log", o->input, "Input candump -l log")->required()->check(CLI::ExistingFile);
+  cmd->add_option("-o,--output", o->output, "Output candump -l log")->required();
+  cmd->add_option("--period-us", o->period_us, "Time between cycles in the output [us]")
+      ->check(CLI::Range(100, 1000000))
+      ->capture_default_str();
+  cmd->add_option("--frame-spacing-us", o->frame_spacing_us, "Time between the frames of one cycle [us]")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+  cmd->add_flag("--motor-only", o->motor_only, "Keep only the motor frames (drop sensor and other frames)");
+  cmd->add_option("--start-s", o->start_s,
+                  "Timestamp of the first cycle [s since the epoch]; default: as input");
+  cmd->callback([o] {
+    int rc = 0;
+    try {
+      rc = runRetime(*o);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "retime: %s\n", e.what());
+      rc = kExitBadInput;
+    }
+    if (rc != 0) throw CLI::RuntimeError(rc);
+  });
+}
+
+}  // namespace gripforce::cli

@@ -1,0 +1,231 @@
+// SPDX-License-Identifier: MIT
+#include "tools/evaluation.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include "daemon/cycle_assembler.hpp"
+#include "daemon/cycle_processor.hpp"
+
+namespace gripforce::cli {
+namespace {
+
+EstimateRow rowOf(const daemon::rt::ForceFrames& frames, const drv::Codec& codec, std::int64_t time_us) {
+  EstimateRow row;
+  row.frames = frames;
+  row.time_us = time_us;
+  for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+    drv::Jaw jaw{};
+    (void)codec.decodeForce(frames[j], jaw, row.jaw[j]);
+  }
+  row.sequence = row.jaw[0].sequence;
+  return row;
+}
+
+}  // namespace
+
+std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& records,
+                                       const daemon::DaemonConfig& config, est::Estimator* estimator) {
+  const drv::Codec codec(config.protocol);
+  const double period_us = static_cast<double>(config.loop.control_period_us);
+  daemon::rt::CycleAssembler assembler(
+      static_cast<std::int64_t>(std::llround(config.loop.deadline_periods * period_us * 1e3)),
+      static_cast<std::int64_t>(std::llround(config.loop.resync_s * 1e9)));
+  daemon::rt::CycleProcessor processor(codec, period_us * 1e-6);
+  processor.setEstimator(estimator);
+  std::vector<EstimateRow> out;
+  daemon::rt::MotorCycle cycle;
+  daemon::rt::ForceFrames frames;
+  auto emit = [&](daemon::rt::CycleEvent e, std::int64_t time_us) {
+    (void)processor.process(e, cycle, false, 0.0, frames);
+    out.push_back(rowOf(frames, codec, time_us));
+  };
+  for (const drv::CandumpRecord& r : records) {
+    const std::int64_t now_ns = r.frame.time_us * 1000;
+    // As the daemon: a deadline that passed before this frame arrived is handled first.
+    if (assembler.poll(now_ns, cycle) != daemon::rt::CycleEvent::kNone)
+      emit(daemon::rt::CycleEvent::kStale, r.frame.time_us);
+    drv::MotorFeedback motor;
+    if (codec.decodeMotor(r.frame, motor) != drv::DecodeStatus::kOk) continue;
+    const daemon::rt::CycleEvent e = assembler.add(motor, now_ns, r.frame.time_us, cycle);
+    if (e != daemon::rt::CycleEvent::kNone) emit(e, r.frame.time_us);
+  }
+  const std::int64_t end_ns = assembler.nextDeadlineNs();
+  if (end_ns != daemon::rt::kNoDeadline && assembler.poll(end_ns, cycle) != daemon::rt::CycleEvent::kNone) {
+    emit(daemon::rt::CycleEvent::kStale, end_ns / 1000);
+  }
+  return out;
+}
+
+std::vector<EstimateRow> readCapturedForces(const std::vector<drv::CandumpRecord>& records,
+                                            const drv::ProtocolConfig& protocol, std::uint64_t& unpaired) {
+  const drv::Codec codec(protocol);
+  std::vector<EstimateRow> out;
+  unpaired = 0;
+  // A pair is the left and the right frame of one sequence; the daemon sends left then right.
+  bool have_left = false;
+  EstimateRow pending;
+  for (const drv::CandumpRecord& r : records) {
+    drv::Jaw jaw{};
+    drv::ForceEstimate fe;
+    if (codec.decodeForce(r.frame, jaw, fe) != drv::DecodeStatus::kOk) continue;
+    const std::size_t j = static_cast<std::size_t>(jaw);
+    if (jaw == drv::Jaw::kLeft) {
+      if (have_left) ++unpaired;
+      pending = EstimateRow{};
+      pending.sequence = fe.sequence;
+      pending.time_us = r.frame.time_us;
+      pending.jaw[j] = fe;
+      pending.frames[j] = r.frame;
+      have_left = true;
+    } else if (have_left && fe.sequence == pending.sequence) {
+      pending.jaw[j] = fe;
+      pending.frames[j] = r.frame;
+      out.push_back(pending);
+      have_left = false;
+    } else {
+      ++unpaired;
+    }
+  }
+  if (have_left) ++unpaired;
+  return out;
+}
+
+std::vector<TruthRow> readTruthCsv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open truth CSV");
+  std::string line;
+  if (!std::getline(in, line)) throw std::runtime_error(path + ":1: empty file, expected a header");
+  std::vector<std::string> names;
+  {
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) names.push_back(cell);
+  }
+  auto column = [&](const char* name) {
+    const auto it = std::find(names.begin(), names.end(), name);
+    if (it == names.end()) throw std::runtime_error(path + ":1: no column '" + name + "'");
+    return static_cast<std::size_t>(it - names.begin());
+  };
+  const std::size_t c_seq = column("seq");
+  const std::size_t c_left = column("force_true_l_n");
+  const std::size_t c_right = column("force_true_r_n");
+  std::vector<TruthRow> rows;
+  std::size_t line_no = 1;
+  std::vector<std::string> cells;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty()) continue;
+    cells.clear();
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) cells.push_back(cell);
+    if (cells.size() != names.size()) {
+      throw std::runtime_error(
+          fmt::format("{}:{}: {} columns, header has {}", path, line_no, cells.size(), names.size()));
+    }
+    TruthRow row;
+    try {
+      const long seq = std::stol(cells[c_seq]);
+      if (seq < 0 || seq > 255) throw std::out_of_range("seq");
+      row.sequence = static_cast<std::uint8_t>(seq);
+      row.force_n[0] = std::stod(cells[c_left]);
+      row.force_n[1] = std::stod(cells[c_right]);
+    } catch (const std::exception&) {
+      throw std::runtime_error(fmt::format("{}:{}: malformed number", path, line_no));
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+std::vector<TruthRow> truthFromSensorFrames(const std::vector<drv::CandumpRecord>& records,
+                                            const drv::ProtocolConfig& protocol) {
+  const drv::Codec codec(protocol);
+  std::vector<TruthRow> rows;
+  for (const drv::CandumpRecord& r : records) {
+    drv::SensorForce s;
+    if (codec.decodeSensor(r.frame, s) != drv::DecodeStatus::kOk) continue;
+    rows.push_back(TruthRow{s.sequence, {s.force_n[0], s.force_n[1]}});
+  }
+  return rows;
+}
+
+Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth) {
+  Evaluation e;
+  e.outputs = outputs.size();
+  e.truth_rows = truth.size();
+  std::array<std::vector<double>, drv::kJawCount> errors;
+  std::array<std::uint64_t, drv::kJawCount> within{};
+  std::array<std::uint64_t, drv::kJawCount> with_sigma{};
+  std::size_t t = 0;
+  for (const EstimateRow& row : outputs) {
+    // The next truth row of this sequence, at most one lap of the counter ahead.
+    std::size_t k = t;
+    while (k < truth.size() && k - t < 256 && truth[k].sequence != row.sequence) ++k;
+    if (k >= truth.size() || truth[k].sequence != row.sequence) {
+      ++e.unmatched;
+      continue;
+    }
+    ++e.matched;
+    t = k + 1;
+    for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+      const drv::ForceEstimate& fe = row.jaw[j];
+      if ((fe.flags & drv::force_flags::kValid) == 0) {
+        ++e.jaw[j].invalid;
+        continue;
+      }
+      if ((fe.flags & drv::force_flags::kOutOfDistribution) != 0) ++e.jaw[j].out_of_distribution;
+      const double err = std::abs(fe.force_n - truth[k].force_n[j]);
+      errors[j].push_back(err);
+      if (fe.sigma_n >= 0.0) {
+        ++with_sigma[j];
+        if (err <= 3.0 * fe.sigma_n) ++within[j];
+      }
+    }
+  }
+  for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+    JawErrorStats& s = e.jaw[j];
+    std::vector<double>& v = errors[j];
+    s.valid = v.size();
+    if (v.empty()) continue;
+    double sum = 0.0, sum2 = 0.0;
+    for (double x : v) {
+      sum += x;
+      sum2 += x * x;
+    }
+    const double n = static_cast<double>(v.size());
+    s.mean_n = sum / n;
+    s.rmse_n = std::sqrt(sum2 / n);
+    s.sd_n = std::sqrt(std::max(0.0, sum2 / n - s.mean_n * s.mean_n));
+    std::sort(v.begin(), v.end());
+    // 99th percentile: the value below which 99 % of the errors lie (nearest rank).
+    const auto rank = static_cast<std::size_t>(std::ceil(0.99 * n));
+    s.p99_n = v[std::min(v.size(), std::max<std::size_t>(rank, 1)) - 1];
+    s.max_n = v.back();
+    s.within_3sigma =
+        with_sigma[j] > 0 ? static_cast<double>(within[j]) / static_cast<double>(with_sigma[j]) : 0.0;
+  }
+  return e;
+}
+
+std::string formatEvaluation(const Evaluation& e) {
+  std::string s = fmt::format("outputs {} matched {} unmatched {} (truth rows {})\n", e.outputs, e.matched,
+                              e.unmatched, e.truth_rows);
+  s += "jaw    valid  invalid    ood   mean_N     SD_N    p99_N    max_N   rmse_N  in_3sigma\n";
+  const char* names[] = {"left ", "right"};
+  for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+    const JawErrorStats& x = e.jaw[j];
+    s += fmt::format("{} {:7d} {:8d} {:6d} {:8.3f} {:8.3f} {:8.3f} {:8.3f} {:8.3f} {:9.1f}%\n", names[j],
+                     x.valid, x.invalid, x.out_of_distribution, x.mean_n, x.sd_n, x.p99_n, x.max_n, x.rmse_n,
+                     100.0 * x.within_3sigma);
+  }
+  return s;
+}
+
+}  // namespace gripforce::cli

@@ -1,0 +1,76 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// Offline evaluation: run an estimator over a log exactly as gripforced does (the daemon's own cycle
+// assembler and processor), or read the force frames gripforced wrote into a capture, and score either
+// against the truth with the statistics of the seed's Table II (mean, SD, 99th percentile and maximum of the
+// absolute error).
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "daemon/daemon_config.hpp"
+#include "drivers/candump_log.hpp"
+#include "drivers/protocol.hpp"
+#include "estimators/estimator.hpp"
+
+namespace gripforce::cli {
+
+/// One output cycle: both jaws' force frames and what they decode to.
+struct EstimateRow {
+  std::uint8_t sequence = 0;                             ///< input cycle sequence number
+  std::int64_t time_us = 0;                              ///< log time of the output [µs since the epoch]
+  std::array<drv::ForceEstimate, drv::kJawCount> jaw{};  ///< decoded left, right
+  std::array<drv::CanFrame, drv::kJawCount> frames{};    ///< as sent (0x210, 0x211)
+};
+
+/// Runs `estimator` (nullptr = none: degraded outputs) over the motor frames of `records` with the daemon's
+/// CycleAssembler and CycleProcessor, the log's timestamps standing in for the clock. Byte 7 (latency) is 0.
+[[nodiscard]] std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& records,
+                                                     const daemon::DaemonConfig& config,
+                                                     est::Estimator* estimator);
+
+/// The force frames of a capture, paired by sequence number in order. Frames whose partner never came are
+/// counted in `unpaired`.
+[[nodiscard]] std::vector<EstimateRow> readCapturedForces(const std::vector<drv::CandumpRecord>& records,
+                                                          const drv::ProtocolConfig& protocol,
+                                                          std::uint64_t& unpaired);
+
+/// The reference force of one input cycle.
+struct TruthRow {
+  std::uint8_t sequence = 0;
+  std::array<double, drv::kJawCount> force_n{};  ///< left, right [N]
+};
+
+/// The truth CSV of `gripforce sim` (columns seq, force_true_l_n, force_true_r_n). Throws "path:line: ...".
+[[nodiscard]] std::vector<TruthRow> readTruthCsv(const std::string& path);
+/// The force-sensor frames (0x300) of a log, one row per complete motor cycle that has one.
+[[nodiscard]] std::vector<TruthRow> truthFromSensorFrames(const std::vector<drv::CandumpRecord>& records,
+                                                          const drv::ProtocolConfig& protocol);
+
+/// Table II statistics of |estimate − truth| over the valid outputs of one jaw.
+struct JawErrorStats {
+  std::uint64_t valid = 0;                ///< outputs with flag bit0 (valid) that matched a truth row
+  std::uint64_t invalid = 0;              ///< matched outputs not valid (stale, degraded, ...): not scored
+  std::uint64_t out_of_distribution = 0;  ///< valid outputs flagged bit2
+  double mean_n = 0.0, sd_n = 0.0, p99_n = 0.0, max_n = 0.0;  ///< of the absolute error [N]
+  double rmse_n = 0.0;
+  double within_3sigma = 0.0;  ///< fraction of valid outputs with |error| ≤ 3σ (σ known)
+};
+
+struct Evaluation {
+  std::uint64_t outputs = 0;    ///< output cycles offered
+  std::uint64_t matched = 0;    ///< of which matched to a truth row by sequence, in order
+  std::uint64_t unmatched = 0;  ///< no truth row of that sequence within the next 255 rows
+  std::uint64_t truth_rows = 0;
+  std::array<JawErrorStats, drv::kJawCount> jaw{};
+};
+
+/// Matches outputs to truth rows by sequence number, walking both in order, and scores each jaw.
+[[nodiscard]] Evaluation evaluate(const std::vector<EstimateRow>& outputs,
+                                  const std::vector<TruthRow>& truth);
+
+/// The Table II rows as text (one line per jaw).
+[[nodiscard]] std::string formatEvaluation(const Evaluation& e);
+
+}  // namespace gripforce::cli
