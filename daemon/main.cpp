@@ -194,6 +194,13 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("gripforced ") + gripforce::kVersion);
   CLI11_PARSE(app, argc, argv);
 
+  // Signals go to the housekeeping thread only. Blocked from the very start, so one that arrives during
+  // start-up waits for it instead of killing the process (SIGHUP's default action).
+  sigset_t signals;
+  sigemptyset(&signals);
+  for (int sig : {SIGTERM, SIGINT, SIGHUP, SIGUSR1, SIGUSR2}) sigaddset(&signals, sig);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
   auto logger = spdlog::stderr_color_mt("gripforced");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
@@ -251,11 +258,6 @@ int main(int argc, char** argv) {
     return kExitCan;
   }
 
-  // Signals go to the housekeeping thread only: block them everywhere before it starts.
-  sigset_t signals;
-  sigemptyset(&signals);
-  for (int sig : {SIGTERM, SIGINT, SIGHUP, SIGUSR1, SIGUSR2}) sigaddset(&signals, sig);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   std::thread keeper([&] { housekeeping(s, config, model_path, loop, signals); });
 
   const gd::RealtimeReport rt = gd::applyRealtime(config.realtime);

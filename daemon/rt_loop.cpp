@@ -110,7 +110,9 @@ void Loop::wake() noexcept {
 }
 
 void Loop::armTimer(std::int64_t deadline_ns) noexcept {
-  if (deadline_ns == armed_ns_) return;  // one timerfd_settime per change, not per wake-up
+  // Only when the wake-up must come earlier than the one already set: an earlier expiry than needed is a
+  // harmless extra wake-up (the loop re-arms), and this keeps timerfd_settime out of most cycles.
+  if (armed_ns_ != 0 && armed_ns_ <= deadline_ns) return;
   itimerspec spec{};
   spec.it_value.tv_sec = deadline_ns / kNsPerS;
   spec.it_value.tv_nsec = deadline_ns % kNsPerS;

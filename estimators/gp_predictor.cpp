@@ -334,6 +334,32 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
     // + n·2⁻⁵² σ_f² for the float64 accumulation of vᵀv itself.
     var_bound_n2_ = (2.0 * std::sqrt(sf2_) * eps + eps2 + static_cast<double>(n) * std::ldexp(sf2_, -52)) *
                     y_scale_n_ * y_scale_n_;
+    // Empirical check of the bound at every training input against the float64 L⁻¹ (O(N³/2), load only).
+    n_ = n;
+    std::vector<double> kd(np, 0.0);
+    for (std::size_t p = 0; p < n; ++p) {
+      GpVector x{};
+      GpVector zq{};
+      for (std::size_t c = 0; c < d; ++c) {
+        x[c] = m.inputs[p * d + c];
+        zq[c] = (x[c] - shift_[c]) * scale_[c];
+      }
+      (void)kernelRowGeneric(z_.data(), np, d, zq.data(), sf2_, alpha_.data(), kd.data());
+      double vtv = 0.0;
+      for (std::size_t i = 0; i < n; ++i) {
+        double vi = 0.0;
+        for (std::size_t j = 0; j <= i; ++j) vi += invAt(i, j) * kd[j];
+        vtv += vi * vi;
+      }
+      const double var_exact_n2 = std::max(0.0, sf2_ - vtv) * y_scale_n_ * y_scale_n_;
+      GpPrediction pr;
+      predict(x, pr);
+      if (!(std::fabs(pr.latent_sd_n * pr.latent_sd_n - var_exact_n2) <= var_bound_n2_)) {
+        n_ = 0;
+        return fail(error,
+                    "float32 variance exceeds its error bound at a training input (ill-conditioned model)");
+      }
+    }
   }
   n_ = n;
   return true;

@@ -12,12 +12,13 @@
 //   included)
 //
 // Variance modes:
-//   kExact    — float64 L, forward substitution: exact to rounding.
-//   kFloat32  — float32 copy of L⁻¹ (computed in float64 at load), v = L⁻¹k* as a triangular mat-vec with
-//               float64 accumulation. Half the bytes per cycle. Its error is bounded a priori at load:
-//               |δv_i| ≤ ε_i = u·σ_f²·Σ_j |(L⁻¹)_ij| (+ rounding), so |δ(vᵀv)| ≤ 2‖v‖‖ε‖ + ‖ε‖² with ‖v‖ ≤
-//               σ_f (vᵀv ≤ k** = σ_f²); latentVarianceBound() returns that bound in N² and the tests check
-//               it.
+//   kExact    — float64 L, blocked forward substitution (8 rows per pass over v): exact to rounding.
+//   kFloat32  — float32 copy of L⁻¹ (computed in float64 at load), v = L⁻¹k* as a triangular mat-vec of
+//               float32 products with float32 accumulation (≤ N/16 + 2 terms per SIMD lane). Half the bytes
+//               per cycle. Its error is bounded a priori at load (Higham §3.1, u = 2⁻²⁴):
+//               |δv_i| ≤ ε_i = u (T_i + 4)·1.01·σ_f²·Σ_j |(L⁻¹)_ij|, so |δ(vᵀv)| ≤ 2‖v‖‖ε‖ + ‖ε‖² with
+//               ‖v‖ ≤ σ_f (vᵀv ≤ k** = σ_f²); latentVarianceBound() returns that bound in N², load() checks
+//               it at every training input and the tests check it on random inputs.
 #include <cstddef>
 #include <string>
 #include <vector>

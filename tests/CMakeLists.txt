@@ -89,3 +89,13 @@ target_link_libraries(ukf_bench PRIVATE gripforce_estimators benchmark::benchmar
 add_test(NAME systemd_unit COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh ${CMAKE_SOURCE_DIR}
                                    $<TARGET_FILE:gripforced>)
 set_tests_properties(systemd_unit PROPERTIES LABELS unit)
+
+# --- gripforced end to end --------------------------------------------------------------------------------------
+add_test(NAME daemon_test_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_daemon_test_data.sh $<TARGET_FILE:gripforce>
+                                       ${CMAKE_BINARY_DIR}/test-data/daemon)
+set_tests_properties(daemon_test_data PROPERTIES FIXTURES_SETUP daemon_data LABELS vcan)
+gripforce_vcan_test(daemon_vcan LIBS gripforce_estimators gripforce_drivers TIMEOUT 600
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/evaluation.cpp ${GRIPFORCE_DAEMON_CORE_SOURCES})
+target_include_directories(daemon_vcan_test PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(daemon_vcan_test PRIVATE fmt::fmt)
+set_tests_properties(daemon_vcan PROPERTIES FIXTURES_REQUIRED daemon_data)

@@ -137,6 +137,9 @@ TEST(MrdlabImport, tinySyntheticRunMapsColumnsToTheProtocolWithDocumentedScales)
     EXPECT_EQ(header.rfind("time_s,seq,q_m_jaw_l_rad,tau_jaw_l_nm,", 0), 0u) << header;
     EXPECT_NE(first.find(",1.25663706"), std::string::npos)
         << "800 counts × 0.09° = 1.25663706 rad: " << first;
+    EXPECT_NE(header.find(",force_true_l_n,force_true_r_n,load_command_a"), std::string::npos) << header;
+    EXPECT_NE(first.find(",nan,0.4"), std::string::npos)
+        << "no right jaw: NaN, never a measured zero: " << first;
   }
 }
 
@@ -158,6 +161,41 @@ TEST(MrdlabImport, timeGapsAreKeptAsSequenceGaps) {
     EXPECT_EQ(f.sequence, expected_seq[k]);
   }
   EXPECT_EQ(records[10].frame.time_us, 1'700'000'000'000'000 + 258'000);
+}
+
+TEST(MrdlabImport, valueBeyondItsProtocolFieldLeavesTheCycleOutOrFailsWhenStrict) {
+  TempDir dir;
+  // Row 2: 1.0 A × 0.64 N·m/A = 0.64 N·m, beyond the torque field's ±0.32767 N·m.
+  writeFile(dir.file("07.TXT"), kHeader +
+                                    "0.000,1,1,0.1,1,1,0.4,0.1,1,0\n"
+                                    "0.001,1,1,1.0,1,1,0.4,0.1,1,0\n"
+                                    "0.002,1,1,0.1,1,1,0.4,0.1,1,0\n");
+  const mrdlab::Run r = mrdlab::readRun(dir.file("07.TXT"));
+  const mrdlab::ImportStats stats = mrdlab::writeRunLog(r, {}, dir.file("o.log"));
+  EXPECT_EQ(stats.cycles, 2u);
+  EXPECT_EQ(stats.out_of_range, 1u);
+  EXPECT_EQ(stats.first_out_of_range_line, 5u);
+  const auto records = drv::readCandumpLog(dir.file("o.log"));
+  ASSERT_EQ(records.size(), 10u) << "the cycle is left out, never clipped";
+  drv::MotorFeedback fb;
+  ASSERT_EQ(drv::Codec{}.decodeMotor(records[5 + 2].frame, fb), drv::DecodeStatus::kOk);
+  EXPECT_EQ(fb.sequence, 2u) << "the consumer sees a sequence gap";
+  std::ifstream csv(dir.file("o.log.truth.csv"));
+  std::string line;
+  std::size_t rows = 0;
+  while (std::getline(csv, line)) ++rows;
+  EXPECT_EQ(rows, 1u + 2u) << "the truth CSV matches the log";
+
+  mrdlab::ImportOptions strict;
+  strict.strict_range = true;
+  try {
+    (void)mrdlab::writeRunLog(r, strict, dir.file("s.log"));
+    FAIL() << "strict mode must reject the run";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("07.TXT:5: a value does not fit its protocol field"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(MrdlabImport, malformedFilesAreRejectedNamingFileAndLine) {
@@ -223,23 +261,25 @@ TEST(MrdlabImport, realArchivesReadAndConvertInPlace) {
       for (std::size_t k = 1; k < r.rows.size(); ++k) dt.push_back(r.rows[k].time_s - r.rows[k - 1].time_s);
       std::nth_element(dt.begin(), dt.begin() + static_cast<std::ptrdiff_t>(dt.size() / 2), dt.end());
       EXPECT_NEAR(dt[dt.size() / 2], 1e-3, 1e-6) << runs[i];
-      if (i % 5 != 0) continue;  // convert a spread of runs (every torque level of some frequencies)
+      // Every run converts; a cycle beyond a protocol field (a transient of the bench) is rare.
       const std::string log = dir.file("run.log");
       const mrdlab::ImportStats stats = mrdlab::writeRunLog(r, {}, log);
-      EXPECT_EQ(stats.cycles, r.rows.size());
+      EXPECT_EQ(stats.cycles + stats.out_of_range, r.rows.size());
+      EXPECT_LE(stats.out_of_range, r.rows.size() / 200) << runs[i];
       EXPECT_EQ(stats.gaps, 0u) << runs[i];
+      if (i % 5 != 0) continue;  // decode a spread of runs (every torque level of some frequencies)
       const auto records = drv::readCandumpLog(log);
-      ASSERT_EQ(records.size(), 5 * r.rows.size());
+      ASSERT_EQ(records.size(), 5 * stats.cycles);
       const drv::Codec codec;
       double force_sum = 0.0;
-      for (std::size_t k = 0; k < r.rows.size(); ++k) {
+      for (std::size_t k = 0; k < stats.cycles; ++k) {
         drv::SensorForce f;
         ASSERT_EQ(codec.decodeSensor(records[5 * k + 4].frame, f), drv::DecodeStatus::kOk);
         force_sum += f.force_n[0];
         ASSERT_LT(std::abs(f.force_n[0]), 30.0);
       }
       // The documented sign: the bench's resistive load is a positive grip force on average.
-      EXPECT_GT(force_sum / static_cast<double>(r.rows.size()), 0.0) << runs[i];
+      EXPECT_GT(force_sum / static_cast<double>(stats.cycles), 0.0) << runs[i];
       ++converted;
     }
     EXPECT_GE(converted, 4u);

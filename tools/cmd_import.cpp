@@ -38,6 +38,7 @@ struct ImportCliOptions {
   double command_current_a = mrdlab::ImportOptions{}.command_current_a;
   std::string interface_name = "vcan0";
   double start_time_s = 1.7e9;
+  bool strict = false;
 };
 
 /// A temporary directory removed with everything in it when this goes out of scope.
@@ -93,6 +94,14 @@ void convertOne(const std::string& run_path, const std::string& display_name, co
         "%s -> %s: %llu cycles, %llu frames%s\n", run.path.c_str(), log_path.c_str(),
         static_cast<unsigned long long>(stats.cycles), static_cast<unsigned long long>(stats.frames),
         stats.gaps > 0 ? fmt::format(", {} time gaps kept as sequence gaps", stats.gaps).c_str() : "");
+    if (stats.out_of_range > 0) {
+      std::fprintf(
+          stderr,
+          "gripforce import mrdlab: warning: %s:%zu: %llu cycles left out of the log (a value beyond its "
+          "protocol field, e.g. torque beyond +-0.32767 N*m); --strict makes this an error\n",
+          run.path.c_str(), stats.first_out_of_range_line,
+          static_cast<unsigned long long>(stats.out_of_range));
+    }
   } catch (...) {
     std::error_code ec;  // never leave a half-written log that looks like a recording
     fs::remove(log_path, ec);
@@ -145,6 +154,7 @@ void runImport(const ImportCliOptions& o) {
   options.command_current_a = o.command_current_a;
   options.interface_name = o.interface_name;
   options.start_time_us = std::llround(o.start_time_s * 1e6);
+  options.strict_range = o.strict;
   try {
     if (endsWith(o.input, ".tar.xz") || endsWith(o.input, ".txz")) {
       if (!fs::is_regular_file(o.input))
@@ -215,6 +225,9 @@ void addImportCommand(CLI::App& app) {
                   "Log time of the run's t = 0 [s since the Unix epoch]")
       ->check(CLI::Range(0.0, 9.2e9))
       ->capture_default_str();
+  cmd->add_flag(
+      "--strict", opts->strict,
+      "Fail on a value beyond its protocol field (default: leave that cycle out of the log and warn)");
   cmd->callback([opts] { runImport(*opts); });
 }
 

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: MIT
 // gripforce train: a GP2/GP3 model from a candump log with motor and force-sensor frames.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -119,6 +120,11 @@ int runTrain(const TrainOptions& o) {
   const char* jaw_name[] = {"left", "right"};
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     std::vector<double> x = ds.inputs[j], y = ds.targets[j];
+    if (std::all_of(y.begin(), y.end(), [&](double v) { return v == y.front(); }))
+      std::fprintf(stderr,
+                   "train: warning: %s jaw: every measured force is %g N (no sensor on this jaw?); its model "
+                   "predicts that constant\n",
+                   jaw_name[j], y.front());
     if (y.size() > o.max_points) {
       const auto norm = est::computeStandardisation(x, y, ds.dims);
       const auto idx = est::selectSubset(x, ds.dims, norm, o.max_points);

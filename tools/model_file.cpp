@@ -167,7 +167,11 @@ est::GpModel readModelFile(const std::string& path) {
   std::size_t got;
   while ((got = std::fread(buf.data(), 1, buf.size(), f.get())) > 0) {
     bytes.insert(bytes.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(got));
-    if (bytes.size() > est::kGpModelMaxBytes) ioError(path, "larger than the largest valid GP model");
+    if (bytes.size() > est::kGpModelMaxBytes) {
+      const bool magic = std::memcmp(bytes.data(), est::kGpModelMagic, est::kGpModelMagicSize) == 0;
+      ioError(path,
+              magic ? "larger than the largest valid GP model" : "not a gripforce GP model (bad magic)");
+    }
   }
   if (std::ferror(f.get())) ioError(path, "read error");
   est::GpModel model;

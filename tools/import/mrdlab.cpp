@@ -133,7 +133,7 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
   if (!csv) throw std::runtime_error(fmt::format("{}: cannot create", csv_path));
   std::fputs(
       "time_s,seq,q_m_jaw_l_rad,tau_jaw_l_nm,tau_current_nm,tau_command_nm,tau_sensor_nm,jaw_l_rad,"
-      "jaw_torque_nm,force_l_n,load_command_a\n",
+      "jaw_torque_nm,force_true_l_n,force_true_r_n,load_command_a\n",
       csv.get());
   const drv::Codec codec;
   const std::size_t jaw_motor = codec.config().jaw_motor[0];
@@ -171,10 +171,17 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
     saturated |= codec.encodeSensor(force, frames[drv::kMotorCount]);
     frames[drv::kMotorCount].time_us = t0 + static_cast<std::int64_t>(drv::kMotorCount) * 125;
     if (saturated) {
-      failAt(run.path, run.line_of_row[i],
-             fmt::format("a value does not fit its protocol field (position {:.6f} rad, torque {:.6f} N·m, "
-                         "force {:.4f} N)",
-                         c.motor_position_rad, c.motor_torque_nm, c.force_n));
+      // Never a clipped value in the log: strict mode stops, otherwise the cycle is left out of log and CSV
+      // (consumers see a sequence gap, as for a lost sample) and counted for the caller's warning.
+      if (o.strict_range) {
+        failAt(run.path, run.line_of_row[i],
+               fmt::format("a value does not fit its protocol field (position {:.6f} rad, torque {:.6f} N·m, "
+                           "force {:.4f} N)",
+                           c.motor_position_rad, c.motor_torque_nm, c.force_n));
+      }
+      if (stats.out_of_range == 0) stats.first_out_of_range_line = run.line_of_row[i];
+      ++stats.out_of_range;
+      continue;
     }
     for (const drv::CanFrame& frame : frames) {
       if (!log.write(frame, o.interface_name)) {
@@ -182,7 +189,8 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
                                                      : log.error());
       }
     }
-    std::fprintf(csv.get(), "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", row.time_s,
+    // force_true_r_n is NaN: the bench has no right jaw, and a 0 would read as a measured zero force.
+    std::fprintf(csv.get(), "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,nan,%.9g\n", row.time_s,
                  static_cast<unsigned>(sequence), c.motor_position_rad, c.motor_torque_nm, c.surrogates_nm[0],
                  c.surrogates_nm[1], c.surrogates_nm[2], c.jaw_rad, c.jaw_torque_nm, c.force_n,
                  row.load_command_a);

@@ -60,6 +60,7 @@ struct ImportOptions {
   double force_sign = -1.0;                ///< the left-jaw sensor reads a resistive grip negative
   std::string interface_name = "vcan0";    ///< interface name on every log line
   std::int64_t start_time_us = 1'700'000'000'000'000;  ///< log time of the run's t = 0 [µs since epoch]
+  bool strict_range = false;  ///< a value beyond its protocol field is an error (else: the cycle is left out)
 };
 
 /// The converted quantities of one row, in SI units.
@@ -77,8 +78,9 @@ struct Converted {
 struct ImportStats {
   std::uint64_t cycles = 0;
   std::uint64_t frames = 0;
-  std::uint64_t gaps =
-      0;  ///< time steps longer than 1.5 ms (kept: the sequence number skips the lost cycles)
+  std::uint64_t gaps = 0;                   ///< time steps > 1.5 ms (kept: the sequence number skips them)
+  std::uint64_t out_of_range = 0;           ///< cycles left out: a value beyond its protocol field
+  std::size_t first_out_of_range_line = 0;  ///< file line of the first of them (1-based; 0 if none)
 };
 
 /// Converts a run to a candump log (default protocol) at log_path and its truth CSV at log_path.truth.csv.

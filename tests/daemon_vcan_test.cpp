@@ -1,0 +1,305 @@
+// SPDX-License-Identifier: MIT
+// gripforced end to end over a real vcan interface: canplayer replays a recording, candump captures the force
+// frames, and the capture is compared with the offline estimator (the daemon's own cycle code, no CAN) on the
+// same log. Runs inside tools/with-vcan. UML is slow, so traffic is paced (one cycle per 4 ms, motor frames
+// only) and frames the kernel drops are tolerated only as stale outputs, never as valid-but-wrong ones.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <string>
+#include <thread>
+
+#include "daemon/daemon_config.hpp"
+#include "daemon/estimator_factory.hpp"
+#include "drivers/candump_log.hpp"
+#include "tools/evaluation.hpp"
+
+using namespace gripforce;
+
+namespace {
+
+const std::string kBin = GRIPFORCE_BINARY_DIR;
+const std::string kData = kBin + "/test-data/daemon";
+constexpr int kPeriodUs = 4000;
+
+pid_t spawn(const std::string& command) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::execl("/bin/sh", "sh", "-c", ("exec " + command).c_str(), static_cast<char*>(nullptr));
+    std::_Exit(127);
+  }
+  return pid;
+}
+
+int stop(pid_t pid, int sig) {
+  ::kill(pid, sig);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  return status;
+}
+
+std::string tempDir() {
+  static const std::string dir = [] {
+    std::string d = testing::TempDir() + "/daemon_vcan_" + std::to_string(::getpid());
+    std::filesystem::create_directories(d);
+    return d;
+  }();
+  return dir;
+}
+
+std::string writeConfig(const std::string& model) {
+  const std::string path = tempDir() + "/gripforced.toml";
+  std::ofstream out(path);
+  out << "[can]\ninterface = \"vcan0\"\n[estimator]\nkind = \"gp2\"\nmodel_path = \"" << model << "\"\n"
+      << "[loop]\ncontrol_period_us = " << kPeriodUs << "\n[realtime]\npriority = 0\n"
+      << "[statistics]\nsummary_rate_hz = 0\n[recorder]\ndirectory = \"" << tempDir() << "/recorder\"\n";
+  return path;
+}
+
+daemon::DaemonConfig testConfig() {
+  daemon::DaemonConfig c;
+  c.loop.control_period_us = kPeriodUs;
+  return c;
+}
+
+/// Runs gripforced on vcan0 with `config`, replays `log` with canplayer -I, and returns the captured force
+/// frames. `during` runs (in this thread) after the daemon started and before the replay.
+std::vector<cli::EstimateRow> runDaemon(const std::string& config, const std::string& log,
+                                        std::string& stderr_text,
+                                        const std::function<void(pid_t)>& during = {}) {
+  static int run = 0;
+  ++run;
+  const std::string capture = tempDir() + "/capture" + std::to_string(run) + ".log";
+  const std::string err = tempDir() + "/gripforced" + std::to_string(run) + ".stderr";
+  const pid_t d = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + err);
+  const pid_t c = spawn("candump -L vcan0,210:7FE >" + capture);
+  // Ready when it logged its start line (just before READY=1); candump binds meanwhile.
+  for (int i = 0; i < 200; ++i) {
+    std::ifstream e(err);
+    const std::string text((std::istreambuf_iterator<char>(e)), {});
+    if (text.find(" on vcan0: ") != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  if (during) during(d);
+  EXPECT_EQ(std::system(("canplayer -I " + log).c_str()), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const int status = stop(d, SIGTERM);
+  EXPECT_TRUE(WIFEXITED(status)) << "gripforced did not exit on SIGTERM";
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  stop(c, SIGINT);
+  std::ifstream in(err);
+  stderr_text.assign(std::istreambuf_iterator<char>(in), {});
+  std::uint64_t unpaired = 0;
+  auto rows = cli::readCapturedForces(drv::readCandumpLog(capture), drv::ProtocolConfig{}, unpaired);
+  EXPECT_EQ(unpaired, 0u) << "a force frame without its partner";
+  return rows;
+}
+
+std::string pacedLog() {
+  const std::string out = tempDir() + "/paced.log";
+  const std::string cmd = kBin + "/tools/gripforce retime " + kData +
+                          "/replay.log --motor-only --period-us " + std::to_string(kPeriodUs) + " -o " + out +
+                          " >/dev/null";
+  EXPECT_EQ(std::system(cmd.c_str()), 0);
+  return out;
+}
+
+std::vector<cli::EstimateRow> offline(const std::vector<drv::CandumpRecord>& records,
+                                      const std::string& model) {
+  daemon::DaemonConfig c = testConfig();
+  std::string error;
+  auto e = daemon::buildEstimator(c, model, error);
+  EXPECT_TRUE(e) << error;
+  return cli::replayOffline(records, c, e.get());
+}
+
+/// Every valid captured output must equal the offline output of the same cycle in both frames, but for byte 7
+/// (the measured latency) and flag bit5 (overrun). Outputs are walked in order and matched by sequence
+/// number.
+struct Comparison {
+  std::size_t valid = 0, invalid_flagged = 0, equal = 0, unmatched = 0, repeated = 0;
+  std::map<std::size_t, const cli::EstimateRow*> live_of;  ///< reference cycle index -> its live output
+};
+Comparison compare(const std::vector<cli::EstimateRow>& live,
+                   const std::vector<cli::EstimateRow>& reference) {
+  // Sequence numbers repeat every 256 cycles and UML can stall for longer than that, so a live output is
+  // placed by its sequence *and* by the capture time elapsed since the previous match: of the reference
+  // cycles with its sequence (256 apart) after the previous match, the one nearest the elapsed-time estimate.
+  Comparison r;
+  std::size_t prev = 0;
+  std::int64_t prev_time_us = 0;
+  bool first = true;
+  int previous_seq = -1;
+  for (const cli::EstimateRow& row : live) {
+    if (row.sequence == previous_seq) ++r.repeated;
+    previous_seq = row.sequence;
+    const std::size_t base = first ? 0 : prev + 1;
+    if (base >= reference.size()) {
+      ++r.unmatched;
+      continue;
+    }
+    const std::size_t offset = static_cast<std::uint8_t>(row.sequence - reference[base].sequence);
+    double estimate = static_cast<double>(base);
+    if (!first) {
+      estimate = static_cast<double>(prev) +
+                 std::max(1.0, std::round(static_cast<double>(row.time_us - prev_time_us) / kPeriodUs));
+    }
+    std::size_t m = base + offset;
+    while (m + 256 < reference.size() &&
+           std::abs(static_cast<double>(m + 256) - estimate) < std::abs(static_cast<double>(m) - estimate)) {
+      m += 256;
+    }
+    if (m >= reference.size() || reference[m].sequence != row.sequence) {
+      ++r.unmatched;
+      continue;
+    }
+    first = false;
+    prev = m;
+    prev_time_us = row.time_us;
+    r.live_of[m] = &row;
+    const bool valid = (row.jaw[0].flags & drv::force_flags::kValid) != 0;
+    if (!valid) {
+      const std::uint8_t why = drv::force_flags::kStale | drv::force_flags::kDegraded;
+      if ((row.jaw[0].flags & why) != 0 && (row.jaw[1].flags & why) != 0) ++r.invalid_flagged;
+      continue;
+    }
+    ++r.valid;
+    bool same = true;
+    for (std::size_t j = 0; j < 2; ++j) {
+      // Bytes 0-4 (force, σ, sequence) and 6 (estimator) exactly; flags except bit5 (an overrun is timing,
+      // not estimation: offline replay has none).
+      for (int b : {0, 1, 2, 3, 4, 6}) same &= row.frames[j].data[b] == reference[m].frames[j].data[b];
+      const std::uint8_t timing = drv::force_flags::kOverrun;
+      same &= (row.frames[j].data[5] & ~timing) == (reference[m].frames[j].data[5] & ~timing);
+    }
+    if (same) ++r.equal;
+  }
+  return r;
+}
+
+}  // namespace
+
+TEST(Gripforced, replayGivesOnePairPerCycleEqualToTheOfflineEstimatorBitForBit) {
+  const std::string log = pacedLog();
+  const auto records = drv::readCandumpLog(log);
+  const auto reference = offline(records, kData + "/gp2.gpm");
+  std::string err;
+  const auto live = runDaemon(writeConfig(kData + "/gp2.gpm"), log, err);
+  const Comparison c = compare(live, reference);
+  std::printf("cycles in log %zu, outputs %zu, valid %zu (equal to offline %zu), stale/degraded %zu\n",
+              reference.size(), live.size(), c.valid, c.equal, c.invalid_flagged);
+  std::printf("gripforced:\n%s\n", err.c_str());
+  EXPECT_EQ(c.repeated, 0u) << "a cycle was answered twice";
+  EXPECT_EQ(c.unmatched, 0u) << "an output for a sequence that was never replayed";
+  EXPECT_EQ(c.equal, c.valid) << "a valid force differs from the offline estimator";
+  EXPECT_EQ(c.valid + c.invalid_flagged, live.size()) << "an invalid output without a stale/degraded flag";
+  EXPECT_LE(live.size(), reference.size());
+  // UML drops some frames under load (DEVELOPERS.md); each such cycle is stale, never valid. Most must get
+  // through.
+  EXPECT_GE(c.valid, reference.size() * 8 / 10);
+}
+
+TEST(Gripforced, droppedDuplicatedAndReorderedFramesGiveStaleNeverWrongForces) {
+  const std::string clean = pacedLog();
+  const auto records = drv::readCandumpLog(clean);
+  const auto reference = offline(records, kData + "/gp2.gpm");
+  // Faults by cycle index (4 motor frames each): drop one frame of cycle 100; a duplicate with different data
+  // inside cycle 200; cycle 301's first frame before cycle 300's last; cycle 400 repeated after cycle 401.
+  std::vector<drv::CandumpRecord> faulty;
+  for (std::size_t i = 0; i < records.size(); ++i) {
+    const std::size_t cycle = i / 4, pos = i % 4;
+    if (cycle == 100 && pos == 3) continue;
+    if (cycle == 300 && pos == 3) {
+      faulty.push_back(records[i + 1]);  // 301's first frame overtakes
+      faulty.push_back(records[i]);
+      continue;
+    }
+    if (cycle == 301 && pos == 0) continue;  // already sent
+    faulty.push_back(records[i]);
+    if (cycle == 200 && pos == 1) {
+      drv::CandumpRecord dup = records[i - 1];
+      dup.frame.data[0] ^= 0x55;  // different position, same motor and sequence
+      faulty.push_back(dup);
+    }
+    if (cycle == 401 && pos == 3) {
+      for (std::size_t k = 0; k < 4; ++k) faulty.push_back(records[400 * 4 + k]);
+    }
+  }
+  // Keep the replay's timestamps increasing (canplayer -I sleeps between them).
+  for (std::size_t i = 1; i < faulty.size(); ++i) {
+    faulty[i].frame.time_us = std::max(faulty[i].frame.time_us, faulty[i - 1].frame.time_us + 50);
+  }
+  const std::string path = tempDir() + "/faulty.log";
+  {
+    drv::CandumpWriter w;
+    ASSERT_TRUE(w.open(path)) << w.error();
+    for (const auto& r : faulty) ASSERT_TRUE(w.write(r.frame, "vcan0"));
+    ASSERT_TRUE(w.close());
+  }
+  std::string err;
+  const auto live = runDaemon(writeConfig(kData + "/gp2.gpm"), path, err);
+  const Comparison c = compare(live, reference);
+  std::printf("faulty replay: outputs %zu, valid %zu (equal %zu), stale/degraded %zu\n%s\n", live.size(),
+              c.valid, c.equal, c.invalid_flagged, err.c_str());
+  EXPECT_EQ(c.equal, c.valid) << "a valid force differs from the clean offline estimate";
+  EXPECT_EQ(c.repeated, 0u) << "the repeated cycle 400 was answered again";
+  EXPECT_EQ(c.valid + c.invalid_flagged, live.size());
+  auto outputOf = [&](std::size_t cycle) -> const cli::EstimateRow* {
+    const auto it = c.live_of.find(cycle);
+    return it == c.live_of.end() ? nullptr : it->second;
+  };
+  for (std::size_t bad : {100u, 300u}) {
+    const cli::EstimateRow* row = outputOf(bad);
+    ASSERT_NE(row, nullptr) << "cycle " << bad << " got no output at all";
+    EXPECT_EQ(row->jaw[0].flags & drv::force_flags::kValid, 0) << "faulted cycle " << bad << " sent as valid";
+    EXPECT_NE(row->jaw[0].flags & drv::force_flags::kStale, 0)
+        << "faulted cycle " << bad << " not flagged stale";
+  }
+}
+
+TEST(Gripforced, badModelOnSighupKeepsTheOldModelRunning) {
+  const std::string model = tempDir() + "/reload.gpm";
+  std::filesystem::copy_file(kData + "/gp2.gpm", model, std::filesystem::copy_options::overwrite_existing);
+  const std::string log = pacedLog();
+  std::string err;
+  const auto live = runDaemon(writeConfig(model), log, err, [&](pid_t d) {
+    std::ofstream(model, std::ios::binary | std::ios::trunc) << "not a model";
+    ::kill(d, SIGHUP);
+  });
+  EXPECT_NE(err.find("reload:"), std::string::npos) << err;
+  EXPECT_NE(err.find("the old model keeps running"), std::string::npos) << err;
+  const auto reference = offline(drv::readCandumpLog(log), kData + "/gp2.gpm");
+  const Comparison c = compare(live, reference);
+  EXPECT_GE(c.valid, reference.size() * 8 / 10);
+  EXPECT_EQ(c.equal, c.valid);
+}
+
+TEST(Gripforced, goodModelOnSighupIsSwappedBetweenCycles) {
+  const std::string model = tempDir() + "/swap.gpm";
+  std::filesystem::copy_file(kData + "/gp2.gpm", model, std::filesystem::copy_options::overwrite_existing);
+  const std::string log = pacedLog();
+  std::string err;
+  const auto live = runDaemon(writeConfig(model), log, err, [&](pid_t d) {
+    std::filesystem::copy_file(kData + "/gp2_other.gpm", model,
+                               std::filesystem::copy_options::overwrite_existing);
+    ::kill(d, SIGHUP);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  });
+  EXPECT_NE(err.find("loaded and validated"), std::string::npos) << err;
+  // Swapped before the replay: every valid output is the other model's.
+  const auto reference = offline(drv::readCandumpLog(log), kData + "/gp2_other.gpm");
+  const Comparison c = compare(live, reference);
+  EXPECT_GE(c.valid, reference.size() * 8 / 10);
+  EXPECT_EQ(c.equal, c.valid);
+}
