@@ -6,6 +6,8 @@
 #include <string>
 
 #include "drivers/protocol.hpp"
+#include "estimators/dynamic_ukf.hpp"
+#include "estimators/gp_ukf.hpp"
 
 namespace gripforce::daemon {
 
@@ -52,6 +54,8 @@ struct DaemonConfig {
   CanConfig can;
   drv::ProtocolConfig protocol;
   EstimatorConfig estimator;
+  est::DynamicUkfConfig dynamic_ukf;  ///< [dynamic_ukf]: physical parameters (docs/estimators.md)
+  est::GpUkfConfig gp_ukf;            ///< [gp_ukf]: input noise and force random walk
   LoopConfig loop;
   RealtimeConfig realtime;
   StatisticsConfig statistics;

@@ -66,7 +66,9 @@ gripforce_unit_test(cycle_assembler LIBS gripforce_drivers SOURCES ${CMAKE_SOURC
 gripforce_unit_test(cycle_processor LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/cycle_processor.cpp)
 gripforce_unit_test(loop_stats LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/loop_stats.cpp)
 gripforce_unit_test(flight_recorder LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/flight_recorder.cpp)
-gripforce_unit_test(daemon_config LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/daemon_config.cpp)
+gripforce_unit_test(daemon_config LIBS gripforce_drivers gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/daemon/daemon_config.cpp)
+gripforce_unit_test(evaluation LIBS gripforce_drivers gripforce_estimators fmt::fmt
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/evaluation.cpp ${GRIPFORCE_DAEMON_CORE_SOURCES})
 
 add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
 set_tests_properties(format_check PROPERTIES LABELS unit)

@@ -133,40 +133,20 @@ struct Comparison {
 };
 Comparison compare(const std::vector<cli::EstimateRow>& live,
                    const std::vector<cli::EstimateRow>& reference) {
-  // Sequence numbers repeat every 256 cycles and UML can stall for longer than that, so a live output is
-  // placed by its sequence *and* by the capture time elapsed since the previous match: of the reference
-  // cycles with its sequence (256 apart) after the previous match, the one nearest the elapsed-time estimate.
   Comparison r;
-  std::size_t prev = 0;
-  std::int64_t prev_time_us = 0;
-  bool first = true;
+  std::vector<std::uint8_t> seqs;
+  for (const auto& row : reference) seqs.push_back(row.sequence);
+  const std::vector<long> placed = cli::placeOutputs(live, seqs, kPeriodUs);
   int previous_seq = -1;
-  for (const cli::EstimateRow& row : live) {
+  for (std::size_t i = 0; i < live.size(); ++i) {
+    const cli::EstimateRow& row = live[i];
     if (row.sequence == previous_seq) ++r.repeated;
     previous_seq = row.sequence;
-    const std::size_t base = first ? 0 : prev + 1;
-    if (base >= reference.size()) {
+    if (placed[i] < 0) {
       ++r.unmatched;
       continue;
     }
-    const std::size_t offset = static_cast<std::uint8_t>(row.sequence - reference[base].sequence);
-    double estimate = static_cast<double>(base);
-    if (!first) {
-      estimate = static_cast<double>(prev) +
-                 std::max(1.0, std::round(static_cast<double>(row.time_us - prev_time_us) / kPeriodUs));
-    }
-    std::size_t m = base + offset;
-    while (m + 256 < reference.size() &&
-           std::abs(static_cast<double>(m + 256) - estimate) < std::abs(static_cast<double>(m) - estimate)) {
-      m += 256;
-    }
-    if (m >= reference.size() || reference[m].sequence != row.sequence) {
-      ++r.unmatched;
-      continue;
-    }
-    first = false;
-    prev = m;
-    prev_time_us = row.time_us;
+    const auto m = static_cast<std::size_t>(placed[i]);
     r.live_of[m] = &row;
     const bool valid = (row.jaw[0].flags & drv::force_flags::kValid) != 0;
     if (!valid) {

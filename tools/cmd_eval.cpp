@@ -91,7 +91,7 @@ int runEval(const EvalOptions& o) {
     std::printf("truth: the force-sensor frames (0x%X) of %s (measured, with sensor noise)\n",
                 config.protocol.sensor_id, o.log.c_str());
   }
-  const Evaluation e = evaluate(outputs, truth);
+  const Evaluation e = evaluate(outputs, truth, static_cast<double>(config.loop.control_period_us));
   std::printf("%s", formatEvaluation(e).c_str());
 
   if (!o.write_forces.empty()) {

@@ -156,28 +156,62 @@ std::vector<TruthRow> truthFromSensorFrames(const std::vector<drv::CandumpRecord
   return rows;
 }
 
-Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth) {
+std::vector<long> placeOutputs(const std::vector<EstimateRow>& outputs,
+                               const std::vector<std::uint8_t>& reference_seq, double period_us) {
+  std::vector<long> placed(outputs.size(), -1);
+  std::size_t prev = 0;
+  std::int64_t prev_time_us = 0;
+  bool first = true;
+  for (std::size_t i = 0; i < outputs.size(); ++i) {
+    const std::size_t base = first ? 0 : prev + 1;
+    if (base >= reference_seq.size()) continue;
+    const EstimateRow& row = outputs[i];
+    std::size_t m = base + static_cast<std::uint8_t>(row.sequence - reference_seq[base]);
+    const double estimate =
+        first ? static_cast<double>(base)
+              : static_cast<double>(prev) +
+                    std::max(1.0, std::round(static_cast<double>(row.time_us - prev_time_us) / period_us));
+    while (m + 256 < reference_seq.size() &&
+           std::abs(static_cast<double>(m + 256) - estimate) < std::abs(static_cast<double>(m) - estimate)) {
+      m += 256;
+    }
+    if (m >= reference_seq.size() || reference_seq[m] != row.sequence) continue;
+    placed[i] = static_cast<long>(m);
+    first = false;
+    prev = m;
+    prev_time_us = row.time_us;
+  }
+  return placed;
+}
+
+Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth,
+                    double period_us) {
   Evaluation e;
   e.outputs = outputs.size();
   e.truth_rows = truth.size();
   std::array<std::vector<double>, drv::kJawCount> errors;
   std::array<std::uint64_t, drv::kJawCount> within{};
   std::array<std::uint64_t, drv::kJawCount> with_sigma{};
-  std::size_t t = 0;
-  for (const EstimateRow& row : outputs) {
-    // The next truth row of this sequence, at most one lap of the counter ahead.
-    std::size_t k = t;
-    while (k < truth.size() && k - t < 256 && truth[k].sequence != row.sequence) ++k;
-    if (k >= truth.size() || truth[k].sequence != row.sequence) {
+  std::vector<std::uint8_t> seqs;
+  seqs.reserve(truth.size());
+  for (const TruthRow& t : truth) seqs.push_back(t.sequence);
+  const std::vector<long> placed = placeOutputs(outputs, seqs, period_us);
+  for (std::size_t i = 0; i < outputs.size(); ++i) {
+    const EstimateRow& row = outputs[i];
+    if (placed[i] < 0) {
       ++e.unmatched;
       continue;
     }
+    const auto k = static_cast<std::size_t>(placed[i]);
     ++e.matched;
-    t = k + 1;
     for (std::size_t j = 0; j < drv::kJawCount; ++j) {
       const drv::ForceEstimate& fe = row.jaw[j];
       if ((fe.flags & drv::force_flags::kValid) == 0) {
         ++e.jaw[j].invalid;
+        continue;
+      }
+      if (!std::isfinite(truth[k].force_n[j])) {
+        ++e.jaw[j].no_truth;  // e.g. an imported recording's right jaw: no sensor
         continue;
       }
       if ((fe.flags & drv::force_flags::kOutOfDistribution) != 0) ++e.jaw[j].out_of_distribution;
@@ -218,6 +252,7 @@ std::string formatEvaluation(const Evaluation& e) {
   std::string s = fmt::format("outputs {} matched {} unmatched {} (truth rows {})\n", e.outputs, e.matched,
                               e.unmatched, e.truth_rows);
   s += "jaw    valid  invalid    ood   mean_N     SD_N    p99_N    max_N   rmse_N  in_3sigma\n";
+  // Table II columns: statistics of |estimate - truth| over the valid outputs.
   const char* names[] = {"left ", "right"};
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
     const JawErrorStats& x = e.jaw[j];

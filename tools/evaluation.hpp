@@ -53,6 +53,7 @@ struct JawErrorStats {
   std::uint64_t valid = 0;                ///< outputs with flag bit0 (valid) that matched a truth row
   std::uint64_t invalid = 0;              ///< matched outputs not valid (stale, degraded, ...): not scored
   std::uint64_t out_of_distribution = 0;  ///< valid outputs flagged bit2
+  std::uint64_t no_truth = 0;  ///< valid outputs whose truth is NaN (no sensor on that jaw): not scored
   double mean_n = 0.0, sd_n = 0.0, p99_n = 0.0, max_n = 0.0;  ///< of the absolute error [N]
   double rmse_n = 0.0;
   double within_3sigma = 0.0;  ///< fraction of valid outputs with |error| ≤ 3σ (σ known)
@@ -66,9 +67,18 @@ struct Evaluation {
   std::array<JawErrorStats, drv::kJawCount> jaw{};
 };
 
-/// Matches outputs to truth rows by sequence number, walking both in order, and scores each jaw.
-[[nodiscard]] Evaluation evaluate(const std::vector<EstimateRow>& outputs,
-                                  const std::vector<TruthRow>& truth);
+/// Places each output at the index of the reference cycle it answers, or -1. Sequence numbers repeat every
+/// 256 cycles and an output stream can have longer gaps (a stalled interface), so the sequence is combined
+/// with the output time elapsed since the previous match: of the reference cycles after it with that sequence
+/// (256 apart), the one nearest prev + elapsed / period. `reference_seq` must be the consecutive cycles of
+/// one log.
+[[nodiscard]] std::vector<long> placeOutputs(const std::vector<EstimateRow>& outputs,
+                                             const std::vector<std::uint8_t>& reference_seq,
+                                             double period_us);
+
+/// Matches outputs to truth rows (placeOutputs) and scores each jaw.
+[[nodiscard]] Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth,
+                                  double period_us = 1000.0);
 
 /// The Table II rows as text (one line per jaw).
 [[nodiscard]] std::string formatEvaluation(const Evaluation& e);

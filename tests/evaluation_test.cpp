@@ -1,0 +1,152 @@
+// SPDX-License-Identifier: MIT
+#include "tools/evaluation.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <fstream>
+
+using namespace gripforce;
+using cli::EstimateRow;
+using cli::TruthRow;
+
+namespace {
+EstimateRow output(std::uint8_t seq, double left, double right, std::uint8_t flags = drv::force_flags::kValid,
+                   double sigma = 0.1) {
+  EstimateRow r;
+  r.sequence = seq;
+  r.jaw[0] = drv::ForceEstimate{left, sigma, seq, flags, drv::EstimatorId::kGp2, 0};
+  r.jaw[1] = drv::ForceEstimate{right, sigma, seq, flags, drv::EstimatorId::kGp2, 0};
+  return r;
+}
+
+drv::CandumpRecord record(const drv::CanFrame& f) {
+  drv::CandumpRecord r;
+  r.frame = f;
+  r.iface[0] = 'v';
+  return r;
+}
+
+// A tiny estimator: force = left jaw motor position.
+class PositionEstimator final : public est::Estimator {
+ public:
+  est::EstimatorKind kind() const override { return est::EstimatorKind::kGp2; }
+  void reset() override {}
+  void step(const est::CycleInput& in, est::CycleOutput& out) noexcept override {
+    for (auto& j : out) j = est::JawEstimate{in.position_rad[2], 0.05, est::est_flags::kValid};
+  }
+  void skip(double, est::CycleOutput& out) noexcept override { out = est::CycleOutput{}; }
+};
+}  // namespace
+
+TEST(Evaluate, tableTwoStatisticsOfKnownErrors) {
+  std::vector<EstimateRow> out;
+  std::vector<TruthRow> truth;
+  for (int i = 0; i < 100; ++i) {
+    out.push_back(output(static_cast<std::uint8_t>(i), 1.0 + 0.01 * i, 2.0));
+    truth.push_back(TruthRow{static_cast<std::uint8_t>(i), {1.0, 2.0}});
+  }
+  const cli::Evaluation e = cli::evaluate(out, truth);
+  EXPECT_EQ(e.matched, 100u);
+  EXPECT_EQ(e.jaw[0].valid, 100u);
+  EXPECT_NEAR(e.jaw[0].mean_n, 0.495, 1e-12);  // errors 0.00 .. 0.99
+  EXPECT_NEAR(e.jaw[0].max_n, 0.99, 1e-12);
+  EXPECT_NEAR(e.jaw[0].p99_n, 0.98, 1e-12);  // nearest rank: the 99th of 100
+  EXPECT_NEAR(e.jaw[0].sd_n, std::sqrt((100.0 * 100.0 - 1.0) / 12.0) * 0.01, 1e-9);
+  EXPECT_NEAR(e.jaw[1].max_n, 0.0, 1e-12);
+  EXPECT_NEAR(e.jaw[0].within_3sigma, 31.0 / 100.0, 1e-12);  // |error| ≤ 0.3 for errors 0.00..0.30
+}
+
+TEST(Evaluate, invalidOutputsAreNotScoredAndNanTruthIsSkipped) {
+  std::vector<EstimateRow> out{output(1, 5.0, 5.0, drv::force_flags::kStale), output(2, 1.0, 1.0)};
+  std::vector<TruthRow> truth{{1, {0.0, 0.0}}, {2, {1.0, std::nan("")}}};
+  const cli::Evaluation e = cli::evaluate(out, truth);
+  EXPECT_EQ(e.jaw[0].invalid, 1u);
+  EXPECT_EQ(e.jaw[0].valid, 1u);
+  EXPECT_EQ(e.jaw[0].max_n, 0.0);
+  EXPECT_EQ(e.jaw[1].valid, 0u);
+  EXPECT_EQ(e.jaw[1].no_truth, 1u);
+}
+
+TEST(Evaluate, matchesBySequenceInOrderAcrossTheWrapAndGaps) {
+  std::vector<TruthRow> truth;
+  for (int i = 0; i < 600; ++i) truth.push_back(TruthRow{static_cast<std::uint8_t>(i), {0.001 * i, 0.0}});
+  // Outputs for cycles 10, 300 (seq 44), 599 (seq 87): each matches its own lap, walking forward.
+  std::vector<EstimateRow> out{output(10, 0.010, 0.0), output(44, 0.300, 0.0), output(87, 0.599, 0.0)};
+  for (auto& r : out)
+    r.time_us = 5'000'000 + static_cast<std::int64_t>(r.jaw[0].force_n * 1e6);  // 1 ms cycles
+  const cli::Evaluation e = cli::evaluate(out, truth, 1000.0);
+  EXPECT_EQ(e.matched, 3u);
+  EXPECT_NEAR(e.jaw[0].max_n, 0.0, 1e-12);
+}
+
+TEST(Evaluate, outputWithoutTruthIsUnmatched) {
+  const cli::Evaluation e = cli::evaluate({output(7, 0.0, 0.0)}, {TruthRow{1, {0, 0}}});
+  EXPECT_EQ(e.unmatched, 1u);
+  EXPECT_EQ(e.matched, 0u);
+}
+
+TEST(ReadCapturedForces, pairsLeftAndRightOfOneSequenceAndCountsOrphans) {
+  drv::Codec codec;
+  std::vector<drv::CandumpRecord> recs;
+  drv::CanFrame f;
+  for (std::uint8_t s : {1, 2}) {
+    (void)codec.encodeForce(drv::Jaw::kLeft, {0.5, 0.1, s, 1, drv::EstimatorId::kGp2, 0}, f);
+    recs.push_back(record(f));
+    (void)codec.encodeForce(drv::Jaw::kRight, {0.7, 0.1, s, 1, drv::EstimatorId::kGp2, 0}, f);
+    recs.push_back(record(f));
+  }
+  (void)codec.encodeForce(drv::Jaw::kRight, {0.7, 0.1, 9, 1, drv::EstimatorId::kGp2, 0}, f);  // no left
+  recs.push_back(record(f));
+  std::uint64_t unpaired = 0;
+  const auto rows = cli::readCapturedForces(recs, drv::ProtocolConfig{}, unpaired);
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_EQ(rows[1].sequence, 2);
+  EXPECT_NEAR(rows[1].jaw[1].force_n, 0.7, 1e-9);
+  EXPECT_EQ(unpaired, 1u);
+}
+
+TEST(ReplayOffline, runsTheDaemonCycleCodeOverALog) {
+  drv::Codec codec;
+  std::vector<drv::CandumpRecord> recs;
+  for (int c = 0; c < 5; ++c) {
+    for (std::uint8_t m = 0; m < 4; ++m) {
+      if (c == 2 && m == 3) continue;  // cycle 2 is incomplete: stale
+      drv::CanFrame f;
+      (void)codec.encodeMotor({m, 0.1 * c, 0.0, static_cast<std::uint8_t>(c), 1}, f);
+      f.time_us = 1'000'000 + c * 1000 + m * 100;
+      recs.push_back(record(f));
+    }
+  }
+  PositionEstimator e;
+  const auto rows = cli::replayOffline(recs, daemon::DaemonConfig{}, &e);
+  ASSERT_EQ(rows.size(), 5u);
+  EXPECT_NEAR(rows[1].jaw[0].force_n, 0.1, 1e-9);
+  EXPECT_EQ(rows[2].jaw[0].flags & drv::force_flags::kValid, 0);
+  EXPECT_NE(rows[2].jaw[0].flags & drv::force_flags::kStale, 0);
+  EXPECT_NEAR(rows[4].jaw[1].force_n, 0.4, 1e-9);
+}
+
+TEST(ReadTruthCsv, readsTheSimulatorColumnsAndNamesBadLines) {
+  const std::string path = testing::TempDir() + "/truth_" + std::to_string(::getpid()) + ".csv";
+  {
+    std::ofstream out(path);
+    out << "time_s,seq,force_true_l_n,force_true_r_n\n0.000,255,0.5,0.25\n0.001,0,nan,1.0\n0.002,x,1,1\n";
+  }
+  try {
+    (void)cli::readTruthCsv(path);
+    FAIL() << "line 4 is malformed";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(":4: malformed number"), std::string::npos) << e.what();
+  }
+  {
+    std::ofstream out(path);
+    out << "time_s,seq,force_true_l_n,force_true_r_n\n0.000,255,0.5,0.25\n0.001,0,nan,1.0\n";
+  }
+  const auto rows = cli::readTruthCsv(path);
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_EQ(rows[0].sequence, 255);
+  EXPECT_TRUE(std::isnan(rows[1].force_n[0]));
+  std::remove(path.c_str());
+}
