@@ -7,6 +7,15 @@ add_library(gripforce_test_support OBJECT support/alloc_counter.cpp)
 target_include_directories(gripforce_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(gripforce_test_support PUBLIC gripforce_options GTest::gtest)
 
+# Code of tools/ and daemon/ that tests exercise, compiled once here instead of into every test binary.
+add_library(gripforce_test_sim STATIC ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp
+                                      ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp ${CMAKE_SOURCE_DIR}/tools/sim/recording.cpp)
+target_include_directories(gripforce_test_sim PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(gripforce_test_sim PUBLIC gripforce_drivers gripforce_estimators fmt::fmt gripforce_options)
+add_library(gripforce_test_daemon STATIC ${GRIPFORCE_DAEMON_SOURCES} ${CMAKE_SOURCE_DIR}/tools/evaluation.cpp)
+target_include_directories(gripforce_test_daemon PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(gripforce_test_daemon PUBLIC gripforce_drivers gripforce_estimators fmt::fmt gripforce_options)
+
 set(GRIPFORCE_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
 set(GRIPFORCE_SHARED_DIR ${CMAKE_SOURCE_DIR}/../shared)
 
@@ -42,14 +51,10 @@ gripforce_unit_test(velocity_filter LIBS gripforce_estimators)
 gripforce_unit_test(ukf LIBS gripforce_estimators)
 gripforce_unit_test(rk4 LIBS gripforce_estimators)
 gripforce_unit_test(dynamic_model LIBS gripforce_estimators)
-gripforce_unit_test(dynamic_ukf LIBS gripforce_estimators fmt::fmt
-  SOURCES ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp)
-gripforce_unit_test(gp_ukf LIBS gripforce_estimators fmt::fmt
-  SOURCES ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp)
+gripforce_unit_test(dynamic_ukf LIBS gripforce_test_sim)
+gripforce_unit_test(gp_ukf LIBS gripforce_test_sim gripforce_estimators)
 gripforce_unit_test(gp LIBS gripforce_estimators)
-gripforce_unit_test(simulator LIBS gripforce_drivers fmt::fmt
-  SOURCES ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp
-          ${CMAKE_SOURCE_DIR}/tools/sim/recording.cpp)
+gripforce_unit_test(simulator LIBS gripforce_test_sim)
 gripforce_unit_test(mrdlab_import LIBS gripforce_drivers fmt::fmt SOURCES ${CMAKE_SOURCE_DIR}/tools/import/mrdlab.cpp)
 add_dependencies(mrdlab_import_test gripforce)  # its CLI cases run tools/gripforce
 gripforce_unit_test(gp_model_format LIBS gripforce_estimators)
@@ -62,13 +67,12 @@ gripforce_unit_test(can_socket LIBS gripforce_drivers)
 gripforce_unit_test(link_monitor LIBS gripforce_drivers)
 gripforce_unit_test(protocol LIBS gripforce_drivers)
 gripforce_unit_test(config_toml LIBS gripforce_drivers)
-gripforce_unit_test(cycle_assembler LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/cycle_assembler.cpp)
-gripforce_unit_test(cycle_processor LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/cycle_processor.cpp)
-gripforce_unit_test(loop_stats LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/loop_stats.cpp)
-gripforce_unit_test(flight_recorder LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/daemon/flight_recorder.cpp)
-gripforce_unit_test(daemon_config LIBS gripforce_drivers gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/daemon/daemon_config.cpp)
-gripforce_unit_test(evaluation LIBS gripforce_drivers gripforce_estimators fmt::fmt
-  SOURCES ${CMAKE_SOURCE_DIR}/tools/evaluation.cpp ${GRIPFORCE_DAEMON_CORE_SOURCES})
+gripforce_unit_test(cycle_assembler LIBS gripforce_test_daemon)
+gripforce_unit_test(cycle_processor LIBS gripforce_test_daemon)
+gripforce_unit_test(loop_stats LIBS gripforce_test_daemon)
+gripforce_unit_test(flight_recorder LIBS gripforce_test_daemon)
+gripforce_unit_test(daemon_config LIBS gripforce_test_daemon)
+gripforce_unit_test(evaluation LIBS gripforce_test_daemon)
 
 add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
 set_tests_properties(format_check PROPERTIES LABELS unit)
@@ -76,15 +80,14 @@ set_tests_properties(format_check PROPERTIES LABELS unit)
 # --- vcan -----------------------------------------------------------------------------------------------------
 gripforce_vcan_test(vcan_smoke LIBS gripforce_drivers)
 gripforce_vcan_test(socketcan_vcan LIBS gripforce_drivers)
-gripforce_vcan_test(log_replay LIBS gripforce_drivers fmt::fmt
-  SOURCES ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp
-          ${CMAKE_SOURCE_DIR}/tools/sim/recording.cpp)
+gripforce_vcan_test(log_replay LIBS gripforce_test_sim)
 
 # --- benchmarks (Google Benchmark; not registered with ctest: docs/performance.md) ------------------------------
 find_package(benchmark REQUIRED)
-add_executable(gp_bench bench/gp_bench.cpp)
+# Not in `all`: build with `cmake --build --preset release --target gp_bench ukf_bench`.
+add_executable(gp_bench EXCLUDE_FROM_ALL bench/gp_bench.cpp)
 target_link_libraries(gp_bench PRIVATE gripforce_estimators benchmark::benchmark)
-add_executable(ukf_bench bench/ukf_bench.cpp)
+add_executable(ukf_bench EXCLUDE_FROM_ALL bench/ukf_bench.cpp)
 target_link_libraries(ukf_bench PRIVATE gripforce_estimators benchmark::benchmark)
 
 # --- systemd ----------------------------------------------------------------------------------------------------
@@ -96,8 +99,7 @@ set_tests_properties(systemd_unit PROPERTIES LABELS unit)
 add_test(NAME daemon_test_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_daemon_test_data.sh $<TARGET_FILE:gripforce>
                                        ${CMAKE_BINARY_DIR}/test-data/daemon)
 set_tests_properties(daemon_test_data PROPERTIES FIXTURES_SETUP daemon_data LABELS vcan)
-gripforce_vcan_test(daemon_vcan LIBS gripforce_estimators gripforce_drivers TIMEOUT 600
-  SOURCES ${CMAKE_SOURCE_DIR}/tools/evaluation.cpp ${GRIPFORCE_DAEMON_CORE_SOURCES})
-target_include_directories(daemon_vcan_test PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(daemon_vcan_test PRIVATE fmt::fmt)
+gripforce_vcan_test(daemon_vcan LIBS gripforce_test_daemon TIMEOUT 600)
 set_tests_properties(daemon_vcan PROPERTIES FIXTURES_REQUIRED daemon_data)
+gripforce_vcan_test(rt_loop LIBS gripforce_test_daemon TIMEOUT 900)
+set_tests_properties(rt_loop PROPERTIES FIXTURES_REQUIRED daemon_data LABELS "vcan;soak")
