@@ -24,6 +24,7 @@
 #include "daemon/rt_loop.hpp"
 #include "drivers/can_socket.hpp"
 #include "drivers/config_toml.hpp"
+#include "drivers/link_monitor.hpp"
 #include "tools/version.hpp"
 
 namespace gd = gripforce::daemon;
@@ -129,8 +130,31 @@ void reloadModel(Shared& s, const gd::DaemonConfig& config, const std::string& m
   spdlog::info("reload: {} loaded and validated; the loop switches to it between cycles", model_path);
 }
 
+/// Logs what changed in the link's state (libsocketcan + netlink; drivers/link_monitor.hpp).
+void superviseLink(drv::LinkMonitor& monitor, const drv::CanSocket& socket, drv::CanBusState& last_bus) {
+  const auto now = std::chrono::steady_clock::now().time_since_epoch();
+  const drv::LinkStatus& st =
+      monitor.poll(std::chrono::duration_cast<std::chrono::microseconds>(now).count(), &socket.errors());
+  if (st.went_down)
+    spdlog::warn("link: {} went down or away; the loop re-opens it when it is back",
+                 socket.config().interface);
+  if (st.came_up) spdlog::info("link: {} is up again", socket.config().interface);
+  if (st.bus != last_bus) {
+    spdlog::warn("link: bus state {} -> {} (tx errors {}, rx errors {})", drv::toString(last_bus),
+                 drv::toString(st.bus), st.tx_errors, st.rx_errors);
+    last_bus = st.bus;
+  }
+  if (st.restart_requested) spdlog::warn("link: bus-off: controller restart requested (restart-ms is 0)");
+}
+
 void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& model_path, gd::Loop& loop,
-                  sigset_t signals) {
+                  const drv::CanSocket& socket, sigset_t signals) {
+  drv::LinkMonitor monitor;
+  drv::LinkMonitorConfig link;
+  link.interface = config.can.interface;
+  const bool supervised = monitor.open(link);
+  if (!supervised) spdlog::warn("link: supervision of {} unavailable (netlink)", config.can.interface);
+  drv::CanBusState last_bus = drv::CanBusState::kUnknown;
   using clock = std::chrono::steady_clock;
   const auto summary_period = config.statistics.summary_rate_hz > 0
                                   ? std::chrono::duration<double>(1.0 / config.statistics.summary_rate_hz)
@@ -165,6 +189,7 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
       case gd::DumpReason::kNone:
         break;
     }
+    if (supervised) superviseLink(monitor, socket, last_bus);
     const std::uint64_t wakeups = gd::LoopCounters::get(s.counters.wakeups);
     if (watchdog && wakeups != last_wakeups) sd_notify(0, "WATCHDOG=1");  // only while the loop advances
     last_wakeups = wakeups;
@@ -258,7 +283,7 @@ int main(int argc, char** argv) {
     return kExitCan;
   }
 
-  std::thread keeper([&] { housekeeping(s, config, model_path, loop, signals); });
+  std::thread keeper([&] { housekeeping(s, config, model_path, loop, socket, signals); });
 
   const gd::RealtimeReport rt = gd::applyRealtime(config.realtime);
   for (const auto& line : rt.failures) spdlog::warn("real-time: {}", line);

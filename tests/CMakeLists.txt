@@ -89,6 +89,9 @@ add_executable(gp_bench EXCLUDE_FROM_ALL bench/gp_bench.cpp)
 target_link_libraries(gp_bench PRIVATE gripforce_estimators benchmark::benchmark)
 add_executable(ukf_bench EXCLUDE_FROM_ALL bench/ukf_bench.cpp)
 target_link_libraries(ukf_bench PRIVATE gripforce_estimators benchmark::benchmark)
+# The I/O floor of the gripforced latency benchmark (tests/bench/latency_bench.sh).
+add_executable(can_echo EXCLUDE_FROM_ALL bench/can_echo.cpp)
+target_link_libraries(can_echo PRIVATE gripforce_drivers)
 
 # --- systemd ----------------------------------------------------------------------------------------------------
 add_test(NAME systemd_unit COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh ${CMAKE_SOURCE_DIR}
