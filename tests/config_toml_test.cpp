@@ -3,21 +3,14 @@
 
 #include <gtest/gtest.h>
 
+#include "support/config_error.hpp"
+
 #include <string>
 
 using namespace gripforce::drv;
 
 namespace {
-// Runs `fn` and returns the ConfigError message, or "" if nothing was thrown.
-template <typename Fn>
-std::string errorOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const ConfigError& e) {
-    return e.what();
-  }
-  return "";
-}
+using gripforce::test::configErrorOf;
 
 ProtocolConfig protocolFrom(const std::string& text) {
   ConfigTable root = ConfigTable::parseText(text, "test.toml");
@@ -66,49 +59,49 @@ torque_source = "command"
 
 TEST(ConfigTable, unknownKeyNamesFileLineAndKey) {
   const std::string e =
-      errorOf([] { protocolFrom("[protocol]\nmotor_base_id = 0x110\ntorque_scale = 1e-5\n"); });
+      configErrorOf([] { protocolFrom("[protocol]\nmotor_base_id = 0x110\ntorque_scale = 1e-5\n"); });
   EXPECT_NE(e.find("test.toml:3:"), std::string::npos) << e;
   EXPECT_NE(e.find("protocol.torque_scale: unknown key"), std::string::npos) << e;
 }
 
 TEST(ConfigTable, unknownTopLevelTableIsAnError) {
-  const std::string e = errorOf([] { protocolFrom("[protocl]\nx = 1\n"); });
+  const std::string e = configErrorOf([] { protocolFrom("[protocl]\nx = 1\n"); });
   EXPECT_NE(e.find("test.toml:1:"), std::string::npos) << e;
   EXPECT_NE(e.find("protocl: unknown key"), std::string::npos) << e;
 }
 
 TEST(ConfigTable, outOfRangeValueNamesLineAndKey) {
-  const std::string e = errorOf([] { protocolFrom("[protocol]\n\nforce_left_id = 0x800\n"); });
+  const std::string e = configErrorOf([] { protocolFrom("[protocol]\n\nforce_left_id = 0x800\n"); });
   EXPECT_NE(e.find("test.toml:3:"), std::string::npos) << e;
   EXPECT_NE(e.find("protocol.force_left_id: must be in [0, 2047]"), std::string::npos) << e;
 }
 
 TEST(ConfigTable, wrongTypeIsAnError) {
-  const std::string e = errorOf([] { protocolFrom("[protocol]\ntorque_scale_nm = \"big\"\n"); });
+  const std::string e = configErrorOf([] { protocolFrom("[protocol]\ntorque_scale_nm = \"big\"\n"); });
   EXPECT_NE(e.find("test.toml:2:"), std::string::npos) << e;
   EXPECT_NE(e.find("must be a number"), std::string::npos) << e;
 }
 
 TEST(ConfigTable, badChoiceListsTheChoices) {
-  const std::string e = errorOf([] { protocolFrom("[protocol]\ntorque_source = \"sensor\"\n"); });
+  const std::string e = configErrorOf([] { protocolFrom("[protocol]\ntorque_source = \"sensor\"\n"); });
   EXPECT_NE(e.find("\"sensor\" is not one of \"current\", \"command\""), std::string::npos) << e;
 }
 
 TEST(ConfigTable, collidingIdsAreRejected) {
-  EXPECT_NE(errorOf([] { protocolFrom("[protocol]\nsensor_id = 0x112\n"); }).find("collides"),
+  EXPECT_NE(configErrorOf([] { protocolFrom("[protocol]\nsensor_id = 0x112\n"); }).find("collides"),
             std::string::npos);
-  EXPECT_NE(errorOf([] { protocolFrom("[protocol]\nforce_right_id = 0x210\n"); }).find("same ID"),
+  EXPECT_NE(configErrorOf([] { protocolFrom("[protocol]\nforce_right_id = 0x210\n"); }).find("same ID"),
             std::string::npos);
-  EXPECT_NE(errorOf([] { protocolFrom("[protocol]\njaw_right_motor = 2\n"); }).find("different motors"),
+  EXPECT_NE(configErrorOf([] { protocolFrom("[protocol]\njaw_right_motor = 2\n"); }).find("different motors"),
             std::string::npos);
 }
 
 TEST(ConfigTable, syntaxErrorNamesLine) {
-  const std::string e = errorOf([] { protocolFrom("[protocol]\nmotor_base_id = = 3\n"); });
+  const std::string e = configErrorOf([] { protocolFrom("[protocol]\nmotor_base_id = = 3\n"); });
   EXPECT_NE(e.find("test.toml:2:"), std::string::npos) << e;
 }
 
 TEST(ConfigTable, missingFileIsAClearError) {
-  const std::string e = errorOf([] { (void)ConfigTable::parseFile("/nonexistent/gripforced.toml"); });
+  const std::string e = configErrorOf([] { (void)ConfigTable::parseFile("/nonexistent/gripforced.toml"); });
   EXPECT_NE(e.find("/nonexistent/gripforced.toml: cannot open"), std::string::npos) << e;
 }

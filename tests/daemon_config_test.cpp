@@ -3,21 +3,15 @@
 
 #include <gtest/gtest.h>
 
+#include "support/config_error.hpp"
+
 #include "drivers/config_toml.hpp"
 
 using namespace gripforce::daemon;
 using gripforce::drv::ConfigError;
 
 namespace {
-template <typename Fn>
-std::string errorOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const ConfigError& e) {
-    return e.what();
-  }
-  return "";
-}
+using gripforce::test::configErrorOf;
 }  // namespace
 
 TEST(DaemonConfig, shippedConfigParsesToTheDefaults) {
@@ -76,23 +70,23 @@ directory = "/tmp/rec"
 }
 
 TEST(DaemonConfig, errorsNameFileLineAndKey) {
-  EXPECT_NE(errorOf([] {
+  EXPECT_NE(configErrorOf([] {
               (void)parseDaemonConfig("[loop]\n\ncontrol_period_us = 5\n", "d.toml");
             }).find("d.toml:3:"),
             std::string::npos);
-  EXPECT_NE(errorOf([] {
+  EXPECT_NE(configErrorOf([] {
               (void)parseDaemonConfig("[loop]\ncontrol_period = 5\n", "d.toml");
             }).find("loop.control_period: unknown key"),
             std::string::npos);
-  EXPECT_NE(errorOf([] {
+  EXPECT_NE(configErrorOf([] {
               (void)parseDaemonConfig("[estimator]\nkind = \"gp4\"\n", "d.toml");
             }).find("\"gp4\" is not one of"),
             std::string::npos);
-  EXPECT_NE(errorOf([] {
+  EXPECT_NE(configErrorOf([] {
               (void)parseDaemonConfig("[can]\ninterface = \"a_very_long_interface_name\"\n", "d.toml");
             }).find("can.interface: must be 1..15 characters"),
             std::string::npos);
-  EXPECT_NE(errorOf([] {
+  EXPECT_NE(configErrorOf([] {
               (void)parseDaemonConfig("[realtime]\npriority = 100\n", "d.toml");
             }).find("realtime.priority: must be in [0, 99]"),
             std::string::npos);

@@ -5,9 +5,11 @@
 // the capture is filtered to the protocol IDs and candump -d reports any socket drop, so the test demands
 // every frame.
 #include <gtest/gtest.h>
+
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include "support/temp_dir.hpp"
 
 #include <chrono>
 #include <cstdlib>
@@ -32,23 +34,7 @@ constexpr double kDurationS = 0.5;    ///< simulated time: 500 cycles, 2,500 fra
 constexpr int kIdleExitMs = 4000;     ///< candump -T: exit after this long without a frame [ms]
 constexpr canid_t kMarkerId = 0x7FF;  ///< start/end markers, outside the protocol map
 
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "log_replay_test.XXXXXX").string();
-    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-    path_ = pattern;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  [[nodiscard]] const std::string& path() const { return path_; }
-  [[nodiscard]] std::string file(const std::string& name) const { return (fs::path(path_) / name).string(); }
-
- private:
-  std::string path_;
-};
+using gripforce::test::TempDir;
 
 bool sameFrame(const drv::CanFrame& a, const drv::CanFrame& b) {
   if (a.id != b.id || a.len != b.len || a.is_fd != b.is_fd) return false;

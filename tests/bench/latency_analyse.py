@@ -8,7 +8,8 @@ A cycle is the 4 motor frames 0x110..0x113 with one sequence number (byte 6), se
 latency is the kernel timestamp of the later of the two force frames 0x210/0x211 with that sequence number
 (byte 4) minus the kernel timestamp of the last of its 4 motor frames. Sequence numbers wrap at 256, so a
 force frame belongs to the most recent cycle with its number. Everything that is not a clean pair is counted:
-cycles whose motor frames the capture lost, cycles without a full answer, extra force frames, and the
+cycles whose motor frames the capture lost, cycles without a full answer, cycles answered stale (flag bit1: the program gave up waiting; excluded
+from the percentiles, counted as missing), extra force frames, and the
 capture socket's own drop count (candump -d). The first NAME is the baseline of the ratio.
 """
 import argparse
@@ -88,7 +89,10 @@ def analyse(path, expected_cycles):
             half_answered += 1
             continue
         if is_stale:
+            # Answered after the daemon's deadline as stale (bit1): not a latency of a complete cycle (the
+            # last motor frame may even come after the answer). Counted as missing, never averaged in.
             stale += 1
+            continue
         latencies.append(t_force - t_motor)
     latencies.sort()
     # Cycles sent but never seen at all (every motor frame lost by the capture) are missing from `cycles`.
@@ -132,8 +136,8 @@ def main():
     for name, r in results:
         print(f"  {name}: capture never saw the cycle {r['unseen']}, capture lost motor frames "
               f"{r['motor_incomplete']}, no force frame {r['unanswered']}, one force frame only "
-              f"{r['half_answered']}; candump socket drops {r['capture_drops']}; stale-flagged answers "
-              f"{r['stale_flag']}; unmatched force frames {r['orphan_force']}; unparsed lines {r['malformed']}")
+              f"{r['half_answered']}, answered stale {r['stale_flag']}; candump socket drops "
+              f"{r['capture_drops']}; unmatched force frames {r['orphan_force']}; unparsed lines {r['malformed']}")
     if len(results) >= 2 and results[0][1]["latencies"]:
         base = percentile(results[0][1]["latencies"], 50)
         for name, r in results[1:]:

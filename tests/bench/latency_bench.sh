@@ -53,15 +53,15 @@ if [ -n "$inside" ]; then
     else
       start gripforced " on vcan0: " "$work/gripforced" --config "$work/gripforced.toml"
     fi
-    candump -L -d -r 8388608 vcan0,110:7FC,210:7FE >"$work/$prog.capture" 2>"$work/candump-$prog.err" &
+    # candump may lag seconds behind in UML (its queue holds the frames, stamped on arrival): it is not
+    # killed but ends by itself after 3 s without a frame (-T), so it writes out everything it received.
+    candump -L -d -T 3000 -r 8388608 vcan0,110:7FC,210:7FE >"$work/$prog.capture" 2>"$work/candump-$prog.err" &
     dump=$!
     sleep 1  # candump binds
     t0=$(date +%s.%N)
     canplayer -I "$work/paced.log"
     t1=$(date +%s.%N)
-    sleep 1  # the last answers
-    kill -INT $dump
-    wait $dump || true
+    wait $dump || { echo "latency_bench: candump failed: $(cat "$work/candump-$prog.err")" >&2; exit 1; }
     kill -TERM "$(cat "$work/$prog.pid")"
     wait "$(cat "$work/$prog.pid")" || echo "latency_bench: $prog exited with status $?" >&2
     echo "== $prog: replay of $cycles cycles took $(echo "$t1 - $t0" | bc) s (nominal $(echo "$cycles * $period_us / 1000000" | bc -l | cut -c1-6) s)" |
