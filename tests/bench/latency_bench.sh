@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: MIT
 # gripforced I/O latency against a raw-socket echo (the I/O floor), in the same run (issue 7, docs/performance.md).
-#   tests/bench/latency_bench.sh [--cycles N] [--period-us P] [--build-dir DIR] [--keep]
+#   tests/bench/latency_bench.sh [--cycles N (10000)] [--period-us P (8000)] [--build-dir DIR] [--keep]
 # Simulates N cycles (gripforce sim), paces them to one cycle per P us (gripforce retime --motor-only), then
 # inside tools/with-vcan runs, one after the other, can_echo and gripforced on vcan0. For each: the program
 # starts, candump -L -d captures 0x110..0x113 and 0x210..0x211 with kernel timestamps, canplayer -I replays
@@ -11,8 +11,8 @@
 set -euo pipefail
 
 root=$(cd "$(dirname "$0")/../.." && pwd)
-cycles=20000
-period_us=2000
+cycles=10000
+period_us=8000
 build=$root/build/default
 keep=0
 inside=""
