@@ -5,9 +5,9 @@
 #include <linux/can/error.h>
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <map>
-#include <regex>
 #include <string>
 
 #include "support/alloc_counter.hpp"
@@ -228,8 +228,7 @@ TEST(Codec, encodeAndDecodeDoNotAllocate) {
 TEST(GripforceDbc, everyMessageAndSignalMatchesTheCodecTable) {
   std::ifstream in(std::string(GRIPFORCE_SOURCE_DIR) + "/config/gripforce.dbc");
   ASSERT_TRUE(in) << "config/gripforce.dbc missing";
-  const std::regex bo(R"re(^BO_ (\d+) (\w+): (\d+) (\w+))re");
-  const std::regex sg(R"re(^ SG_ (\w+) : (\d+)\|(\d+)@1([+-]) \(([^,]+),0\) \[[^\]]*\] "([^"]*)")re");
+  // sscanf, not <regex>: GCC 12 warns falsely inside libstdc++'s regex under the sanitizer build (-Werror).
   struct Parsed {
     std::string message;
     std::uint32_t id;
@@ -243,15 +242,21 @@ TEST(GripforceDbc, everyMessageAndSignalMatchesTheCodecTable) {
   std::uint32_t id = 0;
   int messages = 0;
   while (std::getline(in, line)) {
-    std::smatch m;
-    if (std::regex_search(line, m, bo)) {
-      id = static_cast<std::uint32_t>(std::stoul(m[1]));
-      message = m[2];
-      EXPECT_EQ(m[3], "8") << line;
+    unsigned msg_id = 0;
+    int dlc = 0;
+    char name[64] = {}, node[64] = {}, sign = 0, unit[16] = {};
+    int start = 0, size = 0, n = 0;
+    double scale = 0.0;
+    if (std::sscanf(line.c_str(), "BO_ %u %63[^:]: %d %63s", &msg_id, name, &dlc, node) == 4) {
+      id = msg_id;
+      message = name;
+      EXPECT_EQ(dlc, 8) << line;
       ++messages;
-    } else if (std::regex_search(line, m, sg)) {
-      parsed[std::to_string(id) + "/" + std::string(m[1])] =
-          Parsed{message, id, std::stoi(m[2]), std::stoi(m[3]), m[4] == "-", std::stod(m[5]), m[6]};
+    } else if (std::sscanf(line.c_str(), " SG_ %63s : %d|%d@1%c (%lf,0) [%*[^]]] \"%n", name, &start, &size,
+                           &sign, &scale, &n) == 5 &&
+               n > 0) {
+      std::sscanf(line.c_str() + n, "%15[^\"]", unit);
+      parsed[std::to_string(id) + "/" + name] = Parsed{message, id, start, size, sign == '-', scale, unit};
     }
   }
   EXPECT_EQ(messages, 7);
