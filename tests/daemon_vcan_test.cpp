@@ -22,6 +22,7 @@
 #include "daemon/daemon_config.hpp"
 #include "daemon/estimator_factory.hpp"
 #include "drivers/candump_log.hpp"
+#include "support/temp_dir.hpp"
 #include "tools/evaluation.hpp"
 
 using namespace gripforce;
@@ -48,13 +49,21 @@ int stop(pid_t pid, int sig) {
   return status;
 }
 
+// A fresh directory per run: pids repeat across User-Mode Linux boots, so a pid-named one would be reused.
 std::string tempDir() {
-  static const std::string dir = [] {
-    std::string d = testing::TempDir() + "/daemon_vcan_" + std::to_string(::getpid());
-    std::filesystem::create_directories(d);
-    return d;
-  }();
-  return dir;
+  static const gripforce::test::TempDir dir("daemon_vcan");
+  return dir.path();
+}
+
+// Copies by plain reads and writes: std::filesystem::copy_file over an existing file on UML's hostfs has been
+// seen to leave it truncated at 128 KiB.
+void copyFile(const std::string& from, const std::string& to) {
+  std::ifstream in(from, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  std::ofstream out(to, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  out.close();
+  ASSERT_TRUE(in && out) << from << " -> " << to;
 }
 
 std::string writeConfig(const std::string& model) {
@@ -250,7 +259,7 @@ TEST(Gripforced, droppedDuplicatedAndReorderedFramesGiveStaleNeverWrongForces) {
 
 TEST(Gripforced, badModelOnSighupKeepsTheOldModelRunning) {
   const std::string model = tempDir() + "/reload.gpm";
-  std::filesystem::copy_file(kData + "/gp2.gpm", model, std::filesystem::copy_options::overwrite_existing);
+  copyFile(kData + "/gp2.gpm", model);
   const std::string log = pacedLog();
   std::string err;
   const auto live = runDaemon(writeConfig(model), log, err, [&](pid_t d) {
@@ -267,12 +276,11 @@ TEST(Gripforced, badModelOnSighupKeepsTheOldModelRunning) {
 
 TEST(Gripforced, goodModelOnSighupIsSwappedBetweenCycles) {
   const std::string model = tempDir() + "/swap.gpm";
-  std::filesystem::copy_file(kData + "/gp2.gpm", model, std::filesystem::copy_options::overwrite_existing);
+  copyFile(kData + "/gp2.gpm", model);
   const std::string log = pacedLog();
   std::string err;
   const auto live = runDaemon(writeConfig(model), log, err, [&](pid_t d) {
-    std::filesystem::copy_file(kData + "/gp2_other.gpm", model,
-                               std::filesystem::copy_options::overwrite_existing);
+    copyFile(kData + "/gp2_other.gpm", model);
     ::kill(d, SIGHUP);
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
   });
