@@ -1,53 +1,18 @@
 // SPDX-License-Identifier: MIT
 #include "daemon/estimator_factory.hpp"
 
-#include <cerrno>
-#include <cstdio>
-#include <cstring>
-
+#include "drivers/model_file.hpp"
 #include "estimators/dynamic_ukf.hpp"
 #include "estimators/gp_estimator.hpp"
-#include "estimators/gp_model_format.hpp"
 #include "estimators/gp_ukf.hpp"
 
 namespace gripforce::daemon {
-
-bool readFileBytes(const std::string& path, std::size_t max_bytes, std::string& bytes, std::string& error) {
-  std::FILE* f = std::fopen(path.c_str(), "rb");
-  if (f == nullptr) {
-    error = path + ": " + std::strerror(errno);
-    return false;
-  }
-  bytes.clear();
-  char buf[65536];
-  std::size_t n = 0;
-  while ((n = std::fread(buf, 1, sizeof(buf), f)) > 0) {
-    if (bytes.size() + n > max_bytes) {
-      std::fclose(f);
-      error = path + ": larger than the largest valid file (" + std::to_string(max_bytes) + " bytes)";
-      return false;
-    }
-    bytes.append(buf, n);
-  }
-  const bool failed = std::ferror(f) != 0;
-  std::fclose(f);
-  if (failed) {
-    error = path + ": read error";
-    return false;
-  }
-  return true;
-}
 
 namespace {
 
 bool loadGpModel(const DaemonConfig& config, const std::string& path, est::GpModel& model,
                  std::string& error) {
-  std::string bytes;
-  if (!readFileBytes(path, est::kGpModelMaxBytes, bytes, error)) return false;
-  if (!est::parseGpModel(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size(), model, error)) {
-    error = path + ": " + error;
-    return false;
-  }
+  if (!drv::readModelFile(path, model, error)) return false;
   // GP2UKF runs on a GP2 model, GP3UKF on a GP3 model.
   const bool want_gp3 =
       config.estimator.kind == EstimatorChoice::kGp3 || config.estimator.kind == EstimatorChoice::kGp3Ukf;

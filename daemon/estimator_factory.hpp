@@ -16,8 +16,4 @@ namespace gripforce::daemon {
                                                              const std::string& model_path,
                                                              std::string& error);
 
-/// Reads a whole file of at most max_bytes; false with a message naming the file otherwise.
-[[nodiscard]] bool readFileBytes(const std::string& path, std::size_t max_bytes, std::string& bytes,
-                                 std::string& error);
-
 }  // namespace gripforce::daemon

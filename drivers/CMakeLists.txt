@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-# The only code that touches sockets, netlink or files of frames.
+# The only code that touches sockets, netlink, files of frames, and the reading of frozen model files.
 add_library(gripforce_drivers STATIC
   can_error.cpp
   can_socket.cpp
@@ -7,6 +7,8 @@ add_library(gripforce_drivers STATIC
   link_monitor.cpp
   protocol.cpp
   config_toml.cpp
+  model_file.cpp
 )
 target_include_directories(gripforce_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
-target_link_libraries(gripforce_drivers PUBLIC gripforce_options PRIVATE PkgConfig::SOCKETCAN tomlplusplus::tomlplusplus)
+# model_file reads est::GpModel (its header is in the public interface) with est::parseGpModel.
+target_link_libraries(gripforce_drivers PUBLIC gripforce_estimators gripforce_options PRIVATE PkgConfig::SOCKETCAN tomlplusplus::tomlplusplus)

@@ -60,7 +60,7 @@ add_dependencies(mrdlab_import_test gripforce)  # its CLI cases run tools/gripfo
 gripforce_unit_test(gp_model_format LIBS gripforce_estimators)
 gripforce_unit_test(recording LIBS gripforce_estimators gripforce_drivers
   SOURCES ${CMAKE_SOURCE_DIR}/tools/recording.cpp ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp)
-gripforce_unit_test(model_file LIBS gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/tools/model_file.cpp)
+gripforce_unit_test(model_file LIBS gripforce_drivers gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/tools/model_file.cpp)
 gripforce_unit_test(candump_log LIBS gripforce_drivers)
 gripforce_unit_test(can_error LIBS gripforce_drivers)
 gripforce_unit_test(can_socket LIBS gripforce_drivers)
@@ -106,3 +106,8 @@ gripforce_vcan_test(daemon_vcan LIBS gripforce_test_daemon TIMEOUT 600)
 set_tests_properties(daemon_vcan PROPERTIES FIXTURES_REQUIRED daemon_data)
 gripforce_vcan_test(rt_loop LIBS gripforce_test_daemon TIMEOUT 900)
 set_tests_properties(rt_loop PROPERTIES FIXTURES_REQUIRED daemon_data LABELS "vcan;soak")
+
+# --- gripforce eval over every estimator (issue 6) --------------------------------------------------------------
+add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimators_test.sh $<TARGET_FILE:gripforce>
+                                      ${CMAKE_SOURCE_DIR})
+set_tests_properties(eval_estimators PROPERTIES LABELS eval TIMEOUT 120)

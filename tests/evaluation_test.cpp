@@ -6,6 +6,9 @@
 
 #include <cmath>
 #include <fstream>
+#include <sstream>
+
+#include "support/temp_dir.hpp"
 
 using namespace gripforce;
 using cli::EstimateRow;
@@ -85,6 +88,27 @@ TEST(Evaluate, outputWithoutTruthIsUnmatched) {
   const cli::Evaluation e = cli::evaluate({output(7, 0.0, 0.0)}, {TruthRow{1, {0, 0}}});
   EXPECT_EQ(e.unmatched, 1u);
   EXPECT_EQ(e.matched, 0u);
+}
+
+TEST(WriteEstimateCsv, rowPerOutputWithTheTruthItWasScoredAgainst) {
+  const gripforce::test::TempDir dir;
+  const std::string path = dir.file("cycles.csv");
+  std::vector<EstimateRow> out{output(1, 0.5, 0.25), output(2, 1.5, 1.25, drv::force_flags::kStale),
+                               output(9, 2.0, 2.0)};
+  out[0].time_us = 1'000'000;
+  out[1].time_us = 1'001'000;
+  out[2].time_us = 1'002'000;
+  const std::vector<TruthRow> truth{{1, {0.4, std::nan("")}}, {2, {1.4, 1.2}}};  // none for seq 9
+  cli::writeEstimateCsv(path, out, truth, 1000.0);
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  EXPECT_EQ(text.str(),
+            "time_us,seq,force_l_n,sigma_l_n,flags_l,force_r_n,sigma_r_n,flags_r,truth_l_n,truth_r_n\n"
+            "1000000,1,0.500,0.100,1,0.250,0.100,1,0.4,\n"
+            "1001000,2,1.500,0.100,2,1.250,0.100,2,1.4,1.2\n"
+            "1002000,9,2.000,0.100,1,2.000,0.100,1,,\n");
+  EXPECT_THROW(cli::writeEstimateCsv(dir.file("no/such/dir.csv"), out, truth, 1000.0), std::runtime_error);
 }
 
 TEST(ReadCapturedForces, pairsLeftAndRightOfOneSequenceAndCountsOrphans) {

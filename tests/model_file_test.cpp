@@ -1,23 +1,26 @@
 // SPDX-License-Identifier: MIT
-// tools/model_file: SHA-256 and atomic write / validated read of frozen GP models.
-#include "tools/model_file.hpp"
+// drivers/model_file: the validated read of frozen GP models, shared by gripforced and the CLI.
+// tools/model_file: SHA-256, the atomic write and the CLI's throwing front end of the read.
+#include "drivers/model_file.hpp"
 
 #include <gtest/gtest.h>
 
-#include <unistd.h>
 #include <cstdio>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "estimators/gp_model_format.hpp"
 #include "estimators/gp_train.hpp"
+#include "support/temp_dir.hpp"
+#include "tools/model_file.hpp"
 
 namespace cli = gripforce::cli;
+namespace drv = gripforce::drv;
 namespace est = gripforce::est;
+using gripforce::test::TempDir;
 
 namespace {
-
-std::string tmpPath(const char* name) { return "/tmp/gripforce_" + std::to_string(::getpid()) + "_" + name; }
 
 est::GpModel smallModel() {
   est::GpModel m;
@@ -29,7 +32,72 @@ est::GpModel smallModel() {
   return m;
 }
 
+void writeBytes(const std::string& path, const std::vector<std::uint8_t>& bytes) {
+  std::ofstream out(path, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  ASSERT_TRUE(out.good()) << path;
+}
+
+/// drv::readModelFile's error for `path`, or "" if it read a model.
+std::string readError(const std::string& path) {
+  est::GpModel model;
+  std::string error;
+  return drv::readModelFile(path, model, error) ? std::string() : error;
+}
+
 }  // namespace
+
+TEST(ReadModelFile, goodFileRoundTrips) {
+  const TempDir dir;
+  const std::string path = dir.file("model.gfgp");
+  const est::GpModel m = smallModel();
+  writeBytes(path, est::serialiseGpModel(m));
+  est::GpModel r;
+  std::string error;
+  ASSERT_TRUE(drv::readModelFile(path, r, error)) << error;
+  EXPECT_EQ(est::serialiseGpModel(r), est::serialiseGpModel(m));
+}
+
+TEST(ReadModelFile, missingFileIsRefusedWithItsName) {
+  const TempDir dir;
+  const std::string path = dir.file("missing.gfgp");
+  EXPECT_EQ(readError(path), path + ": No such file or directory");
+  EXPECT_EQ(readError(dir.path()).rfind(dir.path() + ": read error: ", 0), 0u) << readError(dir.path());
+}
+
+TEST(ReadModelFile, oversizeFileIsRefusedWithItsName) {
+  const TempDir dir;
+  // One byte over the largest valid model, starting like a model: too large, read no further.
+  std::vector<std::uint8_t> bytes(est::kGpModelMaxBytes + 1, 0);
+  std::copy(est::kGpModelMagic, est::kGpModelMagic + est::kGpModelMagicSize, bytes.begin());
+  const std::string large = dir.file("large.gfgp");
+  writeBytes(large, bytes);
+  EXPECT_EQ(readError(large), large + ": larger than the largest valid GP model (" +
+                                  std::to_string(est::kGpModelMaxBytes) + " bytes)");
+  // As large, but not a model at all: say that instead.
+  bytes[0] = 'X';
+  const std::string other = dir.file("other.bin");
+  writeBytes(other, bytes);
+  EXPECT_EQ(readError(other), other + ": not a gripforce GP model (bad magic)");
+}
+
+TEST(ReadModelFile, truncatedOrCorruptFileIsRefusedWithItsName) {
+  const TempDir dir;
+  const std::vector<std::uint8_t> good = est::serialiseGpModel(smallModel());
+  for (const std::size_t size : {std::size_t{0}, std::size_t{10}, good.size() / 2, good.size() - 1}) {
+    const std::string path = dir.file("trunc" + std::to_string(size) + ".gfgp");
+    writeBytes(path,
+               std::vector<std::uint8_t>(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(size)));
+    const std::string error = readError(path);
+    EXPECT_EQ(error.rfind(path + ": ", 0), 0u) << size << ": " << error;
+    EXPECT_GT(error.size(), path.size() + 2) << "a reason follows the name";
+  }
+  std::vector<std::uint8_t> flipped = good;
+  flipped[flipped.size() / 2] ^= 0x10;
+  const std::string path = dir.file("flipped.gfgp");
+  writeBytes(path, flipped);
+  EXPECT_EQ(readError(path).rfind(path + ": ", 0), 0u) << readError(path);
+}
 
 TEST(ModelFile, sha256MatchesFips180Vectors) {
   const std::string abc = "abc";
@@ -40,36 +108,39 @@ TEST(ModelFile, sha256MatchesFips180Vectors) {
   const std::string two = "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq";  // two blocks
   EXPECT_EQ(cli::toHex(cli::sha256(reinterpret_cast<const std::uint8_t*>(two.data()), two.size())),
             "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
-  const std::string path = tmpPath("sha.txt");
+  const TempDir dir;
+  const std::string path = dir.file("sha.txt");
   std::ofstream(path) << abc;
   EXPECT_EQ(cli::toHex(cli::sha256File(path)),
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
-  std::remove(path.c_str());
 }
 
 TEST(ModelFile, writeThenReadRoundTrips) {
-  const std::string path = tmpPath("model.gfgp");
+  const TempDir dir;
+  const std::string path = dir.file("model.gfgp");
   const est::GpModel m = smallModel();
   cli::writeModelFile(path, m);
   const est::GpModel r = cli::readModelFile(path);
   EXPECT_EQ(est::serialiseGpModel(r), est::serialiseGpModel(m));
-  std::remove(path.c_str());
 }
 
-TEST(ModelFile, truncatedOrMissingFileIsRefusedWithItsName) {
-  const std::string path = tmpPath("trunc.gfgp");
+TEST(ModelFile, readThrowsTheReadersErrorAndWriteNamesItsFile) {
+  const TempDir dir;
+  const std::string path = dir.file("trunc.gfgp");
   auto bytes = est::serialiseGpModel(smallModel());
   bytes.resize(bytes.size() / 2);
-  std::FILE* f = std::fopen(path.c_str(), "wb");
-  std::fwrite(bytes.data(), 1, bytes.size(), f);
-  std::fclose(f);
+  writeBytes(path, bytes);
   try {
     (void)cli::readModelFile(path);
     ADD_FAILURE() << "no exception";
   } catch (const std::runtime_error& e) {
-    EXPECT_EQ(std::string(e.what()).rfind(path + ": ", 0), 0u) << e.what();
+    EXPECT_EQ(e.what(), readError(path));
   }
-  std::remove(path.c_str());
-  EXPECT_THROW((void)cli::readModelFile(tmpPath("missing.gfgp")), std::runtime_error);
-  EXPECT_THROW(cli::writeModelFile("/nonexistent/dir/m.gfgp", smallModel()), std::runtime_error);
+  EXPECT_THROW((void)cli::readModelFile(dir.file("missing.gfgp")), std::runtime_error);
+  try {
+    cli::writeModelFile("/nonexistent/dir/m.gfgp", smallModel());
+    ADD_FAILURE() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("/nonexistent/dir/m.gfgp.tmp: ", 0), 0u) << e.what();
+  }
 }

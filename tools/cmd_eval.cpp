@@ -107,15 +107,7 @@ int runEval(const EvalOptions& o) {
     if (!writer.close()) throw std::runtime_error(writer.error());
   }
   if (!o.write_csv.empty()) {
-    std::FILE* f = std::fopen(o.write_csv.c_str(), "w");
-    if (f == nullptr) throw std::runtime_error(o.write_csv + ": cannot write");
-    std::fprintf(f, "time_us,seq,force_l_n,sigma_l_n,flags_l,force_r_n,sigma_r_n,flags_r\n");
-    for (const EstimateRow& row : outputs) {
-      std::fprintf(f, "%lld,%u,%.3f,%.3f,%u,%.3f,%.3f,%u\n", static_cast<long long>(row.time_us),
-                   row.sequence, row.jaw[0].force_n, row.jaw[0].sigma_n, row.jaw[0].flags, row.jaw[1].force_n,
-                   row.jaw[1].sigma_n, row.jaw[1].flags);
-    }
-    std::fclose(f);
+    writeEstimateCsv(o.write_csv, outputs, truth, static_cast<double>(config.loop.control_period_us));
   }
   return (e.jaw[0].valid + e.jaw[1].valid) > 0 ? 0 : 1;
 }
@@ -146,7 +138,9 @@ void addEvalCommand(CLI::App& app) {
   cmd->add_flag("--sensor-truth", o->sensor_truth,
                 "Score against the force-sensor frames even if a truth CSV exists");
   cmd->add_option("--write-forces", o->write_forces, "Write the offline force frames as a candump -l log");
-  cmd->add_option("--write-csv", o->write_csv, "Write one CSV row per output cycle");
+  cmd->add_option("--write-csv", o->write_csv,
+                  "Write one CSV row per output cycle: time_us, seq, force, sigma and flags per jaw, and the "
+                  "truth it was scored against");
   cmd->callback([o] {
     int rc = 0;
     try {

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 // gripforce predict: CSV of raw GP inputs on stdin, mean and sigma of both jaws on stdout.
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <cerrno>
 #include <cmath>
@@ -10,11 +11,9 @@
 #include <string>
 #include <vector>
 
-#include "estimators/gp_estimator.hpp"
 #include "estimators/gp_predictor.hpp"
 #include "tools/cli.hpp"
 #include "tools/model_file.hpp"
-#include "tools/recording.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -24,77 +23,7 @@ struct PredictOptions {
   bool float32 = false;
   bool flags = false;
   bool header = false;
-  std::string log;
-  bool summary = false;
 };
-
-/// --log: the run-time estimator over a recording's complete cycles (incomplete ones skipped, as the daemon
-/// does), against the measured force.
-int runPredictLog(const PredictOptions& o, const est::GpModel& model) {
-  Recording rec;
-  try {
-    rec = loadRecording(o.log);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "predict: %s\n", e.what());
-    return kExitBadInput;
-  }
-  est::GpEstimator estimator;
-  std::string err;
-  if (!estimator.load(model, o.float32 ? est::GpVarianceMode::kFloat32 : est::GpVarianceMode::kExact, err)) {
-    std::fprintf(stderr, "predict: %s: %s\n", o.model.c_str(), err.c_str());
-    return kExitBadInput;
-  }
-  std::array<std::vector<double>, est::kJaws> abs_err;
-  std::array<std::size_t, est::kJaws> ood{}, within2{};
-  if (!o.summary)
-    std::printf(
-        "time_s,sequence,measured_left_n,mean_left_n,sigma_left_n,flags_left,measured_right_n,mean_right_n,"
-        "sigma_right_n,flags_right\n");
-  std::int64_t last_us = -1;
-  const std::int64_t t0 = rec.cycles.empty() ? 0 : rec.cycles.front().time_us;
-  est::CycleOutput out{};
-  for (const RecordedCycle& c : rec.cycles) {
-    const double dt_s = last_us < 0 ? model.features.velocity.sample_period_s : (c.time_us - last_us) * 1e-6;
-    if (!c.complete()) {
-      estimator.skip(dt_s, out);
-      continue;
-    }
-    last_us = c.time_us;
-    estimator.step(c.input(dt_s), out);
-    if (c.has_force) {
-      for (std::size_t j = 0; j < est::kJaws; ++j) {
-        const double e = out[j].force_n - c.measured_force_n[j];
-        abs_err[j].push_back(std::fabs(e));
-        if (out[j].flags & est::est_flags::kOutOfDistribution) ++ood[j];
-        if (std::fabs(e) <= 2.0 * out[j].sigma_n) ++within2[j];
-      }
-    }
-    if (!o.summary)
-      std::printf("%.6f,%u,%s,%.9g,%.9g,%u,%s,%.9g,%.9g,%u\n", (c.time_us - t0) * 1e-6, c.sequence,
-                  c.has_force ? std::to_string(c.measured_force_n[0]).c_str() : "", out[0].force_n,
-                  out[0].sigma_n, out[0].flags,
-                  c.has_force ? std::to_string(c.measured_force_n[1]).c_str() : "", out[1].force_n,
-                  out[1].sigma_n, out[1].flags);
-  }
-  const char* names[] = {"left", "right"};
-  for (std::size_t j = 0; j < est::kJaws; ++j) {
-    auto& a = abs_err[j];
-    if (a.empty()) continue;
-    double sum = 0.0, sum2 = 0.0;
-    for (double v : a) sum += v, sum2 += v * v;
-    const double n = static_cast<double>(a.size());
-    const double mean = sum / n;
-    std::sort(a.begin(), a.end());
-    const double p99 = a[std::min(a.size() - 1, static_cast<std::size_t>(0.99 * n))];
-    std::fprintf(o.summary ? stdout : stderr,
-                 "%-5s jaw: %zu labelled cycles  |error| mean %.4f N  sd %.4f N  p99 %.4f N  max %.4f N  "
-                 "rms %.4f N  within 2 sigma %.1f %%  out of distribution %.1f %%\n",
-                 names[j], a.size(), mean, std::sqrt(std::max(0.0, sum2 / n - mean * mean)), p99, a.back(),
-                 std::sqrt(sum2 / n), 100.0 * static_cast<double>(within2[j]) / n,
-                 100.0 * static_cast<double>(ood[j]) / n);
-  }
-  return 0;
-}
 
 /// Comma-separated doubles of a line; false if a field is empty or not a complete number.
 bool parseRow(const std::string& line, std::vector<double>& out) {
@@ -126,7 +55,6 @@ int runPredict(const PredictOptions& o) {
     std::fprintf(stderr, "predict: %s\n", e.what());
     return kExitBadInput;
   }
-  if (!o.log.empty()) return runPredictLog(o, model);
   const est::GpFeatureConfig& f = model.features;
   const bool gp3 = f.kind == est::EstimatorKind::kGp3;
   const bool needs_wrist = f.coupling_compensation || f.wrist_input;
@@ -200,18 +128,14 @@ void addPredictCommand(CLI::App& app) {
       "(GP2: q_m_left,tau_left,q_m_right,tau_right; GP3: q_m,tau,qdot_m per jaw, left then right;\n"
       "models with coupling compensation or wrist input take q_wrist [rad] as one more last column;\n"
       "a header line is allowed), rows of mean_left,sigma_left,mean_right,sigma_right [N] on stdout.\n"
-      "sigma is the 1-sigma of a measured force: latent variance plus the sensor noise sigma_n^2.");
+      "sigma is the 1-sigma of a measured force: latent variance plus the sensor noise sigma_n^2.\n"
+      "To run an estimator over a candump log and score it, use 'gripforce eval' (--write-csv for per-cycle "
+      "rows).");
   cmd->add_option("model", opts->model, "model file written by 'gripforce train'")
       ->required()
       ->check(CLI::ExistingFile);
   cmd->add_flag("--float32", opts->float32,
                 "variance from the float32 inverse factor (its error bound: inspect)");
-  cmd->add_option(
-         "--log", opts->log,
-         "instead of stdin: run the estimator over a candump log's cycles and print, per cycle, time, "
-         "measured and estimated force, sigma and flags; error statistics go to stderr")
-      ->check(CLI::ExistingFile);
-  cmd->add_flag("--summary", opts->summary, "with --log: only the error statistics, on stdout");
   cmd->add_flag("--header", opts->header, "write a header line first");
   cmd->add_flag("--flags", opts->flags, "append ood_left,ood_right columns (1 = out of distribution)");
   cmd->callback([opts] {

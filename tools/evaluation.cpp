@@ -4,7 +4,10 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -184,6 +187,14 @@ std::vector<long> placeOutputs(const std::vector<EstimateRow>& outputs,
   return placed;
 }
 
+std::vector<long> matchTruth(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth,
+                             double period_us) {
+  std::vector<std::uint8_t> seqs;
+  seqs.reserve(truth.size());
+  for (const TruthRow& t : truth) seqs.push_back(t.sequence);
+  return placeOutputs(outputs, seqs, period_us);
+}
+
 Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth,
                     double period_us) {
   Evaluation e;
@@ -192,10 +203,7 @@ Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<T
   std::array<std::vector<double>, drv::kJawCount> errors;
   std::array<std::uint64_t, drv::kJawCount> within{};
   std::array<std::uint64_t, drv::kJawCount> with_sigma{};
-  std::vector<std::uint8_t> seqs;
-  seqs.reserve(truth.size());
-  for (const TruthRow& t : truth) seqs.push_back(t.sequence);
-  const std::vector<long> placed = placeOutputs(outputs, seqs, period_us);
+  const std::vector<long> placed = matchTruth(outputs, truth, period_us);
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     const EstimateRow& row = outputs[i];
     if (placed[i] < 0) {
@@ -261,6 +269,31 @@ std::string formatEvaluation(const Evaluation& e) {
                      100.0 * x.within_3sigma);
   }
   return s;
+}
+
+void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& outputs,
+                      const std::vector<TruthRow>& truth, double period_us) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (f == nullptr) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
+  const std::vector<long> placed = matchTruth(outputs, truth, period_us);
+  bool ok = std::fprintf(f,
+                         "time_us,seq,force_l_n,sigma_l_n,flags_l,force_r_n,sigma_r_n,flags_r,truth_l_n,"
+                         "truth_r_n\n") > 0;
+  for (std::size_t i = 0; i < outputs.size() && ok; ++i) {
+    const EstimateRow& row = outputs[i];
+    std::array<std::string, drv::kJawCount> truth_cell;
+    for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+      const double t = placed[i] < 0 ? std::nan("") : truth[static_cast<std::size_t>(placed[i])].force_n[j];
+      if (std::isfinite(t)) truth_cell[j] = fmt::format("{:.9g}", t);
+    }
+    ok = std::fprintf(f, "%lld,%u,%.3f,%.3f,%u,%.3f,%.3f,%u,%s,%s\n", static_cast<long long>(row.time_us),
+                      row.sequence, row.jaw[0].force_n, row.jaw[0].sigma_n, row.jaw[0].flags,
+                      row.jaw[1].force_n, row.jaw[1].sigma_n, row.jaw[1].flags, truth_cell[0].c_str(),
+                      truth_cell[1].c_str()) > 0;
+  }
+  // A full disk shows at the latest when the buffer is flushed: never report a short file as written.
+  const bool closed = std::fclose(f) == 0;
+  if (!ok || !closed) throw std::runtime_error(path + ": write failed");
 }
 
 }  // namespace gripforce::cli

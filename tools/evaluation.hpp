@@ -76,11 +76,22 @@ struct Evaluation {
                                              const std::vector<std::uint8_t>& reference_seq,
                                              double period_us);
 
-/// Matches outputs to truth rows (placeOutputs) and scores each jaw.
+/// placeOutputs against the sequence numbers of `truth`: per output the index of its truth row, or -1.
+[[nodiscard]] std::vector<long> matchTruth(const std::vector<EstimateRow>& outputs,
+                                           const std::vector<TruthRow>& truth, double period_us);
+
+/// Matches outputs to truth rows (matchTruth) and scores each jaw.
 [[nodiscard]] Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth,
                                   double period_us = 1000.0);
 
 /// The Table II rows as text (one line per jaw).
 [[nodiscard]] std::string formatEvaluation(const Evaluation& e);
+
+/// The per-cycle CSV of `gripforce eval --write-csv`, one row per output cycle: time_us, seq, then per jaw
+/// the decoded force, sigma (−1 = unknown) and flags, then the truth each jaw was scored against (matchTruth;
+/// an empty cell where the output matched no truth row or the truth is NaN). Throws std::runtime_error("path:
+/// ...").
+void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& outputs,
+                      const std::vector<TruthRow>& truth, double period_us);
 
 }  // namespace gripforce::cli

@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "drivers/model_file.hpp"
 #include "estimators/gp_model_format.hpp"
 
 namespace gripforce::cli {
@@ -160,23 +161,9 @@ void writeModelFile(const std::string& path, const est::GpModel& model) {
 }
 
 est::GpModel readModelFile(const std::string& path) {
-  std::unique_ptr<std::FILE, FileCloser> f(std::fopen(path.c_str(), "rb"));
-  if (!f) ioError(path, std::strerror(errno));
-  std::vector<std::uint8_t> bytes;
-  std::vector<std::uint8_t> buf(1 << 16);
-  std::size_t got;
-  while ((got = std::fread(buf.data(), 1, buf.size(), f.get())) > 0) {
-    bytes.insert(bytes.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(got));
-    if (bytes.size() > est::kGpModelMaxBytes) {
-      const bool magic = std::memcmp(bytes.data(), est::kGpModelMagic, est::kGpModelMagicSize) == 0;
-      ioError(path,
-              magic ? "larger than the largest valid GP model" : "not a gripforce GP model (bad magic)");
-    }
-  }
-  if (std::ferror(f.get())) ioError(path, "read error");
   est::GpModel model;
   std::string error;
-  if (!est::parseGpModel(bytes.data(), bytes.size(), model, error)) ioError(path, error);
+  if (!drv::readModelFile(path, model, error)) throw std::runtime_error(error);
   return model;
 }
 

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: MIT
 #pragma once
-// Frozen GP model files on disk (format: docs/model-format.md, codec: estimators/gp_model_format.hpp) and the
-// SHA-256 of a training log for the model's provenance.
+// Frozen GP model files on disk for the CLI (format: docs/model-format.md, codec:
+// estimators/gp_model_format.hpp): the atomic write, a throwing front end of the reader in
+// drivers/model_file.hpp, and the SHA-256 of a training log for the model's provenance.
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -23,8 +24,8 @@ using Sha256 = std::array<std::uint8_t, 32>;
 /// half-written model; throws std::runtime_error("path: reason").
 void writeModelFile(const std::string& path, const est::GpModel& model);
 
-/// Reads at most kGpModelMaxBytes + 1 bytes and parses with full validation; throws
-/// std::runtime_error("path: reason").
+/// drv::readModelFile (the one reader, shared with gripforced) for the CLI: throws
+/// std::runtime_error("path: reason") instead of returning false.
 [[nodiscard]] est::GpModel readModelFile(const std::string& path);
 
 }  // namespace gripforce::cli

@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MIT
 #pragma once
 // A candump log as control cycles: the four motor frames (0x110..0x113) and the force-sensor frame (0x300)
-// of one cycle share a sequence number; this pairs them. Used by `gripforce train`, `gripforce eval` and the
+// of one cycle share a sequence number; this pairs them. Used by `gripforce train` and the
 // daemon tests. Offline code: allocates, throws std::runtime_error naming the file on unreadable input.
 #include <array>
 #include <cstddef>
