@@ -4,16 +4,20 @@
 //
 // Algorithm 1 draws sigma points of "X_s", passes them through the trained GP and recovers a mean and a
 // covariance (eqs. 3-4 and the two sums after them), but leaves open what X_s is. The choice made here:
-//   1. X_s is the GP input u (q_m, Γ[, q̇_m]) *as measured*: u ~ N(u_meas, Σ_u), Σ_u = diag(σ_u²) from the
-//      encoder quantisation, the current-sensing noise and the velocity filter's σ (GpUkfConfig).
+//   1. X_s is the GP input u (q_m, Γ[, q̇_m]) as a predictor of the force: u ~ N(u_meas, Σ_u),
+//      Σ_u = diag(σ_u²) from the encoder quantum, and for the torque the motor's Coulomb friction band,
+//      whose sign the GP cannot see (GpUkfConfig::input_sd gives the derivation).
 //   2. Unscented transform of that Gaussian through the frozen GP mean μ(·): 2D + 1 sigma points,
-//      y = Σ Wᵐ μ(χᵢ), var_ut = Σ Wᶜ (μ(χᵢ) − y)² — how much the input noise moves the force.
+//      y = Σ Wᵐ μ(χᵢ), var_ut = Σ Wᶜ (μ(χᵢ) − y)²: the GP mean averaged over what the input leaves open
+//      (Girard et al. 2003's uncertain-input prediction, by sigma points instead of in closed form).
 //   3. The GP's own latent variance at the measured input, var_gp, is added: R = var_ut + var_gp is the
 //      variance of y as a pseudo-measurement of the true force.
 //   4. A random-walk force state f (Algorithm 1's "P_q = P_{t−1} + Q_t"): P⁻ = P + q² dt, then the scalar
-//      Kalman update with (y, R). Its output is smoother than GP2 and lags where the force turns quickly,
-//      the seed's qualitative finding (tests/gp_ukf_test.cpp). The GP's latent error is correlated in time,
-//      not white as the update assumes, so the filter is over-confident in averaging, i.e. "conservative".
+//      Kalman update with (y, R).
+// What follows is the seed's qualitative finding (RA-L 2017 §IV; tests/gp_ukf_test.cpp): the output is much
+// smoother than GP2's, with no visible delay. At the force peaks, where the learned map bends over at the
+// top of the training data, the average in 2 lies below μ(u_meas) (Jensen's inequality for a concave
+// function), so the peaks are under-estimated: "conservative", with the largest errors at the peaks.
 // The σ reported is that of a measured force, as for GP2: √(P + s_y² σ_n²).
 //
 // load() allocates (model-sized storage); step() and skip() never do.
@@ -31,10 +35,13 @@
 namespace gripforce::est {
 
 struct GpUkfConfig {
-  /// 1 σ of each raw GP input, in the order of gp_features.hpp: position [rad], torque [N·m], velocity
-  /// [rad/s], wrist position [rad]. Defaults: 16-bit encoder quantum/√12 ≈ 3e-5 rad rounded up to 1e-4 for
-  /// timing jitter, the simulator's 1.5e-3 N·m current-sensing noise, a 0.05 rad/s velocity-filter σ.
-  GpVector input_sd{1e-4, 1.5e-3, 0.05, 1e-4};
+  /// 1 σ of each raw GP input *as a predictor of the force*, in the order of gp_features.hpp: position
+  /// [rad], torque [N·m], velocity [rad/s], wrist position [rad]. Position: the 16-bit encoder quantum/√12 ≈
+  /// 3e-5 rad, rounded up to 1e-4 for timing jitter. Torque: what reaches the cable is Γ − F_cm sign(q̇_m) −
+  /// …, and the GP cannot resolve the sign of the motor's Coulomb friction (GP2 has no velocity; GP3's is
+  /// ambiguous near standstill), so Γ is uncertain by ±F_cm: σ = √(σ_sense² + F_cm²) = √(1.5e-3² + 0.01²)
+  /// ≈ 0.01 N·m for the nominal drive (dynamic_ukf's motor_coulomb_nm). Velocity: the velocity filter's σ.
+  GpVector input_sd{1e-4, 1e-2, 0.05, 1e-4};
   double force_rw_n_per_sqrt_s = 1.0;  ///< q: random walk of the grip force [N/√s]
   UnscentedParams unscented{};         ///< α, β, κ of the input sigma points (defaults 1, 2, 0)
   double max_dt_s = 0.05;              ///< longer gaps restart the force state at the next cycle [s]

@@ -109,72 +109,182 @@ TEST(GpMeanEvaluator, matchesThePredictorsMean) {
   }
 }
 
-// The seed's qualitative finding (RA-L 2017 §IV, Figs. 6-7): GP2UKF is smoother than GP2, its largest errors
-// sit at the force peaks, and there is no clear delay elsewhere. Reproduced here: smoother (≥ 2× less
-// step-to-step roughness), no added delay, no loss of mean accuracy. NOT reproduced: a larger error at the
-// peaks. On this simulator at 1 kHz GP2's own peak error (≈ 0.8 N with the seed's hyperparameters) dominates
-// and the smoothing changes it by < 0.01 N either way (measured for q = 0.03 … 1 N/√s), so the peak errors
-// are printed and not asserted (docs/estimators.md).
-TEST(GpUkf, smootherThanGp2WithoutDelayOrLostAccuracy) {
+// Mechanism of the peak finding: sigma points spread over the input's uncertainty average the GP mean, so at
+// a maximum of the learned map (concave) the average lies below the mean at the measured input, and more so
+// the wider the spread (Jensen's inequality). Synthetic data: a force peak of 2 N at Γ = 0.
+TEST(GpUkf, sigmaPointAverageFallsBelowTheGpMeanAtAConcavePeak) {
+  std::vector<double> x, y;
+  for (int i = 0; i <= 40; ++i) {
+    for (int k = 0; k <= 4; ++k) {
+      const double tau = -0.1 + 0.005 * i;
+      x.push_back(0.1 * k);
+      x.push_back(tau);
+      y.push_back(2.0 * std::exp(-0.5 * (tau / 0.03) * (tau / 0.03)));
+    }
+  }
+  GpTrainConfig tc;
+  tc.optimize = false;
+  tc.initial = paperHyper(2);
+  tc.initial.length_scale = {1.0, 0.5, 1.0, 1.0};
+  tc.initial.signal_sd = 1.0;
+  tc.initial.noise_sd = 0.01;
+  GpModel model;
+  model.features.kind = EstimatorKind::kGp2;
+  for (std::size_t j = 0; j < kJaws; ++j) model.jaws[j] = trainJaw(x, y, 2, tc);
+  GpMeanEvaluator mean;
+  std::string err;
+  ASSERT_TRUE(mean.load(model.jaws[0], err)) << err;
+  CycleInput in;
+  in.position_rad.fill(0.2);
+  in.torque_nm.fill(0.0);
+  const double at_peak = mean.mean({0.2, 0.0, 0.0, 0.0});
+  ASSERT_NEAR(at_peak, 2.0, 0.05);
+  double previous_bias = 0.0;
+  for (double sd : {0.002, 0.005, 0.01, 0.02}) {
+    GpUkfConfig cfg;
+    cfg.input_sd[1] = sd;
+    GpUkf f;
+    ASSERT_TRUE(f.load(model, GpVarianceMode::kExact, cfg, err)) << err;
+    CycleOutput out;
+    f.step(in, out);
+    const double bias = f.lastMeasurement(0) - at_peak;
+    // The exact average of a Gaussian bump A exp(−τ²/2w²) over τ ~ N(0, σ²) is A w/√(w² + σ²); the sigma
+    // points and the GP's fit of the bump each add a little error.
+    const double exact = 2.0 * (0.03 / std::sqrt(0.03 * 0.03 + sd * sd) - 1.0);
+    EXPECT_LT(bias, previous_bias) << sd;
+    EXPECT_NEAR(bias, exact, 0.15 * std::abs(exact) + 0.01) << sd;
+    EXPECT_GT(f.lastMeasurementVariance(0), 0.0);
+    previous_bias = bias;
+  }
+}
+
+// How GP2UKF compares with GP2 on one jaw of a recording. "Peaks": true force above 80 % of its maximum.
+struct Comparison {
+  double rough_gp2_n = 0.0, rough_ukf_n = 0.0;  ///< RMS step-to-step change [N]
+  double all_gp2_n = 0.0, all_ukf_n = 0.0;      ///< mean |estimate − truth| [N]
+  double peak_gp2_n = 0.0, peak_ukf_n = 0.0;    ///< … at the peaks [N]
+  double off_gp2_n = 0.0, off_ukf_n = 0.0;      ///< … elsewhere [N]
+  double below_n = 0.0;                         ///< mean (GP2UKF − GP2) at the peaks [N]
+  std::size_t delay_ms = 0;  ///< lag (0-100 ms) best aligning GP2UKF with GP2 away from the peaks
+  std::size_t peak_samples = 0;
+};
+
+Comparison compare(const std::vector<std::array<double, kJaws>>& a,
+                   const std::vector<std::array<double, kJaws>>& b,
+                   const std::vector<std::array<double, kJaws>>& truth, std::size_t j) {
+  const std::size_t n = truth.size();
+  double max_truth = 0.0;
+  for (const auto& t : truth) max_truth = std::max(max_truth, t[j]);
+  std::vector<bool> peak(n);
+  for (std::size_t k = 0; k < n; ++k) peak[k] = truth[k][j] > 0.8 * max_truth;
+  Comparison c;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double ea = std::abs(a[k][j] - truth[k][j]);
+    const double eb = std::abs(b[k][j] - truth[k][j]);
+    c.all_gp2_n += ea;
+    c.all_ukf_n += eb;
+    if (peak[k]) {
+      c.peak_gp2_n += ea;
+      c.peak_ukf_n += eb;
+      c.below_n += b[k][j] - a[k][j];
+      ++c.peak_samples;
+    } else {
+      c.off_gp2_n += ea;
+      c.off_ukf_n += eb;
+    }
+    if (k > 0) {
+      c.rough_gp2_n += (a[k][j] - a[k - 1][j]) * (a[k][j] - a[k - 1][j]);
+      c.rough_ukf_n += (b[k][j] - b[k - 1][j]) * (b[k][j] - b[k - 1][j]);
+    }
+  }
+  const double np = static_cast<double>(std::max<std::size_t>(c.peak_samples, 1));
+  const double no = static_cast<double>(std::max<std::size_t>(n - c.peak_samples, 1));
+  c.rough_gp2_n = std::sqrt(c.rough_gp2_n / static_cast<double>(n - 1));
+  c.rough_ukf_n = std::sqrt(c.rough_ukf_n / static_cast<double>(n - 1));
+  c.all_gp2_n /= static_cast<double>(n);
+  c.all_ukf_n /= static_cast<double>(n);
+  c.peak_gp2_n /= np;
+  c.peak_ukf_n /= np;
+  c.below_n /= np;
+  c.off_gp2_n /= no;
+  c.off_ukf_n /= no;
+  // Against GP2 rather than the truth: the error against the truth is dominated by GP2's own bias.
+  double best = 1e300;
+  for (std::size_t lag = 0; lag <= 100; ++lag) {
+    double s = 0.0;
+    std::size_t m = 0;
+    for (std::size_t k = 0; k + lag < n; ++k) {
+      if (peak[k]) continue;
+      s += std::abs(b[k + lag][j] - a[k][j]);
+      ++m;
+    }
+    s /= static_cast<double>(m);
+    if (s < best) {
+      best = s;
+      c.delay_ms = lag;
+    }
+  }
+  return c;
+}
+
+std::array<Comparison, kJaws> compareWithGp2(const GpUkfConfig& config) {
   const Fixture& fx = fixture();
   std::string err;
   GpEstimator gp2;
-  ASSERT_TRUE(gp2.load(fx.model, GpVarianceMode::kExact, err)) << err;
+  EXPECT_TRUE(gp2.load(fx.model, GpVarianceMode::kExact, err)) << err;
   GpUkf gp2ukf;
-  ASSERT_TRUE(gp2ukf.load(fx.model, GpVarianceMode::kExact, {}, err)) << err;
+  EXPECT_TRUE(gp2ukf.load(fx.model, GpVarianceMode::kExact, config, err)) << err;
   EXPECT_EQ(gp2ukf.kind(), EstimatorKind::kGp2Ukf);
   const auto a = run(gp2, fx.test);
   const auto b = run(gp2ukf, fx.test);
-  const auto& truth = fx.test.truth_n;
+  return {compare(a, b, fx.test.truth_n, 0), compare(a, b, fx.test.truth_n, 1)};
+}
+
+// The seed's qualitative finding (RA-L 2017 §IV, Figs. 6-7, Table II): GP2UKF is smoother than GP2, it is
+// "conservative" with its largest errors at the force peaks, there is no clear delay elsewhere, and its mean
+// error is a little worse (0.07 → 0.11 N there). Each part is asserted on simulated data with the default
+// GpUkfConfig (docs/estimators.md has the numbers).
+TEST(GpUkf, smootherThanGp2ConservativeAtPeaksWithoutDelay) {
+  const auto cmp = compareWithGp2({});
   for (std::size_t j = 0; j < kJaws; ++j) {
-    double rough_a = 0.0, rough_b = 0.0, max_truth = 0.0;
-    for (std::size_t k = 1; k < truth.size(); ++k) {
-      rough_a += (a[k][j] - a[k - 1][j]) * (a[k][j] - a[k - 1][j]);
-      rough_b += (b[k][j] - b[k - 1][j]) * (b[k][j] - b[k - 1][j]);
-      max_truth = std::max(max_truth, truth[k][j]);
-    }
-    rough_a = std::sqrt(rough_a / static_cast<double>(truth.size() - 1));
-    rough_b = std::sqrt(rough_b / static_cast<double>(truth.size() - 1));
-    double peak_a = 0.0, peak_b = 0.0, all_a = 0.0, all_b = 0.0;
-    std::size_t n_peak = 0;
-    for (std::size_t k = 0; k < truth.size(); ++k) {
-      all_a += std::abs(a[k][j] - truth[k][j]);
-      all_b += std::abs(b[k][j] - truth[k][j]);
-      if (truth[k][j] > 0.8 * max_truth) {
-        peak_a += std::abs(a[k][j] - truth[k][j]);
-        peak_b += std::abs(b[k][j] - truth[k][j]);
-        ++n_peak;
-      }
-    }
-    ASSERT_GT(n_peak, 100u);
-    peak_a /= static_cast<double>(n_peak);
-    peak_b /= static_cast<double>(n_peak);
-    all_a /= static_cast<double>(truth.size());
-    all_b /= static_cast<double>(truth.size());
-    // Delay: the lag (0-100 ms) that minimises the mean |estimate(t + lag) − truth(t)|.
-    const auto best_lag = [&](const std::vector<std::array<double, kJaws>>& e) {
-      std::size_t best = 0;
-      double best_err = 1e300;
-      for (std::size_t lag = 0; lag <= 100; ++lag) {
-        double s = 0.0;
-        for (std::size_t k = 0; k + lag < truth.size(); ++k) s += std::abs(e[k + lag][j] - truth[k][j]);
-        s /= static_cast<double>(truth.size() - lag);
-        if (s < best_err) {
-          best_err = s;
-          best = lag;
-        }
-      }
-      return best;
-    };
-    const std::size_t lag_a = best_lag(a);
-    const std::size_t lag_b = best_lag(b);
+    const Comparison& c = cmp[j];
+    ASSERT_GT(c.peak_samples, 100u);
     std::printf(
-        "jaw %zu: GP2 rough %.4f N/step, mean |e| %.3f, peak |e| %.3f, lag %zu ms; GP2UKF rough %.4f, mean "
-        "|e| %.3f, peak |e| %.3f, lag %zu ms\n",
-        j, rough_a, all_a, peak_a, lag_a, rough_b, all_b, peak_b, lag_b);
-    EXPECT_LT(rough_b, 0.5 * rough_a) << "jaw " << j << ": GP2UKF not smoother";
-    EXPECT_LE(lag_b, lag_a + 10) << "jaw " << j << ": visible delay";
-    EXPECT_LT(all_b, all_a + 0.02) << "jaw " << j << ": smoothing cost accuracy";
+        "jaw %zu: roughness GP2 %.4f, GP2UKF %.4f N/step; mean |e| GP2 %.3f, GP2UKF %.3f N; at the peaks "
+        "%.3f, %.3f N (GP2UKF − GP2 there %+.3f N); elsewhere %.3f, %.3f N; delay %zu ms\n",
+        j, c.rough_gp2_n, c.rough_ukf_n, c.all_gp2_n, c.all_ukf_n, c.peak_gp2_n, c.peak_ukf_n, c.below_n,
+        c.off_gp2_n, c.off_ukf_n, c.delay_ms);
+    EXPECT_LT(c.rough_ukf_n, 0.2 * c.rough_gp2_n) << "jaw " << j << ": GP2UKF not clearly smoother";
+    EXPECT_LT(c.below_n, -0.03) << "jaw " << j << ": GP2UKF not conservative at the peaks";
+    const double peak_growth = c.peak_ukf_n - c.peak_gp2_n;
+    EXPECT_GT(peak_growth, 0.03) << "jaw " << j << ": no larger error at the peaks";
+    EXPECT_GT(peak_growth, 2.0 * (c.off_ukf_n - c.off_gp2_n)) << "jaw " << j << ": error not at the peaks";
+    EXPECT_LE(c.delay_ms, 5u) << "jaw " << j << ": visible delay";
+    EXPECT_LT(c.all_ukf_n, c.all_gp2_n + 0.06) << "jaw " << j << ": smoothing cost too much accuracy";
+  }
+}
+
+// The finding comes from the torque band σ_Γ: with the sensing noise alone the peaks barely move, and the
+// peak error grows with σ_Γ. Prints the table of docs/estimators.md.
+TEST(GpUkf, peakErrorGrowsWithTheTorqueBand) {
+  std::array<double, kJaws> previous{-1.0, -1.0};
+  for (double sd_nm : {1.5e-3, 5e-3, 1e-2, 1.5e-2}) {
+    GpUkfConfig cfg;
+    cfg.input_sd[1] = sd_nm;
+    const auto cmp = compareWithGp2(cfg);
+    for (std::size_t j = 0; j < kJaws; ++j) {
+      const Comparison& c = cmp[j];
+      const double growth = c.peak_ukf_n - c.peak_gp2_n;
+      std::printf(
+          "sigma_torque %.4f N·m jaw %zu: peak |e| growth %+.3f N, elsewhere %+.3f N, roughness %.4f N, "
+          "delay %zu ms\n",
+          sd_nm, j, growth, c.off_ukf_n - c.off_gp2_n, c.rough_ukf_n, c.delay_ms);
+      EXPECT_GT(growth, previous[j]) << sd_nm << " jaw " << j;
+      if (sd_nm < 2e-3) {
+        EXPECT_LT(std::abs(growth), 0.02) << "jaw " << j;
+      }
+      previous[j] = growth;
+    }
   }
 }
 
@@ -200,7 +310,8 @@ TEST(GpUkf, gp3ModelRunsAsGp3UkfOverASimulatedRecording) {
   ea /= static_cast<double>(2 * b.size());
   eb /= static_cast<double>(2 * b.size());
   std::printf("GP3 mean |e| %.3f N, GP3UKF mean |e| %.3f N\n", ea, eb);
-  EXPECT_LT(eb, ea + 0.02);
+  // Worse than GP3, as in the seed (Table II: 0.10 → 0.12 N), but not by more than the smoothing explains.
+  EXPECT_LT(eb, ea + 0.1);
 }
 
 TEST(GpUkf, stepAndSkipDoNotAllocateAndSkipIsStale) {
