@@ -309,8 +309,9 @@ double fitCoupling(const std::vector<double>& q_jaw_rad, const std::vector<doubl
     sww += (q_wrist_rad[i] - mw) * (q_wrist_rad[i] - mw);
     swj += (q_wrist_rad[i] - mw) * (q_jaw_rad[i] - mj);
   }
-  // A wrist that moved less than ~1 µrad RMS carries no information about c.
-  if (sww <= 1e-12 * static_cast<double>(n)) return 0.0;
+  // A wrist held still still twitches by encoder counts under the coupling's reaction; a slope fitted to that
+  // is noise (c = −45 rad/rad was seen on a held wrist). Below kMinWristRmsRad of motion, c is not fitted.
+  if (sww <= kMinWristRmsRad * kMinWristRmsRad * static_cast<double>(n)) return 0.0;
   return swj / sww;
 }
 

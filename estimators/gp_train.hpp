@@ -78,7 +78,12 @@ void standardise(const std::vector<double>& inputs, const std::vector<double>& t
 [[nodiscard]] std::vector<std::size_t> selectSubset(const std::vector<double>& inputs, std::size_t dims,
                                                     const GpStandardisation& norm, std::size_t max_points);
 
-/// Least-squares slope c of q_jaw on q_wrist (q_jaw ≈ a + c·q_wrist) [rad/rad]; 0 if the wrist never moved.
+/// Wrist motion (RMS about its mean) below which fitCoupling() returns 0: 0.01 rad is ~100 counts of a 16-bit
+/// encoder, and about 1 % of the wrist's range, where the coupled jaw motion is lost in the cable stretch.
+inline constexpr double kMinWristRmsRad = 0.01;
+
+/// Least-squares slope c of q_jaw on q_wrist (q_jaw ≈ a + c·q_wrist) [rad/rad]; 0 if the wrist moved less
+/// than kMinWristRmsRad RMS (held still), where the slope would fit encoder noise.
 [[nodiscard]] double fitCoupling(const std::vector<double>& q_jaw_rad,
                                  const std::vector<double>& q_wrist_rad);
 

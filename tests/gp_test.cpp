@@ -388,6 +388,17 @@ TEST(GpTrain, couplingFitRecoversTheSlope) {
   }
   EXPECT_NEAR(est::fitCoupling(jaw, wrist), 0.42, 0.02);
   EXPECT_EQ(est::fitCoupling(jaw, std::vector<double>(2000, 0.1)), 0.0);
+  // A held wrist twitching by a few encoder counts (≈ 1e-4 rad) that happen to correlate with the jaw: no
+  // slope is fitted from it.
+  std::vector<double> held(2000);
+  for (std::size_t i = 0; i < held.size(); ++i)
+    held[i] = 0.1 + 1e-4 * std::sin(0.037 * static_cast<double>(i));
+  EXPECT_EQ(est::fitCoupling(jaw, held), 0.0);
+  std::vector<double> small(2000);
+  for (std::size_t i = 0; i < small.size(); ++i) small[i] = 0.02 * wrist[i];  // 7e-3 rad RMS: still held
+  EXPECT_EQ(est::fitCoupling(jaw, small), 0.0);
+  for (std::size_t i = 0; i < small.size(); ++i) small[i] = 0.1 * wrist[i];  // 0.035 rad RMS: fitted
+  EXPECT_NEAR(est::fitCoupling(jaw, small), 4.2, 0.5);
 }
 
 // ---- features and the Estimator
