@@ -37,6 +37,7 @@ constexpr int kExitConfig = 2;    // bad configuration (message names file, line
 constexpr int kExitModel = 3;     // the model cannot be loaded
 constexpr int kExitCan = 4;       // the CAN interface cannot be opened
 constexpr int kExitRealtime = 5;  // a required real-time setting failed
+constexpr int kExitInternal = 6;  // an unexpected error at start-up or shut-down (out of memory, no thread)
 
 struct Shared {
   gd::LoopCounters counters;
@@ -204,7 +205,7 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run(int argc, char** argv) {
   CLI::App app{
       "gripforced: real-time grip force estimator. Reads motor frames from SocketCAN, writes force frames."};
   std::string config_path = "/etc/gripforce/gripforced.toml";
@@ -307,4 +308,15 @@ int main(int argc, char** argv) {
   logFullStatistics(s, loop);
   spdlog::info("stopped after {} cycles", cycles);
   return 0;
+}
+
+int main(int argc, char** argv) {
+  // The loop itself never throws; this catches what start-up and shut-down can (allocation, thread creation,
+  // logging), so the unit sees a message and an exit status instead of std::terminate.
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "gripforced: fatal: %s\n", e.what());
+    return kExitInternal;
+  }
 }

@@ -57,7 +57,7 @@ bool parseCandumpLine(std::string_view line, CandumpRecord& out, const char** er
 /// thread).
 class CandumpWriter {
  public:
-  static constexpr std::size_t kBufferBytes = 64 * 1024;
+  static constexpr std::size_t kBufferBytes = std::size_t{64} * 1024;
   static_assert(kBufferBytes >= kCandumpLineMax, "the buffer must hold at least one line");
 
   CandumpWriter() = default;

@@ -71,7 +71,7 @@ struct UnscentedWeights {
 
   /// False when n + λ ≤ 0 (no valid sigma-point set).
   [[nodiscard]] bool compute(const UnscentedParams& p) {
-    constexpr double n = N;
+    constexpr double n = N;  // NOLINT(readability-identifier-naming): n of [WM00]
     lambda = p.alpha * p.alpha * (n + p.kappa) - n;
     if (!(n + lambda > 0.0) || !std::isfinite(lambda) || !std::isfinite(p.beta)) return false;
     gamma = std::sqrt(n + lambda);
