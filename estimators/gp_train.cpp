@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <nlopt.hpp>
+#include <numbers>
 #include <random>
 #include <stdexcept>
 
@@ -261,6 +262,100 @@ GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
   return fromLogParams(Eigen::Map<const Eigen::VectorXd>(overall_theta.data(), static_cast<Eigen::Index>(p)));
 }
 
+double blockedCvScore(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& hyper,
+                      std::size_t folds) {
+  const auto n = static_cast<std::size_t>(xs.rows());
+  folds = std::clamp<std::size_t>(folds, 2, std::max<std::size_t>(n / 2, 2));
+  if (n < 4) return std::numeric_limits<double>::infinity();
+  const std::size_t d = static_cast<std::size_t>(xs.cols());
+  const double sf2 = hyper.signal_sd * hyper.signal_sd;
+  const double sn2 = hyper.noise_sd * hyper.noise_sd;
+  double total = 0.0;
+  for (std::size_t f = 0; f < folds; ++f) {
+    const std::size_t lo = n * f / folds, hi = n * (f + 1) / folds;
+    const auto nt = static_cast<Eigen::Index>(n - (hi - lo));
+    Eigen::MatrixXd xt(nt, xs.cols());
+    Eigen::VectorXd yt(nt);
+    Eigen::Index r = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (i >= lo && i < hi) continue;
+      xt.row(r) = xs.row(static_cast<Eigen::Index>(i));
+      yt(r++) = ys(static_cast<Eigen::Index>(i));
+    }
+    const Eigen::LLT<Eigen::MatrixXd> llt(kernelMatrix(xt, hyper));
+    if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
+    const Eigen::VectorXd alpha = llt.solve(yt);
+    const auto m = static_cast<Eigen::Index>(hi - lo);
+    Eigen::MatrixXd ks(nt, m);  // k(X_train, x_held) columns
+    for (Eigen::Index c = 0; c < m; ++c) {
+      const Eigen::Index row = static_cast<Eigen::Index>(lo) + c;
+      for (Eigen::Index i = 0; i < nt; ++i) {
+        double r2 = 0.0;
+        for (std::size_t k = 0; k < d; ++k) {
+          const auto kk = static_cast<Eigen::Index>(k);
+          const double z = (xt(i, kk) - xs(row, kk)) / hyper.length_scale[k];
+          r2 += z * z;
+        }
+        ks(i, c) = sf2 * std::exp(-0.5 * r2);
+      }
+    }
+    const Eigen::VectorXd mean = ks.transpose() * alpha;
+    const Eigen::MatrixXd v = llt.matrixL().solve(ks);
+    for (Eigen::Index c = 0; c < m; ++c) {
+      const double var = std::max(sf2 - v.col(c).squaredNorm(), 0.0) + sn2;
+      const double e = ys(static_cast<Eigen::Index>(lo) + c) - mean(c);
+      total += 0.5 * std::log(2.0 * std::numbers::pi * var) + 0.5 * e * e / var;
+    }
+  }
+  return total / static_cast<double>(n);
+}
+
+GpHyper selectHyperByBlockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
+                               const GpTrainConfig& config, double& best_score,
+                               const GpProgressFn& progress) {
+  const std::size_t d = static_cast<std::size_t>(xs.cols());
+  const GpHyperBounds& b = config.bounds;
+  GpHyper best = config.initial;
+  for (std::size_t k = 0; k < d; ++k)
+    best.length_scale[k] = std::clamp(best.length_scale[k], b.length_min, b.length_max);
+  best.signal_sd = std::clamp(best.signal_sd, b.signal_min, b.signal_max);
+  best.noise_sd = std::clamp(best.noise_sd, b.noise_min, b.noise_max);
+  best_score = blockedCvScore(xs, ys, best, config.cv_folds);
+  GpTrainProgress report;
+  int evaluations = 1;
+  for (int sweep = 0; sweep < 4; ++sweep) {
+    bool improved = false;
+    for (std::size_t p = 0; p < d + 2; ++p) {
+      GpHyper sweep_best = best;
+      for (double factor : {0.25, 0.5, 2.0, 4.0}) {
+        GpHyper h = best;
+        double& v = p < d ? h.length_scale[p] : (p == d ? h.signal_sd : h.noise_sd);
+        const double lo = p < d ? b.length_min : (p == d ? b.signal_min : b.noise_min);
+        const double hi = p < d ? b.length_max : (p == d ? b.signal_max : b.noise_max);
+        v = std::clamp(v * factor, lo, hi);
+        const double score = blockedCvScore(xs, ys, h, config.cv_folds);
+        ++evaluations;
+        if (score < best_score - 1e-9) {
+          best_score = score;
+          sweep_best = h;
+          improved = true;
+        }
+      }
+      best = sweep_best;
+      if (progress) {
+        report.start = sweep;
+        report.evaluations = evaluations;
+        report.lml = -best_score;
+        report.best_lml = -best_score;
+        progress(report);
+      }
+    }
+    if (!improved) break;
+  }
+  if (!std::isfinite(best_score)) throw std::runtime_error("GP cross-validation found no valid point");
+  return best;
+}
+
 std::vector<std::size_t> selectSubset(const std::vector<double>& inputs, std::size_t dims,
                                       const GpStandardisation& norm, std::size_t max_points) {
   const std::size_t n = dims == 0 ? 0 : inputs.size() / dims;
@@ -344,7 +439,12 @@ GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>
   for (std::size_t k = 0; k < dims; ++k)
     if (!(initial.length_scale[k] > 0.0)) initial.length_scale[k] = 1.2;
   for (std::size_t k = dims; k < kGpMaxDims; ++k) initial.length_scale[k] = 0.0;
-  if (config.optimize) {
+  if (config.cross_validate) {
+    GpTrainConfig c = config;
+    c.initial = initial;
+    double score = 0.0;
+    m.hyper = selectHyperByBlockedCv(xs, ys, c, score, progress);
+  } else if (config.optimize) {
     GpTrainConfig c = config;
     c.initial = initial;
     double best = 0.0;

@@ -26,8 +26,10 @@ struct GpHyperBounds {
 };
 
 struct GpTrainConfig {
-  bool optimize = true;  ///< false: keep `initial` (e.g. paperHyper)
-  GpHyper initial{};     ///< the first start of the optimisation; the fixed values if !optimize
+  bool optimize = true;         ///< false: keep `initial` (e.g. paperHyper)
+  bool cross_validate = false;  ///< true: selectHyperByBlockedCv from `initial` (overrides `optimize`)
+  std::size_t cv_folds = 5;     ///< contiguous blocks of the (time-ordered) training points
+  GpHyper initial{};            ///< the first start of the optimisation; the fixed values if !optimize
   GpHyperBounds bounds{};
   int restarts = 5;                     ///< random restarts after the first start (uniform in the log box)
   std::uint64_t seed = 1;               ///< restart generator seed: training is deterministic
@@ -72,6 +74,23 @@ void standardise(const std::vector<double>& inputs, const std::vector<double>& t
 [[nodiscard]] GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
                                     const GpTrainConfig& config, double& best_lml,
                                     const GpProgressFn& progress = {});
+
+/// Mean negative log predictive density of each contiguous block of rows under a GP trained on the other
+/// blocks, over standardised targets (measurement noise included): 0.5 log 2πv + 0.5 (y − μ)²/v. +∞ if a
+/// kernel matrix is not positive definite. Rows must be in time order: whole blocks are held out, so points
+/// correlated in time with a held-out one are not in its training set.
+[[nodiscard]] double blockedCvScore(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
+                                    const GpHyper& hyper, std::size_t folds);
+
+/// Hyperparameters by blocked cross-validation. The LML treats the training points as independent, but
+/// 10 Hz samples of a few grasps are not: it then prefers length scales short enough to memorise each grasp,
+/// which generalise badly (docs/gp.md, "Choosing the hyperparameters"). This instead minimises
+/// blockedCvScore by coordinate search in log space from config.initial: each of ℓ_1..ℓ_D, σ_f, σ_n in turn
+/// is tried at ×¼, ×½, ×2, ×4 (within config.bounds), the best kept; up to 4 sweeps, until none improves.
+/// best_score receives the chosen point's score.
+[[nodiscard]] GpHyper selectHyperByBlockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
+                                             const GpTrainConfig& config, double& best_score,
+                                             const GpProgressFn& progress = {});
 
 /// Greedy farthest-point subset of at most max_points rows (in standardised input space, first row first):
 /// covers the whole input range, which a plain stride would not for long rests and short grasps.

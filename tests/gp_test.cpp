@@ -401,6 +401,68 @@ TEST(GpTrain, couplingFitRecoversTheSlope) {
   EXPECT_NEAR(est::fitCoupling(jaw, small), 4.2, 0.5);
 }
 
+TEST(GpTrain, blockedCvScoreOfUncorrelatedBlocksIsThePriorDensity) {
+  // With ℓ tiny, held-out points are uncorrelated with the training blocks: mean 0, variance σ_f² + σ_n².
+  Eigen::MatrixXd xs(12, 1);
+  Eigen::VectorXd ys(12);
+  for (Eigen::Index i = 0; i < 12; ++i) {
+    xs(i, 0) = 0.5 * static_cast<double>(i);
+    ys(i) = std::sin(1.3 * static_cast<double>(i));
+  }
+  GpHyper h = est::paperHyper(1);
+  h.length_scale[0] = 1e-3;
+  const double v = h.signal_sd * h.signal_sd + h.noise_sd * h.noise_sd;
+  double want = 0.0;
+  for (Eigen::Index i = 0; i < 12; ++i) want += 0.5 * std::log(2.0 * M_PI * v) + 0.5 * ys(i) * ys(i) / v;
+  EXPECT_NEAR(est::blockedCvScore(xs, ys, h, 3), want / 12.0, 1e-12);
+}
+
+// The failure blocked CV exists for: each "grasp" (a block of 20 consecutive points) has its own value of an
+// input b and an offset the inputs do not explain. The LML treats the points as independent and memorises the
+// offsets through a short length scale on b; blocked CV holds out whole grasps, finds that b does not
+// generalise, and predicts new grasps better.
+TEST(GpTrain, blockedCvGeneralisesToNewGraspsWhereTheLmlMemorises) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const auto grasps = [&](int count, std::vector<double>& x, std::vector<double>& y) {
+    for (int g = 0; g < count; ++g) {
+      const double b = n01(rng), offset = 0.3 * n01(rng);
+      for (int i = 0; i < 20; ++i) {
+        const double a = -2.0 + 0.2 * i + 0.05 * n01(rng);
+        x.push_back(a);
+        x.push_back(b + 0.01 * n01(rng));
+        y.push_back(std::sin(a) + offset + 0.05 * n01(rng));
+      }
+    }
+  };
+  std::vector<double> x, y, xt, yt;
+  grasps(12, x, y);
+  grasps(30, xt, yt);
+  GpTrainConfig lml;
+  lml.initial = est::paperHyper(2);
+  GpTrainConfig cv = lml;
+  cv.cross_validate = true;
+  const GpJawModel a = est::trainJaw(x, y, 2, lml);
+  const GpJawModel b = est::trainJaw(x, y, 2, cv);
+  const auto heldOutRmse = [&](const GpJawModel& m) {
+    GpJawPredictor p;
+    std::string err;
+    EXPECT_TRUE(p.load(m, GpVarianceMode::kExact, err)) << err;
+    double s = 0.0;
+    for (std::size_t i = 0; i < yt.size(); ++i) {
+      GpPrediction r;
+      p.predict({xt[2 * i], xt[2 * i + 1], 0.0, 0.0}, r);
+      s += (r.mean_n - yt[i]) * (r.mean_n - yt[i]);
+    }
+    return std::sqrt(s / static_cast<double>(yt.size()));
+  };
+  const double rmse_lml = heldOutRmse(a), rmse_cv = heldOutRmse(b);
+  std::printf("l_b: LML %.3f, CV %.3f; held-out RMSE: LML %.3f, CV %.3f\n", a.hyper.length_scale[1],
+              b.hyper.length_scale[1], rmse_lml, rmse_cv);
+  EXPECT_GT(b.hyper.length_scale[1], 4.0 * a.hyper.length_scale[1]);
+  EXPECT_LT(rmse_cv, 0.9 * rmse_lml);
+}
+
 // ---- features and the Estimator
 // ------------------------------------------------------------------------------
 
