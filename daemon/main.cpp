@@ -218,7 +218,12 @@ static int run(int argc, char** argv) {
   app.add_option("-m,--model", model_override, "frozen model file, overrides [estimator] model_path");
   app.add_flag("--check-config", check_only, "validate the configuration and the model, then exit");
   app.set_version_flag("--version", std::string("gripforced ") + gripforce::kVersion);
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);  // 0 for --help / --version
+    return rc == 0 ? 0 : kExitConfig;
+  }
 
   // Signals go to the housekeeping thread only. Blocked from the very start, so one that arrives during
   // start-up waits for it instead of killing the process (SIGHUP's default action).

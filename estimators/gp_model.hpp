@@ -87,11 +87,11 @@ struct GpJawModel {
 
 /// Where a model came from.
 struct GpProvenance {
-  std::array<std::uint8_t, 32> source_sha256{};  ///< SHA-256 of the training log file
+  std::array<std::uint8_t, 32> source_sha256{};  ///< SHA-256 of the training log (several: of their digests)
   std::int64_t created_unix_s = 0;               ///< creation time [s since the Unix epoch]
   std::string tool_version;                      ///< gripforce version that trained it
   std::string instrument;                        ///< instrument name (free text)
-  std::string source_name;                       ///< training log file name
+  std::string source_name;                       ///< training log file name, or "N logs: a, b, ..."
 };
 
 /// A whole frozen model: both jaws of one instrument.

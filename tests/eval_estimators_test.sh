@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: MIT
 # Issue 6's "Done when": `gripforce eval` runs each of the five estimators over a simulated recording. Trains GP2
-# and GP3 (seed hyperparameters) on 20 s, evaluates gp2, gp2ukf, gp3, gp3ukf and dynamic_ukf on another 6 s and
+# and GP3 (seed hyperparameters, and GP2 also with the default cross-validated ones) on 20 s, evaluates gp2, gp2ukf, gp3, gp3ukf and dynamic_ukf on another 6 s and
 # checks that every cycle is scored with a finite, bounded error; a model of the wrong kind is refused.
 #   tests/eval_estimators_test.sh GRIPFORCE_BINARY SOURCE_DIR
 set -euo pipefail
@@ -13,6 +13,8 @@ trap 'rm -rf "$work"' EXIT
 "$gripforce" sim --duration-s 6 --seed 1 -o "$work/test.log" >/dev/null
 "$gripforce" train "$work/train.log" --estimator gp2 --hyper paper --max-points 200 -q -o "$work/gp2.gpm" >/dev/null
 "$gripforce" train "$work/train.log" --estimator gp3 --hyper paper --max-points 200 -q -o "$work/gp3.gpm" >/dev/null
+# The default hyperparameter choice (blocked cross-validation), end to end through the CLI.
+"$gripforce" train "$work/train.log" --estimator gp2 --max-points 200 -q -o "$work/gp2_cv.gpm" >/dev/null
 fail=0
 check() {  # estimator, then the eval arguments
   local name=$1
@@ -38,6 +40,7 @@ check() {  # estimator, then the eval arguments
   if [ "$rows" -ne 6000 ]; then echo "FAIL: $name: $rows CSV rows, want 6000"; fail=1; fi
 }
 check gp2 --model "$work/gp2.gpm"
+check gp2 --model "$work/gp2_cv.gpm"
 check gp2ukf --model "$work/gp2.gpm"
 check gp3 --model "$work/gp3.gpm"
 check gp3ukf --model "$work/gp3.gpm"

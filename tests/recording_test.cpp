@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: MIT
-// tools/recording: pairing motor and force-sensor frames of a candump log into cycles by sequence number.
+// tools/recording: pairing motor and force-sensor frames of a candump log into cycles by sequence number;
+// tools/gp_dataset: GP training sets from one or several recordings.
 #include "tools/recording.hpp"
 
 #include <gtest/gtest.h>
@@ -14,6 +15,8 @@
 #include "tools/gp_dataset.hpp"
 
 namespace drv = gripforce::drv;
+namespace est = gripforce::est;
+using gripforce::cli::GpDataset;
 using gripforce::cli::loadRecording;
 using gripforce::cli::Recording;
 
@@ -21,7 +24,8 @@ namespace {
 
 class LogBuilder {
  public:
-  LogBuilder() : path_("/tmp/gripforce_recording_test_" + std::to_string(::getpid()) + ".log") {
+  explicit LogBuilder(const std::string& tag = "")
+      : path_("/tmp/gripforce_recording_test_" + std::to_string(::getpid()) + tag + ".log") {
     EXPECT_TRUE(writer_.open(path_)) << writer_.error();
   }
   ~LogBuilder() { std::remove(path_.c_str()); }
@@ -64,6 +68,31 @@ class LogBuilder {
   drv::CandumpWriter writer_;
   drv::Codec codec_;
 };
+
+/// One cycle of all four motors and the sensor: jaw motors 2 and 3 at q ± wrist coupling, torque and force
+/// following the jaw position, so every cycle is a distinct GP sample.
+void writeCycle(LogBuilder& log, std::int64_t t_us, int seq, double jaw_rad, double wrist_rad) {
+  const auto s = static_cast<std::uint8_t>(seq % 256);
+  log.motor(t_us, 0, s, 0.0, 0.0);
+  log.motor(t_us + 125, 1, s, wrist_rad, 0.0);
+  log.motor(t_us + 250, 2, s, jaw_rad + 0.5 * wrist_rad, 0.1 * jaw_rad);
+  log.motor(t_us + 375, 3, s, -jaw_rad - 0.25 * wrist_rad, -0.1 * jaw_rad);
+  log.sensor(t_us + 500, s, 2.0 * jaw_rad, -3.0 * jaw_rad);
+}
+
+double jawAt(int k) { return 0.2 * std::sin(0.05 * k) + 0.001 * k; }
+double wristAt(int k) { return 0.3 * std::sin(0.021 * k); }
+
+void expectSamePoint(const GpDataset& a, std::size_t ia, const GpDataset& b, std::size_t ib) {
+  ASSERT_EQ(a.dims, b.dims);
+  for (std::size_t j = 0; j < est::kJaws; ++j) {
+    for (std::size_t k = 0; k < a.dims; ++k)
+      EXPECT_EQ(a.inputs[j][ia * a.dims + k], b.inputs[j][ib * b.dims + k]) << "jaw " << j << " input " << k;
+    EXPECT_EQ(a.targets[j][ia], b.targets[j][ib]) << "jaw " << j;
+  }
+}
+
+constexpr std::int64_t kT0_us = 1700000000000000;
 
 }  // namespace
 
@@ -158,4 +187,134 @@ TEST(GpDataset, decimatesLabelledCompleteCyclesAndFitsCoupling) {
   EXPECT_EQ(ds.labelled, 300u);
   EXPECT_NEAR(ds.targets[1][3], 0.02 * 30, 1e-3);  // every 10th labelled cycle: 0, 10, 20, 30, ...
   EXPECT_NEAR(ds.inputs[0][3 * 3 + 1], 0.001 * 30, 1e-5);
+}
+
+TEST(GpDataset, pooledLogsEqualOneLogOfTheSameCyclesForGp2) {
+  // Cycles 0..149 in one log, 150..249 in another, and all 250 in a third: GP2 has no state across cycles, so
+  // pooling the first two must give exactly the samples (and the coupling fit) of the third, when the first
+  // log's labelled count is a multiple of the decimation (the decimation phase restarts per log).
+  LogBuilder a("_a"), b("_b"), both("_ab");
+  for (int k = 0; k < 250; ++k) {
+    const std::int64_t t = kT0_us + k * 1000;
+    writeCycle(k < 150 ? a : b, t, k < 150 ? k : k - 150, jawAt(k), wristAt(k));
+    writeCycle(both, t, k, jawAt(k), wristAt(k));
+  }
+  const std::vector<Recording> recs = {loadRecording(a.close()), loadRecording(b.close())};
+  const Recording whole = loadRecording(both.close());
+  est::GpFeatureConfig f;
+  f.kind = est::EstimatorKind::kGp2;
+  f.coupling_compensation = true;
+  f.coupling_rad_rad = gripforce::cli::fitCouplingFromRecordings(recs, f);
+  const auto c_whole = gripforce::cli::fitCouplingFromRecording(whole, f);
+  EXPECT_NEAR(f.coupling_rad_rad[0], c_whole[0], 1e-12);
+  EXPECT_NEAR(f.coupling_rad_rad[1], c_whole[1], 1e-12);
+  EXPECT_GT(std::abs(c_whole[0]),
+            0.1);  // a real fit, not the no-wrist-motion 0 (biased: jaw and wrist correlate)
+
+  const GpDataset pooled = gripforce::cli::buildGpDataset(recs, f, 10);
+  const GpDataset one = gripforce::cli::buildGpDataset(whole, f, 10);
+  ASSERT_EQ(pooled.size(), 25u);
+  ASSERT_EQ(one.size(), pooled.size());
+  EXPECT_EQ(pooled.labelled, 250u);
+  EXPECT_EQ(pooled.cycles_used, 250u);
+  for (std::size_t i = 0; i < pooled.size(); ++i) {
+    SCOPED_TRACE(i);
+    expectSamePoint(pooled, i, one, i);
+    EXPECT_EQ(pooled.source[i], i < 15 ? 0u : 1u);
+  }
+  EXPECT_EQ(one.source, std::vector<std::uint32_t>(25, 0u));
+}
+
+TEST(GpDataset, velocityFilterAndTimeRestartAtEveryPooledLog) {
+  // The second log starts an hour later and 5 rad away. Concatenated, GP3's velocity filter would see that
+  // jump; pooled, the second log's samples must be exactly those of that log alone.
+  LogBuilder a("_a"), b("_b"), both("_ab");
+  for (int k = 0; k < 200; ++k) {
+    const bool second = k >= 100;
+    const std::int64_t t = kT0_us + k * 1000 + (second ? 3600000000LL : 0);
+    const double q = jawAt(k) + (second ? 5.0 : 0.0);
+    writeCycle(second ? b : a, t, second ? k - 100 : k, q, 0.0);
+    writeCycle(both, t, k, q, 0.0);
+  }
+  const std::vector<Recording> recs = {loadRecording(a.close()), loadRecording(b.close())};
+  const Recording whole = loadRecording(both.close());
+  est::GpFeatureConfig f;
+  f.kind = est::EstimatorKind::kGp3;
+  f.velocity.sample_period_s = 1e-3;
+  const GpDataset pooled = gripforce::cli::buildGpDataset(recs, f, 1);
+  const GpDataset first = gripforce::cli::buildGpDataset(recs[0], f, 1);
+  const GpDataset second = gripforce::cli::buildGpDataset(recs[1], f, 1);
+  const GpDataset one = gripforce::cli::buildGpDataset(whole, f, 1);
+  ASSERT_EQ(pooled.size(), 200u);
+  ASSERT_EQ(first.size(), 100u);
+  ASSERT_EQ(second.size(), 100u);
+  for (std::size_t i = 0; i < 100; ++i) {
+    SCOPED_TRACE(i);
+    expectSamePoint(pooled, i, first, i);
+    expectSamePoint(pooled, 100 + i, second, i);
+  }
+  // The concatenated log carries the jump into the velocity input; the pooled set does not.
+  const std::size_t vel = 2;
+  EXPECT_GT(std::abs(one.inputs[0][100 * 3 + vel] - pooled.inputs[0][100 * 3 + vel]), 1.0);
+  EXPECT_LT(std::abs(pooled.inputs[0][100 * 3 + vel]), 1.0);
+}
+
+TEST(GpDataset, poolingSetsOfDifferentInputDimensionsThrows) {
+  GpDataset gp2, gp3;
+  gp2.dims = 2;
+  gp3.dims = 3;
+  EXPECT_THROW(gripforce::cli::appendGpDataset(gp2, gp3), std::invalid_argument);
+  GpDataset empty;
+  gripforce::cli::appendGpDataset(empty, gp3);
+  EXPECT_EQ(empty.dims, 3u);
+}
+
+namespace {
+
+std::string loadTrainingLogsError(const std::vector<std::string>& paths) {
+  try {
+    (void)gripforce::cli::loadTrainingLogs(paths);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "no exception";
+}
+
+}  // namespace
+
+TEST(TrainingLogs, readsEveryLogInOrderWithTheFirstLogsPeriod) {
+  LogBuilder a("_a"), b("_b");
+  for (int k = 0; k < 50; ++k) writeCycle(a, kT0_us + k * 1000, k, jawAt(k), 0.0);
+  for (int k = 0; k < 30; ++k) writeCycle(b, kT0_us + k * 1005, k, jawAt(k), 0.0);  // 0.5 % slower: allowed
+  const auto logs = gripforce::cli::loadTrainingLogs({a.close(), b.close()});
+  ASSERT_EQ(logs.recordings.size(), 2u);
+  EXPECT_EQ(logs.recordings[0].cyclesWithForce(), 50u);
+  EXPECT_EQ(logs.recordings[1].cyclesWithForce(), 30u);
+  EXPECT_NEAR(logs.period_s, 1e-3, 1e-9);
+  EXPECT_THROW((void)gripforce::cli::loadTrainingLogs({}), std::runtime_error);
+}
+
+TEST(TrainingLogs, missingUnlabelledOrOffRateSecondLogThrowsNamingIt) {
+  LogBuilder good("_good"), unlabelled("_nosensor"), slow("_slow"), bad("_bad");
+  for (int k = 0; k < 50; ++k) {
+    writeCycle(good, kT0_us + k * 1000, k, jawAt(k), 0.0);
+    writeCycle(slow, kT0_us + k * 2000, k, jawAt(k), 0.0);
+    for (std::uint8_t m = 0; m < 4; ++m)
+      unlabelled.motor(kT0_us + k * 1000 + m, m, static_cast<std::uint8_t>(k), 0.01 * k, 0.0);
+  }
+  bad.raw(kT0_us, 0x110);
+  const std::string good_path = good.close();
+  const std::string missing = "/nonexistent/second.log";
+  std::string e = loadTrainingLogsError({good_path, missing});
+  EXPECT_NE(e.find(missing), std::string::npos) << e;
+  e = loadTrainingLogsError({good_path, unlabelled.close()});
+  EXPECT_NE(e.find("_nosensor.log: 0 complete cycles with a force-sensor frame"), std::string::npos) << e;
+  e = loadTrainingLogsError({good_path, slow.close()});
+  EXPECT_NE(e.find("_slow.log: median cycle period 2.0000 ms differs from the first log's 1.0000 ms"),
+            std::string::npos)
+      << e;
+  // A file the reader takes but that has no complete cycle at all names the file as well.
+  e = loadTrainingLogsError({good_path, bad.close()});
+  EXPECT_NE(e.find("_bad.log"), std::string::npos) << e;
+  EXPECT_EQ(e.find(good_path), std::string::npos) << "the good first log is not blamed: " << e;
 }

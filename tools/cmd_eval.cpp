@@ -85,7 +85,9 @@ int runEval(const EvalOptions& o) {
   }
   if (!truth_name.empty()) {
     truth = readTruthCsv(truth_name);
-    std::printf("truth: %s (noise-free simulated force)\n", truth_name.c_str());
+    std::printf(
+        "truth: %s (the recording's truth CSV: noise-free if simulated, a reference sensor if imported)\n",
+        truth_name.c_str());
   } else {
     truth = truthFromSensorFrames(records, config.protocol);
     std::printf("truth: the force-sensor frames (0x%X) of %s (measured, with sensor noise)\n",

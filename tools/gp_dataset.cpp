@@ -1,14 +1,18 @@
 // SPDX-License-Identifier: MIT
 #include "tools/gp_dataset.hpp"
 
+#include <cmath>
+#include <cstdio>
 #include <stdexcept>
+#include <utility>
 
 #include "estimators/gp_features.hpp"
 #include "estimators/gp_train.hpp"
 
 namespace gripforce::cli {
 
-GpDataset buildGpDataset(const Recording& rec, const est::GpFeatureConfig& features, std::size_t decimate) {
+GpDataset buildGpDataset(const Recording& rec, const est::GpFeatureConfig& features, std::size_t decimate,
+                         std::uint32_t source_index) {
   if (decimate < 1) throw std::invalid_argument("decimation must be at least 1");
   GpDataset ds;
   ds.dims = features.dims();
@@ -30,23 +34,82 @@ GpDataset buildGpDataset(const Recording& rec, const est::GpFeatureConfig& featu
       for (std::size_t k = 0; k < ds.dims; ++k) ds.inputs[j].push_back(x[j][k]);
       ds.targets[j].push_back(c.measured_force_n[j]);
     }
+    ds.source.push_back(source_index);
   }
   return ds;
 }
 
-std::array<double, est::kJaws> fitCouplingFromRecording(const Recording& rec,
-                                                        const est::GpFeatureConfig& features) {
+void appendGpDataset(GpDataset& pooled, const GpDataset& part) {
+  if (pooled.dims == 0) pooled.dims = part.dims;
+  if (part.dims != pooled.dims)
+    throw std::invalid_argument("cannot pool GP training sets of " + std::to_string(pooled.dims) + " and " +
+                                std::to_string(part.dims) + " inputs");
+  for (std::size_t j = 0; j < est::kJaws; ++j) {
+    pooled.inputs[j].insert(pooled.inputs[j].end(), part.inputs[j].begin(), part.inputs[j].end());
+    pooled.targets[j].insert(pooled.targets[j].end(), part.targets[j].begin(), part.targets[j].end());
+  }
+  pooled.source.insert(pooled.source.end(), part.source.begin(), part.source.end());
+  pooled.cycles_used += part.cycles_used;
+  pooled.cycles_skipped += part.cycles_skipped;
+  pooled.labelled += part.labelled;
+}
+
+GpDataset buildGpDataset(std::span<const Recording> recs, const est::GpFeatureConfig& features,
+                         std::size_t decimate) {
+  GpDataset pooled;
+  pooled.dims = features.dims();
+  for (std::size_t i = 0; i < recs.size(); ++i)
+    appendGpDataset(pooled, buildGpDataset(recs[i], features, decimate, static_cast<std::uint32_t>(i)));
+  return pooled;
+}
+
+std::array<double, est::kJaws> fitCouplingFromRecordings(std::span<const Recording> recs,
+                                                         const est::GpFeatureConfig& features) {
   std::array<double, est::kJaws> c{};
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     std::vector<double> jaw, wrist;
-    for (const RecordedCycle& cy : rec.cycles) {
-      if (!cy.complete()) continue;
-      jaw.push_back(cy.position_rad[features.jaw_motor[j] % est::kMotors]);
-      wrist.push_back(cy.position_rad[features.wrist_motor % est::kMotors]);
+    for (const Recording& rec : recs) {
+      for (const RecordedCycle& cy : rec.cycles) {
+        if (!cy.complete()) continue;
+        jaw.push_back(cy.position_rad[features.jaw_motor[j] % est::kMotors]);
+        wrist.push_back(cy.position_rad[features.wrist_motor % est::kMotors]);
+      }
     }
     c[j] = est::fitCoupling(jaw, wrist);
   }
   return c;
+}
+
+std::array<double, est::kJaws> fitCouplingFromRecording(const Recording& rec,
+                                                        const est::GpFeatureConfig& features) {
+  return fitCouplingFromRecordings(std::span<const Recording>(&rec, 1), features);
+}
+
+TrainingLogs loadTrainingLogs(const std::vector<std::string>& paths, const drv::ProtocolConfig& protocol) {
+  if (paths.empty()) throw std::runtime_error("no training log given");
+  TrainingLogs logs;
+  logs.recordings.reserve(paths.size());
+  for (const std::string& path : paths) {
+    Recording rec = loadRecording(path, protocol);  // throws "path: ..." / "path:line: ..."
+    const double period_s = rec.medianCyclePeriod_s();
+    if (rec.cyclesWithForce() < 2 || !(period_s > 0.0))
+      throw std::runtime_error(
+          path + ": " + std::to_string(rec.cyclesWithForce()) +
+          " complete cycles with a force-sensor frame (paired by sequence number); training "
+          "needs at least 2 per log");
+    if (logs.recordings.empty()) {
+      logs.period_s = period_s;
+    } else if (std::abs(period_s - logs.period_s) > kMaxCyclePeriodMismatch * logs.period_s) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    ": median cycle period %.4f ms differs from the first log's %.4f ms by more than %.0f %% "
+                    "(one model has one velocity-filter rate; gripforce retime can re-stamp a log)",
+                    period_s * 1e3, logs.period_s * 1e3, kMaxCyclePeriodMismatch * 100.0);
+      throw std::runtime_error(path + buf);
+    }
+    logs.recordings.push_back(std::move(rec));
+  }
+  return logs;
 }
 
 }  // namespace gripforce::cli

@@ -17,6 +17,15 @@ int main(int argc, char** argv) {
   gripforce::cli::addInspectCommand(app);
   gripforce::cli::addEvalCommand(app);
   gripforce::cli::addRetimeCommand(app);
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::RuntimeError& e) {
+    return e.get_exit_code();  // a command's own result (it has printed its message)
+  } catch (const CLI::ParseError& e) {
+    // --help and --version exit 0; every usage error (unknown option, a value out of range, a missing file)
+    // exits with the project's bad-input code, as the commands' own input errors do, not CLI11's 105/106/...
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : gripforce::cli::kExitBadInput;
+  }
   return 0;
 }
