@@ -17,7 +17,13 @@ target_include_directories(gripforce_test_daemon PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(gripforce_test_daemon PUBLIC gripforce_drivers gripforce_estimators fmt::fmt gripforce_options)
 
 set(GRIPFORCE_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
-set(GRIPFORCE_SHARED_DIR ${CMAKE_SOURCE_DIR}/../shared)
+# The shared folder (datasets/, papers/) beside the checkout; a clone elsewhere (e.g. a clean clone in /tmp)
+# falls back to this workplace's /work/shared. Without either, the real-data tests skip, saying so.
+set(_gripforce_shared ${CMAKE_SOURCE_DIR}/../shared)
+if(NOT EXISTS ${_gripforce_shared}/datasets AND EXISTS /work/shared/datasets)
+  set(_gripforce_shared /work/shared)
+endif()
+set(GRIPFORCE_SHARED_DIR ${_gripforce_shared} CACHE PATH "folder with datasets/ for the real-data tests")
 
 # gripforce_unit_test(<module> LIBS ...): tests/<module>_test.cpp, every TEST registered with label "unit".
 function(gripforce_unit_test module)
