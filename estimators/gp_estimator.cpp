@@ -44,7 +44,8 @@ void GpEstimator::step(const CycleInput& in, CycleOutput& out) noexcept {
   last_ = out;
 }
 
-void GpEstimator::skip(double /*dt_s*/, CycleOutput& out) noexcept {
+void GpEstimator::skip(double dt_s, CycleOutput& out) noexcept {
+  builder_.skip(dt_s);  // GP3's velocity filters predict over the lost cycle
   out = last_;
   for (auto& e : out) e.flags = static_cast<std::uint8_t>((e.flags & ~est_flags::kValid) | est_flags::kStale);
 }

@@ -10,6 +10,11 @@ void GpFeatureBuilder::reset() {
   for (auto& f : velocity_) f.reset();
 }
 
+void GpFeatureBuilder::skip(double dt_s) noexcept {
+  if (config_.kind != EstimatorKind::kGp3) return;
+  for (auto& f : velocity_) f.predictOnly(f.stepsIn(dt_s));
+}
+
 void GpFeatureBuilder::build(const CycleInput& in, std::array<GpVector, kJaws>& out) noexcept {
   const double q_wrist_rad = in.position_rad[config_.wrist_motor % kMotors];
   for (std::size_t j = 0; j < kJaws; ++j) {
@@ -21,7 +26,8 @@ void GpFeatureBuilder::build(const CycleInput& in, std::array<GpVector, kJaws>& 
     x[d++] = config_.coupling_compensation ? q_m_rad - config_.coupling_rad_rad[j] * q_wrist_rad : q_m_rad;
     x[d++] = in.torque_nm[motor];
     // The filter sees the raw motor position: q̇_m of the paper, independent of the coupling option.
-    if (config_.kind == EstimatorKind::kGp3) x[d++] = velocity_[j].update(q_m_rad);
+    if (config_.kind == EstimatorKind::kGp3)
+      x[d++] = velocity_[j].update(q_m_rad, velocity_[j].stepsIn(in.dt_s));
     if (config_.wrist_input) x[d++] = q_wrist_rad;
   }
 }

@@ -24,8 +24,12 @@ class GpFeatureBuilder {
   /// Forget the velocity filters' history.
   void reset();
 
-  /// Inputs of both jaws for one complete cycle (advances GP3's velocity filters). Real-time safe.
+  /// Inputs of both jaws for one complete cycle (advances GP3's velocity filters by in.dt_s, so lost cycles
+  /// are predicted over, not taken as one period). Real-time safe.
   void build(const CycleInput& in, std::array<GpVector, kJaws>& out) noexcept;
+
+  /// A cycle whose inputs never arrived (dt_s since the previous one): GP3's filters predict only.
+  void skip(double dt_s) noexcept;
 
  private:
   GpFeatureConfig config_;

@@ -194,6 +194,7 @@ void GpUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
 }
 
 void GpUkf::skip(double dt_s, CycleOutput& out) noexcept {
+  builder_.skip(dt_s);
   for (std::size_t j = 0; j < kJaws; ++j) {
     Jaw& jaw = jaws_[j];
     if (!loaded_ || !jaw.initialised || !std::isfinite(dt_s) || dt_s <= 0.0 || dt_s > config_.max_dt_s) {

@@ -1,9 +1,12 @@
 // SPDX-License-Identifier: MIT
 #include "estimators/velocity_filter.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 namespace gripforce::est {
 
-VelocityFilter::VelocityFilter(const VelocityFilterConfig& config) {
+VelocityFilter::VelocityFilter(const VelocityFilterConfig& config) : period_s_(config.sample_period_s) {
   const double dt = config.sample_period_s;
   const double sa2 = config.accel_noise_rad_s2 * config.accel_noise_rad_s2;
   f_ << 1.0, dt, 0.0, 1.0;
@@ -16,9 +19,26 @@ void VelocityFilter::reset() {
   x_.setZero();
   p_.setZero();
   initialised_ = false;
+  pending_steps_ = 0;
 }
 
-double VelocityFilter::update(double position_rad) {
+int VelocityFilter::stepsIn(double dt_s) const noexcept {
+  if (!std::isfinite(dt_s) || !(period_s_ > 0.0)) return 1;
+  const double n = std::round(dt_s / period_s_);
+  if (n < 1.0) return 1;
+  return n > kMaxGapSteps + 1.0 ? kMaxGapSteps + 1 : static_cast<int>(n);
+}
+
+void VelocityFilter::predictOnly(int steps) {
+  if (initialised_) pending_steps_ += std::max(steps, 0);
+}
+
+double VelocityFilter::update(double position_rad, int steps) {
+  // Each lost sample is one prediction of the same discrete model, so a gap of n periods is F^n and the
+  // n-fold accumulated Q, exactly as if the samples had arrived without information.
+  const int total = pending_steps_ + std::max(steps, 1);
+  pending_steps_ = 0;
+  if (total > kMaxGapSteps) reset();
   if (!initialised_) {
     // Position known to σ_z; velocity unknown, so a wide prior that the first few samples overwrite.
     x_ << position_rad, 0.0;
@@ -26,8 +46,10 @@ double VelocityFilter::update(double position_rad) {
     initialised_ = true;
     return x_(1);
   }
-  predictState();
-  predictCovariance();
+  for (int i = 0; i < total; ++i) {
+    predictState();
+    predictCovariance();
+  }
   fusePosition(position_rad);
   return x_(1);
 }

@@ -29,8 +29,19 @@ class VelocityFilter {
   /// Forget the history; the next update() initialises the position from its measurement.
   void reset();
 
-  /// One predict + fuse cycle with a new position sample [rad]; returns the filtered velocity [rad/s].
-  double update(double position_rad);
+  /// Longest gap bridged by prediction [sample periods]; after a longer one the filter restarts.
+  static constexpr int kMaxGapSteps = 100;
+
+  /// Sample periods in dt_s: round(dt_s / sample period), at least 1 (also for a non-finite dt_s).
+  [[nodiscard]] int stepsIn(double dt_s) const noexcept;
+
+  /// `steps` predictions (the samples in between were lost: one period each) and one fusion of the new
+  /// position sample [rad]; returns the filtered velocity [rad/s]. A gap over kMaxGapSteps restarts the
+  /// filter.
+  double update(double position_rad, int steps = 1);
+
+  /// `steps` predictions without a measurement (a cycle that never arrived); a no-op before the first sample.
+  void predictOnly(int steps);
 
   [[nodiscard]] double position_rad() const { return x_(0); }
   [[nodiscard]] double velocity_rad_s() const { return x_(1); }
@@ -42,11 +53,13 @@ class VelocityFilter {
   void predictCovariance();
   void fusePosition(double position_rad);
 
-  Eigen::Matrix2d f_;  ///< state transition
-  Eigen::Matrix2d q_;  ///< process noise covariance
-  double r_;           ///< measurement noise variance [rad²]
-  State x_;            ///< [q rad, q̇ rad/s]
-  Covariance p_;       ///< state covariance
+  double period_s_;        ///< sample period [s]
+  int pending_steps_ = 0;  ///< predictions owed by predictOnly() since the last fusion
+  Eigen::Matrix2d f_;      ///< state transition
+  Eigen::Matrix2d q_;      ///< process noise covariance
+  double r_;               ///< measurement noise variance [rad²]
+  State x_;                ///< [q rad, q̇ rad/s]
+  Covariance p_;           ///< state covariance
   bool initialised_ = false;
 };
 

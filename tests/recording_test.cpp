@@ -226,8 +226,8 @@ TEST(GpDataset, pooledLogsEqualOneLogOfTheSameCyclesForGp2) {
 }
 
 TEST(GpDataset, velocityFilterAndTimeRestartAtEveryPooledLog) {
-  // The second log starts an hour later and 5 rad away. Concatenated, GP3's velocity filter would see that
-  // jump; pooled, the second log's samples must be exactly those of that log alone.
+  // The second log starts an hour later and 5 rad away. Pooled, the second log's samples must be exactly
+  // those of that log alone.
   LogBuilder a("_a"), b("_b"), both("_ab");
   for (int k = 0; k < 200; ++k) {
     const bool second = k >= 100;
@@ -253,10 +253,11 @@ TEST(GpDataset, velocityFilterAndTimeRestartAtEveryPooledLog) {
     expectSamePoint(pooled, i, first, i);
     expectSamePoint(pooled, 100 + i, second, i);
   }
-  // The concatenated log carries the jump into the velocity input; the pooled set does not.
+  // The pooled set does not carry the jump into the velocity input. Nor does the concatenated log: its
+  // hour-long gap exceeds VelocityFilter::kMaxGapSteps, so the filter restarts there too.
   const std::size_t vel = 2;
-  EXPECT_GT(std::abs(one.inputs[0][100 * 3 + vel] - pooled.inputs[0][100 * 3 + vel]), 1.0);
   EXPECT_LT(std::abs(pooled.inputs[0][100 * 3 + vel]), 1.0);
+  EXPECT_NEAR(one.inputs[0][100 * 3 + vel], pooled.inputs[0][100 * 3 + vel], 1e-12);
 }
 
 TEST(GpDataset, poolingSetsOfDifferentInputDimensionsThrows) {
