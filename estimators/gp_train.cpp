@@ -267,44 +267,31 @@ double blockedCvScore(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
   const auto n = static_cast<std::size_t>(xs.rows());
   folds = std::clamp<std::size_t>(folds, 2, std::max<std::size_t>(n / 2, 2));
   if (n < 4) return std::numeric_limits<double>::infinity();
-  const std::size_t d = static_cast<std::size_t>(xs.cols());
   const double sf2 = hyper.signal_sd * hyper.signal_sd;
   const double sn2 = hyper.noise_sd * hyper.noise_sd;
+  // The kernel of all pairs once; every fold takes its training and cross blocks from it.
+  const Eigen::MatrixXd e = seExp(xs, hyper);
+  std::vector<Eigen::Index> train, held;
   double total = 0.0;
   for (std::size_t f = 0; f < folds; ++f) {
     const std::size_t lo = n * f / folds, hi = n * (f + 1) / folds;
-    const auto nt = static_cast<Eigen::Index>(n - (hi - lo));
-    Eigen::MatrixXd xt(nt, xs.cols());
-    Eigen::VectorXd yt(nt);
-    Eigen::Index r = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      if (i >= lo && i < hi) continue;
-      xt.row(r) = xs.row(static_cast<Eigen::Index>(i));
-      yt(r++) = ys(static_cast<Eigen::Index>(i));
-    }
-    const Eigen::LLT<Eigen::MatrixXd> llt(kernelMatrix(xt, hyper));
+    train.clear();
+    held.clear();
+    for (std::size_t i = 0; i < n; ++i)
+      (i >= lo && i < hi ? held : train).push_back(static_cast<Eigen::Index>(i));
+    Eigen::MatrixXd k = sf2 * e(train, train);
+    k.diagonal().array() += sn2;
+    const Eigen::LLT<Eigen::MatrixXd> llt(k);
     if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
-    const Eigen::VectorXd alpha = llt.solve(yt);
-    const auto m = static_cast<Eigen::Index>(hi - lo);
-    Eigen::MatrixXd ks(nt, m);  // k(X_train, x_held) columns
-    for (Eigen::Index c = 0; c < m; ++c) {
-      const Eigen::Index row = static_cast<Eigen::Index>(lo) + c;
-      for (Eigen::Index i = 0; i < nt; ++i) {
-        double r2 = 0.0;
-        for (std::size_t k = 0; k < d; ++k) {
-          const auto kk = static_cast<Eigen::Index>(k);
-          const double z = (xt(i, kk) - xs(row, kk)) / hyper.length_scale[k];
-          r2 += z * z;
-        }
-        ks(i, c) = sf2 * std::exp(-0.5 * r2);
-      }
-    }
+    const Eigen::VectorXd alpha = llt.solve(ys(train));
+    const Eigen::MatrixXd ks = sf2 * e(train, held);  // k(X_train, x_held) columns
+    const auto m = static_cast<Eigen::Index>(held.size());
     const Eigen::VectorXd mean = ks.transpose() * alpha;
     const Eigen::MatrixXd v = llt.matrixL().solve(ks);
     for (Eigen::Index c = 0; c < m; ++c) {
       const double var = std::max(sf2 - v.col(c).squaredNorm(), 0.0) + sn2;
-      const double e = ys(static_cast<Eigen::Index>(lo) + c) - mean(c);
-      total += 0.5 * std::log(2.0 * std::numbers::pi * var) + 0.5 * e * e / var;
+      const double err = ys(held[static_cast<std::size_t>(c)]) - mean(c);
+      total += 0.5 * std::log(2.0 * std::numbers::pi * var) + 0.5 * err * err / var;
     }
   }
   return total / static_cast<double>(n);
@@ -439,16 +426,12 @@ GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>
   for (std::size_t k = 0; k < dims; ++k)
     if (!(initial.length_scale[k] > 0.0)) initial.length_scale[k] = 1.2;
   for (std::size_t k = dims; k < kGpMaxDims; ++k) initial.length_scale[k] = 0.0;
-  if (config.cross_validate) {
+  if (config.cross_validate || config.optimize) {
     GpTrainConfig c = config;
     c.initial = initial;
-    double score = 0.0;
-    m.hyper = selectHyperByBlockedCv(xs, ys, c, score, progress);
-  } else if (config.optimize) {
-    GpTrainConfig c = config;
-    c.initial = initial;
-    double best = 0.0;
-    m.hyper = optimiseHyper(xs, ys, c, best, progress);
+    double best = 0.0;  // CV score or LML; the model records the LML below either way
+    m.hyper = config.cross_validate ? selectHyperByBlockedCv(xs, ys, c, best, progress)
+                                    : optimiseHyper(xs, ys, c, best, progress);
   } else {
     m.hyper = initial;
   }
