@@ -178,7 +178,7 @@ TEST(GpDataset, decimatesLabelledCompleteCyclesAndFitsCoupling) {
   const Recording rec = loadRecording(log.close());
   gripforce::est::GpFeatureConfig f;
   f.kind = gripforce::est::EstimatorKind::kGp3;
-  const auto c = gripforce::cli::fitCouplingFromRecording(rec, f);
+  const auto c = gripforce::cli::fitCouplingFromRecordings({&rec, 1}, f);
   EXPECT_NEAR(c[0], 0.5, 0.05);
   EXPECT_NEAR(c[1], -0.25, 0.05);
   const auto ds = gripforce::cli::buildGpDataset(rec, f, 10);
@@ -205,7 +205,7 @@ TEST(GpDataset, pooledLogsEqualOneLogOfTheSameCyclesForGp2) {
   f.kind = est::EstimatorKind::kGp2;
   f.coupling_compensation = true;
   f.coupling_rad_rad = gripforce::cli::fitCouplingFromRecordings(recs, f);
-  const auto c_whole = gripforce::cli::fitCouplingFromRecording(whole, f);
+  const auto c_whole = gripforce::cli::fitCouplingFromRecordings({&whole, 1}, f);
   EXPECT_NEAR(f.coupling_rad_rad[0], c_whole[0], 1e-12);
   EXPECT_NEAR(f.coupling_rad_rad[1], c_whole[1], 1e-12);
   EXPECT_GT(std::abs(c_whole[0]),

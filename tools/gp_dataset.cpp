@@ -80,11 +80,6 @@ std::array<double, est::kJaws> fitCouplingFromRecordings(std::span<const Recordi
   return c;
 }
 
-std::array<double, est::kJaws> fitCouplingFromRecording(const Recording& rec,
-                                                        const est::GpFeatureConfig& features) {
-  return fitCouplingFromRecordings(std::span<const Recording>(&rec, 1), features);
-}
-
 TrainingLogs loadTrainingLogs(const std::vector<std::string>& paths, const drv::ProtocolConfig& protocol) {
   if (paths.empty()) throw std::runtime_error("no training log given");
   TrainingLogs logs;

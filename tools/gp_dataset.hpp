@@ -43,10 +43,8 @@ void appendGpDataset(GpDataset& pooled, const GpDataset& part);
 [[nodiscard]] GpDataset buildGpDataset(std::span<const Recording> recs, const est::GpFeatureConfig& features,
                                        std::size_t decimate);
 
-/// Least-squares coupling c per jaw (jaw motor position on wrist motor position) over the complete cycles.
-[[nodiscard]] std::array<double, est::kJaws> fitCouplingFromRecording(const Recording& rec,
-                                                                      const est::GpFeatureConfig& features);
-/// The same fit over the complete cycles of all recordings together (as if they were one log).
+/// Least-squares coupling c per jaw (jaw motor position on wrist motor position) over the complete cycles of
+/// all recordings together (as if they were one log).
 [[nodiscard]] std::array<double, est::kJaws> fitCouplingFromRecordings(std::span<const Recording> recs,
                                                                        const est::GpFeatureConfig& features);
 
