@@ -227,15 +227,24 @@ Comparison compare(const std::vector<std::array<double, kJaws>>& a,
   return c;
 }
 
+// GP2 over the test recording: the reference of every comparison, run once.
+const std::vector<std::array<double, kJaws>>& gp2Outputs() {
+  static const auto out = [] {
+    GpEstimator gp2;
+    std::string err;
+    EXPECT_TRUE(gp2.load(fixture().model, GpVarianceMode::kExact, err)) << err;
+    return run(gp2, fixture().test);
+  }();
+  return out;
+}
+
 std::array<Comparison, kJaws> compareWithGp2(const GpUkfConfig& config) {
   const Fixture& fx = fixture();
   std::string err;
-  GpEstimator gp2;
-  EXPECT_TRUE(gp2.load(fx.model, GpVarianceMode::kExact, err)) << err;
   GpUkf gp2ukf;
   EXPECT_TRUE(gp2ukf.load(fx.model, GpVarianceMode::kExact, config, err)) << err;
   EXPECT_EQ(gp2ukf.kind(), EstimatorKind::kGp2Ukf);
-  const auto a = run(gp2, fx.test);
+  const auto& a = gp2Outputs();
   const auto b = run(gp2ukf, fx.test);
   return {compare(a, b, fx.test.truth_n, 0), compare(a, b, fx.test.truth_n, 1)};
 }
