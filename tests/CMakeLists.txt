@@ -84,6 +84,9 @@ add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
 set_tests_properties(format_check PROPERTIES LABELS unit)
 
 # --- vcan -----------------------------------------------------------------------------------------------------
+# The harness's QEMU path, whatever this host's default path is (docs/testing.md).
+add_test(NAME with_vcan_qemu COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/with_vcan_test.sh ${CMAKE_SOURCE_DIR})
+set_tests_properties(with_vcan_qemu PROPERTIES LABELS vcan RESOURCE_LOCK vcan TIMEOUT 300)
 gripforce_vcan_test(vcan_smoke LIBS gripforce_drivers)
 gripforce_vcan_test(socketcan_vcan LIBS gripforce_drivers)
 gripforce_vcan_test(log_replay LIBS gripforce_test_sim)

@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: MIT
 // gripforced end to end over a real vcan interface: canplayer replays a recording, candump captures the force
 // frames, and the capture is compared with the offline estimator (the daemon's own cycle code, no CAN) on the
-// same log. Runs inside tools/with-vcan. UML is slow, so traffic is paced (one cycle per 4 ms, motor frames
-// only) and frames the kernel drops are tolerated only as stale outputs, never as valid-but-wrong ones.
+// same log. Runs inside tools/with-vcan. Guests (UML, QEMU) are slow, so traffic is paced (one cycle per 4
+// ms, motor frames only) and frames the kernel drops are tolerated only as stale outputs, never as
+// valid-but-wrong ones.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -49,7 +50,7 @@ int stop(pid_t pid, int sig) {
   return status;
 }
 
-// A fresh directory per run: pids repeat across User-Mode Linux boots, so a pid-named one would be reused.
+// A fresh directory per run: pids repeat across guest boots, so a pid-named one would be reused.
 std::string tempDir() {
   static const gripforce::test::TempDir dir("daemon_vcan");
   return dir.path();
@@ -194,8 +195,8 @@ TEST(Gripforced, replayGivesOnePairPerCycleEqualToTheOfflineEstimatorBitForBit) 
   EXPECT_EQ(c.equal, c.valid) << "a valid force differs from the offline estimator";
   EXPECT_EQ(c.valid + c.invalid_flagged, live.size()) << "an invalid output without a stale/degraded flag";
   EXPECT_LE(live.size(), reference.size());
-  // UML drops some frames under load (DEVELOPERS.md); each such cycle is stale, never valid. Most must get
-  // through.
+  // A guest drops some frames under load (DEVELOPERS.md); each such cycle is stale, never valid. Most must
+  // get through.
   EXPECT_GE(c.valid, reference.size() * 8 / 10);
 }
 

@@ -82,7 +82,7 @@ TEST(LogReplay, candumpSeesEveryFrameCanplayerReplaysFromASimulatedLog) {
              static_cast<char*>(nullptr));
     ::_exit(127);
   }
-  // UML schedules slowly: give candump time to bind, then mark the start; the marker proves it listened.
+  // A guest schedules slowly: give candump time to bind, then mark the start; the marker proves it listened.
   std::this_thread::sleep_for(std::chrono::seconds(2));
   EXPECT_EQ(std::system("cansend vcan0 7FF#01"), 0);
   const auto start = std::chrono::steady_clock::now();

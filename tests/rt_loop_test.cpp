@@ -100,8 +100,8 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
   EXPECT_GE(cycles, kCycles);
   EXPECT_EQ(allocations, 0u) << "the loop allocated";
   EXPECT_EQ(loop.minorFaultsAfterWarmup(), 0) << "the loop page-faulted after warm-up";
-  // Stale cycles are allowed (UML may preempt the sender inside a cycle for longer than the deadline); they
-  // are counted, and most cycles must be complete for the counts above to mean anything.
+  // Stale cycles are allowed (a guest may preempt the sender inside a cycle for longer than the deadline);
+  // they are counted, and most cycles must be complete for the counts above to mean anything.
   EXPECT_EQ(daemon::LoopCounters::get(counters.complete) + daemon::LoopCounters::get(counters.stale), cycles);
   EXPECT_GE(daemon::LoopCounters::get(counters.complete), kCycles * 9 / 10);
 }

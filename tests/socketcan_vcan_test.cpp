@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MIT
 // The SocketCAN driver, candump log format and link monitor against real vcan interfaces and the real
-// can-utils (run inside tools/with-vcan). UML is slow: traffic is paced (<= 500 frames/s) and every test
-// counts the kernel's drops instead of assuming there are none.
+// can-utils (run inside tools/with-vcan). Guests (UML, QEMU) are slow: traffic is paced (<= 500 frames/s) and
+// every test counts the kernel's drops instead of assuming there are none.
 #include <dirent.h>
 #include <gtest/gtest.h>
 #include <poll.h>
@@ -487,10 +487,10 @@ TEST_F(VcanTest, receiveAndSendNeverAllocate) {
 TEST_F(VcanTest, fullTransmitQueueDropsAndCountsWithoutBlocking) {
   // sch_plug holds every frame until released: first its byte limit overflows (ENOBUFS), then with a large
   // limit the socket's send buffer fills (EAGAIN). Either way send() returns at once and counts the drop.
-  ASSERT_EQ(sh("insmod /usr/lib/uml/modules/$(uname -r)/kernel/net/sched/sch_plug.ko 2>/dev/null; "
+  ASSERT_EQ(sh("modprobe sch_plug 2>/dev/null; "
                "tc qdisc add dev vcan1 root plug limit 160"),
             0)
-      << "needs sch_plug (User-Mode Linux modules) and tc";
+      << "needs sch_plug (tools/with-vcan loads it in its guests) and tc";
   CanSocket tx;
   ASSERT_EQ(tx.open(config("vcan1", {})), CanStatus::kOk);
   const CanFrame f = frame(0x2A5, {1, 2, 3, 4, 5, 6, 7, 8});

@@ -18,7 +18,7 @@ using gripforce::drv::CanSocket;
 using gripforce::drv::CanStatus;
 
 namespace {
-// Wait up to timeout_ms for one frame; kernel scheduling under User-Mode Linux can be slow.
+// Wait up to timeout_ms for one frame; kernel scheduling in a guest (UML, QEMU) can be slow.
 CanStatus readWithin(CanSocket& socket, CanFrame& frame, int timeout_ms) {
   pollfd pfd{socket.fd(), POLLIN, 0};
   if (::poll(&pfd, 1, timeout_ms) <= 0) return CanStatus::kWouldBlock;

@@ -32,6 +32,7 @@ done
 if [ -n "$inside" ]; then
   work=$inside
   cd "$work"
+  echo "${GRIPFORCE_VCAN_PATH:-host} ${GRIPFORCE_VCAN_ACCEL:-}" >"$work/vcan-path"
   # Starts "$@" in the background with stderr to $1.err; waits until that file contains $2.
   start() {
     local name=$1 ready=$2
@@ -53,7 +54,7 @@ if [ -n "$inside" ]; then
     else
       start gripforced " on vcan0: " "$work/gripforced" --config "$work/gripforced.toml"
     fi
-    # candump may lag seconds behind in UML (its queue holds the frames, stamped on arrival): it is not
+    # candump may lag seconds behind in a guest (its queue holds the frames, stamped on arrival): it is not
     # killed but ends by itself after 3 s without a frame (-T), so it writes out everything it received.
     candump -L -d -T 3000 -r 8388608 vcan0,110:7FC,210:7FE >"$work/$prog.capture" 2>"$work/candump-$prog.err" &
     dump=$!
@@ -78,7 +79,7 @@ for f in "$build/tools/gripforce" "$build/daemon/gripforced" "$build/tests/can_e
 done
 work=$(mktemp -d "${TMPDIR:-/tmp}/latency_bench.XXXXXX")
 [ $keep -eq 1 ] || trap 'rm -rf "$work"' EXIT
-# The daemon test's configuration, at the paced period. dump_on_fault = false: in UML, writing the flight
+# The daemon test's configuration, at the paced period. dump_on_fault = false: in a guest, writing the flight
 # recorder to the host file system after an overrun takes the one CPU away from the loop and causes more.
 # Copies: a rebuild during the run must not change the programs under test.
 cp "$build/daemon/gripforced" "$build/tests/can_echo" "$build/test-data/daemon/gp2.gpm" "$work/"
@@ -107,3 +108,12 @@ echo "latency_bench: $cycles cycles at $period_us us, work dir $work, host: $(up
   echo="$work/echo.capture" gripforced="$work/gripforced.capture"
 grep -h "compute_us\|latency_us n=\|statistics: cycles=" "$work/gripforced.err" | sed 's/^/gripforced: /'
 grep -h "can_echo: cycles" "$work/echo.err" | sed 's/^/echo: /'
+# What a guest cannot measure is said, not reported as the daemon's latency (docs/testing.md, docs/performance.md).
+case $(cat "$work/vcan-path") in
+  host*) ;;
+  "qemu kvm") echo "note: measured in a QEMU/KVM guest: virtualised timers and scheduling; compare the ratio to the echo only" ;;
+  qemu*) echo "note: measured in a QEMU/TCG guest, where every instruction is emulated (compute ~100x slower than" \
+    "natively): these figures are ratios to the echo in the same guest, not the daemon's latency on a robot" ;;
+  uml*) echo "note: measured in User-Mode Linux (one CPU, slow system calls): these figures are ratios to the echo" \
+    "in the same guest, not the daemon's latency on a robot" ;;
+esac
