@@ -4,6 +4,7 @@
 #include <pthread.h>
 #include <sched.h>
 #include <sys/mman.h>
+#include <sys/prctl.h>
 
 #include <cerrno>
 #include <cstring>
@@ -28,6 +29,14 @@ std::string why(const char* what, int err, const char* fix) {
 RealtimeReport applyRealtime(const RealtimeConfig& config) {
   RealtimeReport r;
   if (config.lock_memory) {
+    // Locked pages can still be moved: khugepaged collapses small pages into transparent huge pages, and the
+    // loop then takes a minor fault on the new mapping. Opting this process out of THP removes that source;
+    // compaction of locked pages is the host's vm.compact_unevictable_allowed (0 on PREEMPT_RT;
+    // docs/daemon.md).
+    if (::prctl(PR_SET_THP_DISABLE, 1, 0, 0, 0) != 0) {
+      r.failures.push_back(
+          why("prctl(PR_SET_THP_DISABLE)", errno, "transparent huge pages may fault the loop"));
+    }
     if (::mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
       r.memory_locked = true;
     } else {
