@@ -4,6 +4,7 @@ add_library(gripforce_estimators STATIC
   velocity_filter.cpp
   dynamic_model.cpp
   dynamic_ukf.cpp
+  gp_kernel.cpp
   gp_ukf.cpp
   gp_features.cpp
   gp_predictor.cpp

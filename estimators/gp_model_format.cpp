@@ -1,15 +1,15 @@
 // SPDX-License-Identifier: MIT
 #include "estimators/gp_model_format.hpp"
 
-#include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <bit>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
 
+#include "estimators/gp_kernel.hpp"
 #include "estimators/gp_predictor.hpp"
-#include "estimators/gp_train.hpp"
 
 namespace gripforce::est {
 namespace {
@@ -111,29 +111,42 @@ bool fail(std::string& error, const std::string& what) {
 
 bool finite(double v) { return std::isfinite(v); }
 
-/// Recomputes K from the stored inputs and hyperparameters and checks L·Lᵀ = K and K·α = y_s.
+/// Recomputes K from the stored inputs and hyperparameters (gp_kernel.hpp, in training's order of r²) and
+/// checks L·Lᵀ = K and K·α = y_s. O(N³/6) for the product, at load only; K is never stored whole.
 bool checkFactor(const GpJawModel& m, std::string& error) {
-  Eigen::MatrixXd xs;
-  Eigen::VectorXd ys;
-  standardise(m.inputs, m.targets, m.dims, m.norm, xs, ys);
-  const Eigen::MatrixXd k = kernelMatrix(xs, m.hyper);
   const std::size_t n = m.size();
-  const double kmax = m.hyper.signal_sd * m.hyper.signal_sd + m.hyper.noise_sd * m.hyper.noise_sd;
+  const std::size_t d = m.dims;
+  const double sf2 = m.hyper.signal_sd * m.hyper.signal_sd;
+  const double sn2 = m.hyper.noise_sd * m.hyper.noise_sd;
+  std::vector<double> xs(n * d);  // standardised inputs, row-major
+  std::vector<double> ys(n);
+  double y_max = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t k = 0; k < d; ++k) xs[i * d + k] = standardisedInput(m.inputs[i * d + k], m.norm, k);
+    ys[i] = standardisedTarget(m.targets[i], m.norm);
+    y_max = std::max(y_max, std::fabs(ys[i]));
+  }
+  GpVector inv_l2{};
+  for (std::size_t k = 0; k < d; ++k) inv_l2[k] = inverseSquaredLength(m.hyper.length_scale[k]);
+  const double kmax = sf2 + sn2;
   auto l = [&](std::size_t i, std::size_t j) { return m.chol[i * (i + 1) / 2 + j]; };
+  std::vector<double> k_alpha(n, 0.0);  // K·α, accumulated from the lower triangle
   for (std::size_t i = 0; i < n; ++i) {
     for (std::size_t j = 0; j <= i; ++j) {
+      const double r2 = seStandardisedSquaredDistance(&xs[i * d], &xs[j * d], d, 1, inv_l2.data());
+      const double kij = seKernel(r2, sf2) + (i == j ? sn2 : 0.0);
       double s = 0.0;
       for (std::size_t t = 0; t <= j; ++t) s += l(i, t) * l(j, t);
-      if (!(std::fabs(s - k(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j))) <= 1e-9 * kmax))
+      if (!(std::fabs(s - kij) <= 1e-9 * kmax))
         return fail(error, "Cholesky factor does not reproduce the kernel matrix at (" + std::to_string(i) +
                                ", " + std::to_string(j) + ")");
+      k_alpha[i] += kij * m.alpha[j];
+      if (j != i) k_alpha[j] += kij * m.alpha[i];
     }
   }
-  const Eigen::VectorXd alpha =
-      Eigen::Map<const Eigen::VectorXd>(m.alpha.data(), static_cast<Eigen::Index>(n));
-  const Eigen::VectorXd r = k * alpha - ys;
-  const double tol = 1e-7 * std::max(1.0, ys.cwiseAbs().maxCoeff());
-  if (!(r.cwiseAbs().maxCoeff() <= tol)) return fail(error, "α does not solve K·α = y");
+  const double tol = 1e-7 * std::max(1.0, y_max);
+  for (std::size_t i = 0; i < n; ++i)
+    if (!(std::fabs(k_alpha[i] - ys[i]) <= tol)) return fail(error, "α does not solve K·α = y");
   return true;
 }
 

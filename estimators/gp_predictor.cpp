@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "estimators/gp_kernel.hpp"
+
 namespace gripforce::est {
 namespace {
 
@@ -32,22 +34,6 @@ double dotF32Generic(const float* a, const float* b, std::size_t n) noexcept {
   double s = 0.0;
   for (std::size_t i = 0; i < n; ++i) s += static_cast<double>(a[i]) * static_cast<double>(b[i]);
   return s;
-}
-
-/// k_i = σ_f² exp(−½ Σ_d (zq_d − z_d,i)²) for the np (padded) points of dim-major z; returns Σ k_i α_i.
-double kernelRowGeneric(const double* z, std::size_t np, std::size_t d, const double* zq, double sf2,
-                        const double* alpha, double* k) noexcept {
-  double mean = 0.0;
-  for (std::size_t i = 0; i < np; ++i) {
-    double r2 = 0.0;
-    for (std::size_t c = 0; c < d; ++c) {
-      const double dz = zq[c] - z[c * np + i];
-      r2 += dz * dz;
-    }
-    k[i] = sf2 * std::exp(-0.5 * r2);
-    mean += k[i] * alpha[i];
-  }
-  return mean;
 }
 
 // ---- AVX2 + FMA kernels, chosen at load time when the CPU has them
@@ -101,46 +87,6 @@ __attribute__((target("avx2,fma"))) double dotF32Avx2(const float* a, const floa
 
 /// Terms a float32 lane of dot4F32Avx2 accumulates for a row of n (dotF32Avx2 sums fewer).
 constexpr std::size_t kF32SumTerms(std::size_t n) { return n / 16 + 2; }
-
-/// exp(x) for x ≤ 0 to ~1 ulp: x = n ln2 + r, |r| ≤ ½ln2 (Cody–Waite split of ln2), e^r by its degree-12
-/// Taylor polynomial (truncation (½ln2)¹³/13! ≈ 1.7e-16 relative), times 2ⁿ built in the exponent bits.
-/// Arguments below −700 are clamped (e^−700 ≈ 1e−304: a kernel value that adds nothing to any sum).
-__attribute__((target("avx2,fma"))) __m256d expNonPositive(__m256d x) noexcept {
-  x = _mm256_max_pd(x, _mm256_set1_pd(-700.0));
-  const __m256d n = _mm256_round_pd(_mm256_mul_pd(x, _mm256_set1_pd(1.4426950408889634)),
-                                    _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-  __m256d r = _mm256_fnmadd_pd(n, _mm256_set1_pd(6.93145751953125e-1), x);
-  r = _mm256_fnmadd_pd(n, _mm256_set1_pd(1.42860682030941723212e-6), r);
-  constexpr double kInvFact[13] = {
-      1.0,        1.0,         1.0 / 2,      1.0 / 6,       1.0 / 24,       1.0 / 120,      1.0 / 720,
-      1.0 / 5040, 1.0 / 40320, 1.0 / 362880, 1.0 / 3628800, 1.0 / 39916800, 1.0 / 479001600};
-  __m256d p = _mm256_set1_pd(kInvFact[12]);
-  for (int k = 11; k >= 0; --k) p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(kInvFact[k]));
-  // 2ⁿ: (n + 1023) in the exponent field; n + 1023 ∈ [13, 1023] after the clamp, so it is a normal number.
-  const __m256d biased =
-      _mm256_add_pd(n, _mm256_set1_pd(1023.0 + 6755399441055744.0));  // 1.5·2⁵²: integer in low bits
-  const __m256i bits = _mm256_slli_epi64(_mm256_castpd_si256(biased), 52);
-  return _mm256_mul_pd(p, _mm256_castsi256_pd(bits));
-}
-
-__attribute__((target("avx2,fma"))) double kernelRowAvx2(const double* z, std::size_t np, std::size_t d,
-                                                         const double* zq, double sf2, const double* alpha,
-                                                         double* k) noexcept {
-  const __m256d vsf2 = _mm256_set1_pd(sf2);
-  const __m256d half = _mm256_set1_pd(-0.5);
-  __m256d mean = _mm256_setzero_pd();
-  for (std::size_t i = 0; i < np; i += 4) {
-    __m256d r2 = _mm256_setzero_pd();
-    for (std::size_t c = 0; c < d; ++c) {
-      const __m256d dz = _mm256_sub_pd(_mm256_set1_pd(zq[c]), _mm256_loadu_pd(z + c * np + i));
-      r2 = _mm256_fmadd_pd(dz, dz, r2);
-    }
-    const __m256d ki = _mm256_mul_pd(vsf2, expNonPositive(_mm256_mul_pd(half, r2)));
-    _mm256_storeu_pd(k + i, ki);
-    mean = _mm256_fmadd_pd(ki, _mm256_loadu_pd(alpha + i), mean);
-  }
-  return hsum(mean);
-}
 
 /// Eight dots of length n (a multiple of 4) of rows r[0..7] with the same vector b: b is loaded once for all
 /// eight rows and the eight accumulators are independent chains.
@@ -198,21 +144,15 @@ void dot4F32Generic(const float* const* r, const float* b, std::size_t n, double
 
 using DotF64 = double (*)(const double*, const double*, std::size_t) noexcept;
 using DotF32 = double (*)(const float*, const float*, std::size_t) noexcept;
-using KernelRow = double (*)(const double*, std::size_t, std::size_t, const double*, double, const double*,
-                             double*) noexcept;
 
-bool haveAvx2() {
-  __builtin_cpu_init();
-  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-}
-const bool kAvx2 = haveAvx2();
+const bool kAvx2 = cpuHasAvx2Fma();
 const DotF64 kDotF64 = kAvx2 ? dotF64Avx2 : dotF64Generic;
 const DotF32 kDotF32 = kAvx2 ? dotF32Avx2 : dotF32Generic;
 using Dot8F64 = void (*)(const double* const*, const double*, std::size_t, double*) noexcept;
 using Dot4F32 = void (*)(const float* const*, const float*, std::size_t, double*) noexcept;
 const Dot8F64 kDot8F64 = kAvx2 ? dot8F64Avx2 : dot8F64Generic;
 const Dot4F32 kDot4F32 = kAvx2 ? dot4F32Avx2 : dot4F32Generic;
-const KernelRow kKernelRow = kAvx2 ? kernelRowAvx2 : kernelRowGeneric;
+const SeKernelRowFn kKernelRow = seKernelRow();
 
 bool fail(std::string& error, const char* what) {
   error = what;
@@ -261,7 +201,7 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
   scale_.fill(0.0);
   for (std::size_t k = 0; k < d; ++k) {
     shift_[k] = m.norm.input_mean[k];
-    scale_[k] = 1.0 / (m.norm.input_scale[k] * h.length_scale[k]);
+    scale_[k] = scaledInputFactor(m.norm, h, k);
     double width = m.range_max[k] - m.range_min[k];
     if (width <= 0.0) width = m.norm.input_scale[k];
     lo_[k] = m.range_min[k] - m.range_margin * width;
@@ -277,7 +217,8 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
   np_ = np;
   z_.assign(d * np, 0.0);  // dim-major, so the kernel row runs over 4 points per SIMD step
   for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t k = 0; k < d; ++k) z_[k * np + i] = (m.inputs[i * d + k] - shift_[k]) * scale_[k];
+    for (std::size_t k = 0; k < d; ++k)
+      z_[k * np + i] = scaledInput(m.inputs[i * d + k], shift_[k], scale_[k]);
   alpha_.assign(np, 0.0);  // padded points have α = 0: they add nothing to the mean
   std::copy(m.alpha.begin(), m.alpha.end(), alpha_.begin());
   k_.assign(np, 0.0);
@@ -342,9 +283,9 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
       GpVector zq{};
       for (std::size_t c = 0; c < d; ++c) {
         x[c] = m.inputs[p * d + c];
-        zq[c] = (x[c] - shift_[c]) * scale_[c];
+        zq[c] = scaledInput(x[c], shift_[c], scale_[c]);
       }
-      (void)kernelRowGeneric(z_.data(), np, d, zq.data(), sf2_, alpha_.data(), kd.data());
+      (void)seKernelRowGeneric(z_.data(), np, d, zq.data(), sf2_, alpha_.data(), kd.data());
       double vtv = 0.0;
       for (std::size_t i = 0; i < n; ++i) {
         double vi = 0.0;
@@ -378,7 +319,7 @@ void GpJawPredictor::predict(const GpVector& x_raw, GpPrediction& out) noexcept 
   for (std::size_t k = 0; k < d; ++k) {
     // A NaN input fails both comparisons' negation below and is reported out of range.
     if (!(x_raw[k] >= lo_[k] && x_raw[k] <= hi_[k])) out_of_range = true;
-    z[k] = (x_raw[k] - shift_[k]) * scale_[k];
+    z[k] = scaledInput(x_raw[k], shift_[k], scale_[k]);
   }
   // k*_i and the mean k*ᵀα (Alg. 2.1 line 4). Padded points get k = 0 so they add nothing below.
   const double mean_s = kKernelRow(z_.data(), np_, d, z.data(), sf2_, alpha_.data(), k_.data());

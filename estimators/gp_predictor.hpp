@@ -1,15 +1,17 @@
 // SPDX-License-Identifier: MIT
 #pragma once
 // The run-time GP predictor of one jaw: GPML Algorithm 2.1 lines 4–6 on storage sized once at load time
-// (within kGpMaxPoints), with no heap allocation, no exceptions and no I/O per prediction.
+// (within kGpMaxPoints), with no heap allocation, no exceptions and no I/O per prediction. The kernel and the
+// scaled input are those of estimators/gp_kernel.hpp:
 //
-//   z      = ((x − μ_x) / s_x) / ℓ                          (standardised and length-scaled input)
+// clang-format off
+//   z      = (x − μ_x) / (s_x ℓ)              (standardised and length-scaled input)
 //   k*_i   = σ_f² exp(−½ |z − z_i|²)
-//   mean   = μ_y + s_y · k*ᵀα                               (Alg. 2.1 line 4)
-//   v      = L⁻¹ k*                                         (line 5, forward substitution)
-//   var_f  = max(0, σ_f² − vᵀv)                             (line 6, the latent variance, clamped at 0)
-//   σ      = s_y · √(var_f + σ_n²)                          (σ of a *measured* force: the sensor noise
-//   included)
+//   mean   = μ_y + s_y · k*ᵀα                 (Alg. 2.1 line 4)
+//   v      = L⁻¹ k*                           (line 5, forward substitution)
+//   var_f  = max(0, σ_f² − vᵀv)               (line 6, the latent variance, clamped at 0)
+//   σ      = s_y · √(var_f + σ_n²)            (σ of a *measured* force: the sensor noise included)
+// clang-format on
 //
 // Variance modes:
 //   kExact    — float64 L, blocked forward substitution (8 rows per pass over v): exact to rounding.
@@ -60,7 +62,7 @@ class GpJawPredictor {
   std::size_t d_ = 0;
   GpVarianceMode mode_ = GpVarianceMode::kExact;
   GpVector shift_{};  ///< μ_x
-  GpVector scale_{};  ///< 1 / (s_x ℓ)
+  GpVector scale_{};  ///< 1 / (s_x ℓ): scaledInputFactor
   GpVector lo_{};     ///< lowest accepted raw input (range with margin)
   GpVector hi_{};     ///< highest accepted raw input
   double sf2_ = 0.0;  ///< σ_f²

@@ -10,6 +10,7 @@
 #include <random>
 #include <stdexcept>
 
+#include "estimators/gp_kernel.hpp"
 #include "estimators/gp_predictor.hpp"
 
 namespace gripforce::est {
@@ -17,23 +18,25 @@ namespace {
 
 constexpr double kLog2Pi = 1.8378770664093453;  // log(2π)
 
-/// Pairwise SE part of the kernel without σ_f²: E_ik = exp(−½ Σ_d (x_id − x_kd)²/ℓ_d²).
+/// ℓ_d⁻² of each input (gp_kernel.hpp's training order of r²).
+GpVector inverseSquaredLengths(const GpHyper& h, std::size_t dims) {
+  GpVector inv_l2{};
+  for (std::size_t k = 0; k < dims; ++k) inv_l2[k] = inverseSquaredLength(h.length_scale[k]);
+  return inv_l2;
+}
+
+/// Pairwise SE kernel without σ_f² (seCorrelation) of the rows of xs: E_ik = exp(−½ Σ_d (x_id − x_kd)²/ℓ_d²).
 Eigen::MatrixXd seExp(const Eigen::MatrixXd& xs, const GpHyper& h) {
   const Eigen::Index n = xs.rows();
-  const Eigen::Index d = xs.cols();
+  const auto d = static_cast<std::size_t>(xs.cols());
   Eigen::MatrixXd e(n, n);
-  GpVector inv_l2{};
-  for (Eigen::Index k = 0; k < d; ++k) inv_l2[k] = 1.0 / (h.length_scale[k] * h.length_scale[k]);
+  const GpVector inv_l2 = inverseSquaredLengths(h, d);
+  const auto stride = static_cast<std::size_t>(n);  // column-major: a row's entries are n apart
   for (Eigen::Index i = 0; i < n; ++i) {
-    e(i, i) = 1.0;
-    for (Eigen::Index j = 0; j < i; ++j) {
-      double r2 = 0.0;
-      for (Eigen::Index k = 0; k < d; ++k) {
-        const double dx = xs(i, k) - xs(j, k);
-        r2 += dx * dx * inv_l2[k];
-      }
-      e(i, j) = e(j, i) = std::exp(-0.5 * r2);
-    }
+    e(i, i) = seCorrelation(0.0);
+    for (Eigen::Index j = 0; j < i; ++j)
+      e(i, j) = e(j, i) =
+          seCorrelation(seStandardisedSquaredDistance(&xs(i, 0), &xs(j, 0), d, stride, inv_l2.data()));
   }
   return e;
 }
@@ -82,26 +85,6 @@ GpHyper paperHyper(std::size_t dims) {
   return h;
 }
 
-GpStandardisation computeStandardisation(const std::vector<double>& inputs,
-                                         const std::vector<double>& targets, std::size_t dims) {
-  GpStandardisation s;
-  const std::size_t n = targets.size();
-  auto meanSd = [n](auto&& at, double& mean, double& scale) {
-    double m = 0.0;
-    for (std::size_t i = 0; i < n; ++i) m += at(i);
-    m /= static_cast<double>(n);
-    double v = 0.0;
-    for (std::size_t i = 0; i < n; ++i) v += (at(i) - m) * (at(i) - m);
-    const double sd = std::sqrt(v / static_cast<double>(n));
-    mean = m;
-    scale = sd > 0.0 ? sd : 1.0;
-  };
-  for (std::size_t k = 0; k < dims; ++k)
-    meanSd([&](std::size_t i) { return inputs[i * dims + k]; }, s.input_mean[k], s.input_scale[k]);
-  meanSd([&](std::size_t i) { return targets[i]; }, s.output_mean_n, s.output_scale_n);
-  return s;
-}
-
 void standardise(const std::vector<double>& inputs, const std::vector<double>& targets, std::size_t dims,
                  const GpStandardisation& norm, Eigen::MatrixXd& xs, Eigen::VectorXd& ys) {
   const std::size_t n = targets.size();
@@ -110,13 +93,13 @@ void standardise(const std::vector<double>& inputs, const std::vector<double>& t
   for (std::size_t i = 0; i < n; ++i) {
     for (std::size_t k = 0; k < dims; ++k)
       xs(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(k)) =
-          (inputs[i * dims + k] - norm.input_mean[k]) / norm.input_scale[k];
-    ys(static_cast<Eigen::Index>(i)) = (targets[i] - norm.output_mean_n) / norm.output_scale_n;
+          standardisedInput(inputs[i * dims + k], norm, k);
+    ys(static_cast<Eigen::Index>(i)) = standardisedTarget(targets[i], norm);
   }
 }
 
 Eigen::MatrixXd kernelMatrix(const Eigen::MatrixXd& xs, const GpHyper& h) {
-  Eigen::MatrixXd k = seExp(xs, h) * (h.signal_sd * h.signal_sd);
+  Eigen::MatrixXd k = seExp(xs, h) * (h.signal_sd * h.signal_sd);  // σ_f² · seCorrelation = seKernel
   k.diagonal().array() += h.noise_sd * h.noise_sd;
   return k;
 }
@@ -172,10 +155,7 @@ double logMarginalLikelihood(const Eigen::MatrixXd& xs, const Eigen::VectorXd& y
     Eigen::MatrixXd w = alpha * alpha.transpose();
     w.selfadjointView<Eigen::Lower>().rankUpdate(linv.transpose(), -1.0);
     grad->setZero(d + 2);
-    GpVector inv_l2{};
-    for (Eigen::Index c = 0; c < d; ++c)
-      inv_l2[static_cast<std::size_t>(c)] =
-          1.0 / (h.length_scale[static_cast<std::size_t>(c)] * h.length_scale[static_cast<std::size_t>(c)]);
+    const GpVector inv_l2 = inverseSquaredLengths(h, static_cast<std::size_t>(d));
     GpVector gl{};
     double gsf = 0.0;
     double trace = 0.0;

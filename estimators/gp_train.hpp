@@ -1,9 +1,10 @@
 // SPDX-License-Identifier: MIT
 #pragma once
-// Offline GP training (allocates freely; never on the real-time path): standardisation, the SE-ARD kernel,
+// Offline GP training (allocates freely; never on the real-time path): the kernel matrix of the training set,
 // the exact log marginal likelihood with its analytic gradient (GPML Alg. 2.1 and Eq. 5.9), hyperparameter
 // optimisation by L-BFGS with box bounds and random restarts (NLopt), subset selection, coupling fit, and the
-// assembly of a GpJawModel with its probes.
+// assembly of a GpJawModel with its probes. The kernel and the standardisation are those of
+// estimators/gp_kernel.hpp.
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
@@ -11,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "estimators/gp_kernel.hpp"
 #include "estimators/gp_model.hpp"
 
 namespace gripforce::est {
@@ -47,16 +49,12 @@ struct GpTrainProgress {
 };
 using GpProgressFn = std::function<void(const GpTrainProgress&)>;
 
-/// Population mean and standard deviation (ddof = 0, as scikit-learn's normalize_y); a constant input gets
-/// scale 1 so it standardises to 0.
-[[nodiscard]] GpStandardisation computeStandardisation(const std::vector<double>& inputs,
-                                                       const std::vector<double>& targets, std::size_t dims);
-
-/// Standardised inputs (N×D) and targets.
+/// Standardised inputs (N×D) and targets (standardisedInput, standardisedTarget of gp_kernel.hpp; the
+/// standardisation from computeStandardisation).
 void standardise(const std::vector<double>& inputs, const std::vector<double>& targets, std::size_t dims,
                  const GpStandardisation& norm, Eigen::MatrixXd& xs, Eigen::VectorXd& ys);
 
-/// K(X, X) of the SE-ARD kernel plus σ_n² I on standardised inputs xs (N×D).
+/// K(X, X) of the SE-ARD kernel (seKernel) plus σ_n² I on standardised inputs xs (N×D).
 [[nodiscard]] Eigen::MatrixXd kernelMatrix(const Eigen::MatrixXd& xs, const GpHyper& hyper);
 
 /// Hyperparameters as the optimisation vector θ = (log ℓ_1..log ℓ_D, log σ_f, log σ_n) and back.

@@ -60,6 +60,7 @@ gripforce_unit_test(dynamic_model LIBS gripforce_estimators)
 gripforce_unit_test(dynamic_ukf LIBS gripforce_test_sim)
 gripforce_unit_test(gp_ukf LIBS gripforce_test_sim gripforce_estimators)
 gripforce_unit_test(gp LIBS gripforce_estimators)
+gripforce_unit_test(gp_kernel LIBS gripforce_estimators)
 gripforce_unit_test(simulator LIBS gripforce_test_sim)
 gripforce_unit_test(mrdlab_import LIBS gripforce_drivers fmt::fmt SOURCES ${CMAKE_SOURCE_DIR}/tools/import/mrdlab.cpp)
 add_dependencies(mrdlab_import_test gripforce)  # its CLI cases run tools/gripforce
