@@ -311,6 +311,13 @@ std::size_t GpJawPredictor::factorBytes() const {
                                          : linv_f32_.size() * sizeof(float);
 }
 
+double GpJawPredictor::predictMean(const GpVector& x_raw) noexcept {
+  GpVector z{};
+  for (std::size_t k = 0; k < d_; ++k) z[k] = scaledInput(x_raw[k], shift_[k], scale_[k]);
+  // The same row kernel and de-standardisation as predict(), so the two means are equal bit for bit.
+  return y_mean_n_ + y_scale_n_ * kKernelRow(z_.data(), np_, d_, z.data(), sf2_, alpha_.data(), k_.data());
+}
+
 void GpJawPredictor::predict(const GpVector& x_raw, GpPrediction& out) noexcept {
   const std::size_t n = n_;
   const std::size_t d = d_;

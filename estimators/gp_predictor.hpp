@@ -57,6 +57,11 @@ class GpJawPredictor {
   /// One prediction of a raw input (first dims() entries used). Real-time safe: no allocation.
   void predict(const GpVector& x_raw, GpPrediction& out) noexcept;
 
+  /// The predictive mean alone [N] (Alg. 2.1 line 4; O(N·D), none of the O(N²) variance), equal bit for bit
+  /// to predict()'s mean_n; no range check. What GP2UKF/GP3UKF evaluate at their sigma points. Real-time
+  /// safe: no allocation (it shares predict()'s scratch row, so it is not const).
+  [[nodiscard]] double predictMean(const GpVector& x_raw) noexcept;
+
  private:
   std::size_t n_ = 0;
   std::size_t d_ = 0;

@@ -8,17 +8,6 @@ namespace gripforce::est {
 
 namespace {
 bool positiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
-
-template <int D>
-bool weightsFor(const UnscentedParams& p, double& w0m, double& w0c, double& wi, double& gamma) {
-  UnscentedWeights<D> w;
-  if (!w.compute(p)) return false;
-  w0m = w.mean(0);
-  w0c = w.covariance(0);
-  wi = w.mean(1);
-  gamma = w.gamma;
-  return true;
-}
 }  // namespace
 
 std::string validate(const GpUkfConfig& c) {
@@ -27,55 +16,12 @@ std::string validate(const GpUkfConfig& c) {
   }
   if (!positiveFinite(c.force_rw_n_per_sqrt_s)) return "force_rw_n_per_sqrt_s must be > 0";
   if (!positiveFinite(c.max_dt_s)) return "max_dt_s must be > 0";
-  double a, b, e, g;
-  if (!weightsFor<kGpMaxDims>(c.unscented, a, b, e, g) || !weightsFor<2>(c.unscented, a, b, e, g)) {
+  // n + λ = α²(n + κ) grows with n, so D = 2 (the fewest GP inputs) and kGpMaxDims bound every model.
+  UnscentedScalarWeights w;
+  if (!w.compute(static_cast<int>(kGpMaxDims), c.unscented) || !w.compute(2, c.unscented)) {
     return "unscented: alpha, kappa give n + lambda <= 0";
   }
   return {};
-}
-
-bool GpMeanEvaluator::load(const GpJawModel& m, std::string& error) {
-  n_ = 0;
-  const std::size_t n = m.size();
-  const std::size_t d = m.dims;
-  if (d < 1 || d > kGpMaxDims || n < 1 || n > kGpMaxPoints || m.inputs.size() != n * d ||
-      m.alpha.size() != n) {
-    error = "GP mean: model sizes inconsistent";
-    return false;
-  }
-  d_ = d;
-  shift_.fill(0.0);
-  scale_.fill(0.0);
-  for (std::size_t k = 0; k < d; ++k) {
-    shift_[k] = m.norm.input_mean[k];
-    scale_[k] = 1.0 / (m.norm.input_scale[k] * m.hyper.length_scale[k]);
-  }
-  sf2_ = m.hyper.signal_sd * m.hyper.signal_sd;
-  y_mean_n_ = m.norm.output_mean_n;
-  y_scale_n_ = m.norm.output_scale_n;
-  z_.assign(n * d, 0.0);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t k = 0; k < d; ++k) z_[i * d + k] = (m.inputs[i * d + k] - shift_[k]) * scale_[k];
-  alpha_ = m.alpha;
-  n_ = n;
-  return true;
-}
-
-double GpMeanEvaluator::mean(const GpVector& x_raw) const noexcept {
-  // GPML Alg. 2.1 line 4 in the standardised space: μ = μ_y + s_y Σᵢ αᵢ σ_f² exp(−½ |z − zᵢ|²).
-  GpVector z{};
-  for (std::size_t k = 0; k < d_; ++k) z[k] = (x_raw[k] - shift_[k]) * scale_[k];
-  double acc = 0.0;
-  const double* zi = z_.data();
-  for (std::size_t i = 0; i < n_; ++i, zi += d_) {
-    double r2 = 0.0;
-    for (std::size_t k = 0; k < d_; ++k) {
-      const double dz = z[k] - zi[k];
-      r2 += dz * dz;
-    }
-    acc += alpha_[i] * std::exp(-0.5 * r2);
-  }
-  return y_mean_n_ + y_scale_n_ * sf2_ * acc;
 }
 
 bool GpUkf::load(const GpModel& model, GpVarianceMode mode, const GpUkfConfig& config, std::string& error) {
@@ -95,27 +41,9 @@ bool GpUkf::load(const GpModel& model, GpVarianceMode mode, const GpUkfConfig& c
       return false;
     }
     if (!jaws_[j].predictor.load(model.jaws[j], mode, error)) return false;
-    if (!jaws_[j].mean.load(model.jaws[j], error)) return false;
   }
   dims_ = model.features.dims();
-  bool ok = false;
-  switch (dims_) {
-    case 1:
-      ok = weightsFor<1>(config.unscented, w0m_, w0c_, wi_, gamma_);
-      break;
-    case 2:
-      ok = weightsFor<2>(config.unscented, w0m_, w0c_, wi_, gamma_);
-      break;
-    case 3:
-      ok = weightsFor<3>(config.unscented, w0m_, w0c_, wi_, gamma_);
-      break;
-    case 4:
-      ok = weightsFor<4>(config.unscented, w0m_, w0c_, wi_, gamma_);
-      break;
-    default:
-      break;
-  }
-  if (!ok) {
+  if (dims_ < 1 || dims_ > kGpMaxDims || !weights_.compute(static_cast<int>(dims_), config.unscented)) {
     error = "GP-UKF: no valid sigma points for this input dimension";
     return false;
   }
@@ -162,15 +90,15 @@ void GpUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
     for (std::size_t k = 0; k < dims_; ++k) {
       GpVector xp = x[j];
       GpVector xm = x[j];
-      xp[k] += gamma_ * config_.input_sd[k];
-      xm[k] -= gamma_ * config_.input_sd[k];
-      mu[2 * k] = jaw.mean.mean(xp);
-      mu[2 * k + 1] = jaw.mean.mean(xm);
+      xp[k] += weights_.gamma * config_.input_sd[k];
+      xm[k] -= weights_.gamma * config_.input_sd[k];
+      mu[2 * k] = jaw.predictor.predictMean(xp);
+      mu[2 * k + 1] = jaw.predictor.predictMean(xm);
       sum += mu[2 * k] + mu[2 * k + 1];
     }
-    const double y = w0m_ * c.mean_n + wi_ * sum;
-    double var_ut = w0c_ * (c.mean_n - y) * (c.mean_n - y);
-    for (std::size_t i = 0; i < 2 * dims_; ++i) var_ut += wi_ * (mu[i] - y) * (mu[i] - y);
+    const double y = weights_.mean0 * c.mean_n + weights_.other * sum;
+    double var_ut = weights_.covariance0 * (c.mean_n - y) * (c.mean_n - y);
+    for (std::size_t i = 0; i < 2 * dims_; ++i) var_ut += weights_.other * (mu[i] - y) * (mu[i] - y);
     const double r = std::max(0.0, var_ut) + c.latent_sd_n * c.latent_sd_n + 1e-12;  // R = var_ut + var_gp
     jaw.noise_n2 = std::max(0.0, c.sigma_n * c.sigma_n - c.latent_sd_n * c.latent_sd_n);
     jaw.y_n = y;

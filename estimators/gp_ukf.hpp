@@ -7,7 +7,8 @@
 //   1. X_s is the GP input u (q_m, Γ[, q̇_m]) as a predictor of the force: u ~ N(u_meas, Σ_u),
 //      Σ_u = diag(σ_u²) from the encoder quantum, and for the torque the motor's Coulomb friction band,
 //      whose sign the GP cannot see (GpUkfConfig::input_sd gives the derivation).
-//   2. Unscented transform of that Gaussian through the frozen GP mean μ(·): 2D + 1 sigma points,
+//   2. Unscented transform of that Gaussian through the frozen GP mean μ(·) (GpJawPredictor::predictMean,
+//      O(N·D) per point, on the predictor's own copy of the model): 2D + 1 sigma points,
 //      y = Σ Wᵐ μ(χᵢ), var_ut = Σ Wᶜ (μ(χᵢ) − y)²: the GP mean averaged over what the input leaves open
 //      (Girard et al. 2003's uncertain-input prediction, by sigma points instead of in closed form).
 //   3. The GP's own latent variance at the measured input, var_gp, is added: R = var_ut + var_gp is the
@@ -24,7 +25,6 @@
 #include <array>
 #include <cstdint>
 #include <string>
-#include <vector>
 
 #include "estimators/estimator.hpp"
 #include "estimators/gp_features.hpp"
@@ -50,26 +50,6 @@ struct GpUkfConfig {
 /// Empty when usable, else a message naming the offending key.
 [[nodiscard]] std::string validate(const GpUkfConfig& config);
 
-/// The GP predictive mean alone (GPML Alg. 2.1 line 4), O(N·D) per input: what the sigma points need.
-/// Matches GpJawPredictor::predict's mean (tests check 1e-12).
-class GpMeanEvaluator {
- public:
-  [[nodiscard]] bool load(const GpJawModel& model, std::string& error);
-  [[nodiscard]] double mean(const GpVector& x_raw) const noexcept;
-  [[nodiscard]] std::size_t size() const { return n_; }
-
- private:
-  std::size_t n_ = 0;
-  std::size_t d_ = 0;
-  GpVector shift_{};
-  GpVector scale_{};
-  double sf2_ = 0.0;
-  double y_mean_n_ = 0.0;
-  double y_scale_n_ = 1.0;
-  std::vector<double> z_;      ///< N×D scaled inputs, row-major
-  std::vector<double> alpha_;  ///< N
-};
-
 class GpUkf final : public Estimator {
  public:
   /// Prepares both jaws; the kind follows the model (GP2 → GP2UKF, GP3 → GP3UKF). False with a message on a
@@ -89,8 +69,8 @@ class GpUkf final : public Estimator {
 
  private:
   struct Jaw {
-    GpJawPredictor predictor;
-    GpMeanEvaluator mean;
+    GpJawPredictor
+        predictor;  ///< the centre point's full prediction; predictMean() at the other sigma points
     bool initialised = false;
     double force_n = 0.0;   ///< f
     double p_n2 = 0.0;      ///< P
@@ -104,7 +84,7 @@ class GpUkf final : public Estimator {
   std::array<Jaw, kJaws> jaws_{};
   EstimatorKind kind_ = EstimatorKind::kGp2Ukf;
   std::size_t dims_ = 2;
-  double w0m_ = 0.0, w0c_ = 0.0, wi_ = 0.0, gamma_ = 1.0;  ///< UT weights for D = dims_ [WM00 eq. 15]
+  UnscentedScalarWeights weights_{};  ///< of the 2D + 1 input sigma points, D = dims_ [WM00 eq. 15]
   bool loaded_ = false;
 };
 

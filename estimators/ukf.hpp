@@ -62,6 +62,29 @@ enum class UkfStatus : std::uint8_t {
 /// Sigma-point weights [WM00 eq. 15]:
 ///   λ = α²(n + κ) − n,   W₀ᵐ = λ/(n + λ),   W₀ᶜ = λ/(n + λ) + (1 − α² + β),   Wᵢᵐ = Wᵢᶜ = 1/(2(n + λ)),
 ///   sigma points χ₀ = x̄, χᵢ = x̄ + γ Sᵢ, χᵢ₊ₙ = x̄ − γ Sᵢ (Sᵢ the i-th column of S), γ = √(n + λ).
+/// The four distinct values, for a dimension n known at run time (the GP-UKF's input dimension follows the
+/// model); UnscentedWeights<N> spreads them over its 2N + 1 entries.
+struct UnscentedScalarWeights {
+  double lambda = 0.0;       ///< λ
+  double gamma = 0.0;        ///< √(n + λ)
+  double mean0 = 0.0;        ///< W₀ᵐ
+  double covariance0 = 0.0;  ///< W₀ᶜ
+  double other = 0.0;        ///< Wᵢᵐ = Wᵢᶜ of every point i ≥ 1
+
+  /// False when n + λ ≤ 0 (no valid sigma-point set) or a parameter is not finite.
+  [[nodiscard]] bool compute(int dims, const UnscentedParams& p) {
+    const double n = dims;  // NOLINT(readability-identifier-naming): n of [WM00]
+    lambda = p.alpha * p.alpha * (n + p.kappa) - n;
+    if (!(n + lambda > 0.0) || !std::isfinite(lambda) || !std::isfinite(p.beta)) return false;
+    gamma = std::sqrt(n + lambda);
+    other = 1.0 / (2.0 * (n + lambda));
+    mean0 = lambda / (n + lambda);
+    covariance0 = lambda / (n + lambda) + (1.0 - p.alpha * p.alpha + p.beta);
+    return true;
+  }
+};
+
+/// The weights of the 2N + 1 sigma points of an N-dimensional Gaussian (UnscentedScalarWeights for n = N).
 template <int N>
 struct UnscentedWeights {
   Vector<kSigmaPointCount<N>> mean;        ///< Wᵐ
@@ -71,14 +94,14 @@ struct UnscentedWeights {
 
   /// False when n + λ ≤ 0 (no valid sigma-point set).
   [[nodiscard]] bool compute(const UnscentedParams& p) {
-    constexpr double n = N;  // NOLINT(readability-identifier-naming): n of [WM00]
-    lambda = p.alpha * p.alpha * (n + p.kappa) - n;
-    if (!(n + lambda > 0.0) || !std::isfinite(lambda) || !std::isfinite(p.beta)) return false;
-    gamma = std::sqrt(n + lambda);
-    mean.setConstant(1.0 / (2.0 * (n + lambda)));
+    UnscentedScalarWeights w;
+    if (!w.compute(N, p)) return false;
+    lambda = w.lambda;
+    gamma = w.gamma;
+    mean.setConstant(w.other);
     covariance = mean;
-    mean(0) = lambda / (n + lambda);
-    covariance(0) = lambda / (n + lambda) + (1.0 - p.alpha * p.alpha + p.beta);
+    mean(0) = w.mean0;
+    covariance(0) = w.covariance0;
     return true;
   }
 };

@@ -255,6 +255,29 @@ TEST(GpPredictor, predictDoesNotAllocateInEitherMode) {
   }
 }
 
+TEST(GpPredictor, meanOnlyEqualsPredictsMeanBitForBitWithoutAllocating) {
+  std::vector<double> x, y;
+  synthetic(300, 13, x, y);
+  const GpJawModel m = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
+  for (GpVarianceMode mode : {GpVarianceMode::kExact, GpVarianceMode::kFloat32}) {
+    GpJawPredictor p;
+    std::string err;
+    ASSERT_TRUE(p.load(m, mode, err)) << err;
+    std::vector<double> means(200);
+    {
+      gripforce::test::AllocationScope scope;
+      for (std::size_t i = 0; i < means.size(); ++i)
+        means[i] = p.predictMean({0.006 * i - 0.5, 0.0006 * i - 0.06, 0, 0});
+      EXPECT_EQ(scope.count(), 0u);
+    }
+    GpPrediction out;
+    for (std::size_t i = 0; i < means.size(); ++i) {
+      p.predict({0.006 * i - 0.5, 0.0006 * i - 0.06, 0, 0}, out);
+      ASSERT_EQ(means[i], out.mean_n) << i;  // also outside the training range (no range check)
+    }
+  }
+}
+
 TEST(GpPredictor, float32FactorStaysWithinItsStatedBound) {
   std::vector<double> x, y;
   synthetic(500, 12, x, y);

@@ -93,20 +93,49 @@ std::vector<std::array<double, kJaws>> run(Estimator& e, const Recording& rec) {
   return out;
 }
 
-TEST(GpMeanEvaluator, matchesThePredictorsMean) {
+TEST(GpJawPredictor, meanOnlyMatchesThePredictorsMean) {
   const GpModel& m = fixture().model;
-  GpMeanEvaluator mean;
   std::string err;
-  ASSERT_TRUE(mean.load(m.jaws[0], err)) << err;
+  GpJawPredictor mean;  // the sigma points' mean-only evaluation
+  ASSERT_TRUE(mean.load(m.jaws[0], GpVarianceMode::kExact, err)) << err;
   GpJawPredictor pred;
   ASSERT_TRUE(pred.load(m.jaws[0], GpVarianceMode::kExact, err)) << err;
   for (double q : {-0.5, 0.0, 0.4, 1.2}) {
     for (double tau : {-0.05, 0.0, 0.03}) {
       GpPrediction p;
       pred.predict({q, tau, 0.0, 0.0}, p);
-      EXPECT_NEAR(mean.mean({q, tau, 0.0, 0.0}), p.mean_n, 1e-12) << q << " " << tau;
+      EXPECT_NEAR(mean.predictMean({q, tau, 0.0, 0.0}), p.mean_n, 1e-12) << q << " " << tau;
     }
   }
+}
+
+// GpUkf's sigma-point weights are ukf.hpp's: the run-time-dimension values equal UnscentedWeights<N>.
+template <int N>
+void expectSameWeights(const UnscentedParams& p) {
+  UnscentedWeights<N> fixed;
+  UnscentedScalarWeights scalar;
+  ASSERT_TRUE(fixed.compute(p));
+  ASSERT_TRUE(scalar.compute(N, p));
+  EXPECT_EQ(scalar.lambda, fixed.lambda);
+  EXPECT_EQ(scalar.gamma, fixed.gamma);
+  EXPECT_EQ(scalar.mean0, fixed.mean(0));
+  EXPECT_EQ(scalar.covariance0, fixed.covariance(0));
+  for (int i = 1; i < kSigmaPointCount<N>; ++i) {
+    EXPECT_EQ(scalar.other, fixed.mean(i)) << N << " " << i;
+    EXPECT_EQ(scalar.other, fixed.covariance(i)) << N << " " << i;
+  }
+}
+
+TEST(UnscentedScalarWeights, equalTheFixedSizeWeightsOfEveryGpInputDimension) {
+  for (const UnscentedParams& p :
+       {UnscentedParams{}, UnscentedParams{1e-3, 2.0, 0.0}, UnscentedParams{0.5, 2.0, 1.0}}) {
+    expectSameWeights<1>(p);
+    expectSameWeights<2>(p);
+    expectSameWeights<3>(p);
+    expectSameWeights<4>(p);
+  }
+  UnscentedScalarWeights w;
+  EXPECT_FALSE(w.compute(2, UnscentedParams{1.0, 2.0, -2.0}));  // n + λ = α²(n + κ) = 0
 }
 
 // Mechanism of the peak finding: sigma points spread over the input's uncertainty average the GP mean, so at
@@ -131,13 +160,13 @@ TEST(GpUkf, sigmaPointAverageFallsBelowTheGpMeanAtAConcavePeak) {
   GpModel model;
   model.features.kind = EstimatorKind::kGp2;
   for (std::size_t j = 0; j < kJaws; ++j) model.jaws[j] = trainJaw(x, y, 2, tc);
-  GpMeanEvaluator mean;
+  GpJawPredictor mean;
   std::string err;
-  ASSERT_TRUE(mean.load(model.jaws[0], err)) << err;
+  ASSERT_TRUE(mean.load(model.jaws[0], GpVarianceMode::kExact, err)) << err;
   CycleInput in;
   in.position_rad.fill(0.2);
   in.torque_nm.fill(0.0);
-  const double at_peak = mean.mean({0.2, 0.0, 0.0, 0.0});
+  const double at_peak = mean.predictMean({0.2, 0.0, 0.0, 0.0});
   ASSERT_NEAR(at_peak, 2.0, 0.05);
   double previous_bias = 0.0;
   for (double sd : {0.002, 0.005, 0.01, 0.02}) {
