@@ -1,10 +1,10 @@
 // SPDX-License-Identifier: MIT
 #pragma once
-// Offline GP training (allocates freely; never on the real-time path): the kernel matrix of the training set,
-// the exact log marginal likelihood with its analytic gradient (GPML Alg. 2.1 and Eq. 5.9), hyperparameter
-// optimisation by L-BFGS with box bounds and random restarts (NLopt), subset selection, coupling fit, and the
-// assembly of a GpJawModel with its probes. The kernel and the standardisation are those of
-// estimators/gp_kernel.hpp.
+// Offline GP training, library gripforce_training (allocates freely; never on the real-time path, and never
+// linked into gripforced): the kernel matrix of the training set, the exact log marginal likelihood with its
+// analytic gradient (GPML Alg. 2.1 and Eq. 5.9), hyperparameter optimisation by L-BFGS with box bounds and
+// random restarts (NLopt), subset selection, coupling fit, and the assembly of a GpJawModel with its probes.
+// The kernel and the standardisation are those of estimators/gp_kernel.hpp.
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>

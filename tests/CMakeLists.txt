@@ -58,16 +58,16 @@ gripforce_unit_test(ukf LIBS gripforce_estimators)
 gripforce_unit_test(rk4 LIBS gripforce_estimators)
 gripforce_unit_test(dynamic_model LIBS gripforce_estimators)
 gripforce_unit_test(dynamic_ukf LIBS gripforce_test_sim)
-gripforce_unit_test(gp_ukf LIBS gripforce_test_sim gripforce_estimators)
-gripforce_unit_test(gp LIBS gripforce_estimators)
-gripforce_unit_test(gp_kernel LIBS gripforce_estimators)
+gripforce_unit_test(gp_ukf LIBS gripforce_test_sim gripforce_training)
+gripforce_unit_test(gp LIBS gripforce_training)
+gripforce_unit_test(gp_kernel LIBS gripforce_training)
 gripforce_unit_test(simulator LIBS gripforce_test_sim)
 gripforce_unit_test(mrdlab_import LIBS gripforce_drivers fmt::fmt SOURCES ${CMAKE_SOURCE_DIR}/tools/import/mrdlab.cpp)
 add_dependencies(mrdlab_import_test gripforce)  # its CLI cases run tools/gripforce
-gripforce_unit_test(gp_model_format LIBS gripforce_estimators)
-gripforce_unit_test(recording LIBS gripforce_estimators gripforce_drivers
+gripforce_unit_test(gp_model_format LIBS gripforce_training)
+gripforce_unit_test(recording LIBS gripforce_training gripforce_drivers
   SOURCES ${CMAKE_SOURCE_DIR}/tools/recording.cpp ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp)
-gripforce_unit_test(model_file LIBS gripforce_drivers gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/tools/model_file.cpp)
+gripforce_unit_test(model_file LIBS gripforce_drivers gripforce_training SOURCES ${CMAKE_SOURCE_DIR}/tools/model_file.cpp)
 gripforce_unit_test(candump_log LIBS gripforce_drivers)
 gripforce_unit_test(can_error LIBS gripforce_drivers)
 gripforce_unit_test(can_socket LIBS gripforce_drivers)
@@ -83,6 +83,13 @@ gripforce_unit_test(evaluation LIBS gripforce_test_daemon)
 
 add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
 set_tests_properties(format_check PROPERTIES LABELS unit)
+# gripforced links no offline training code (NLopt, gripforce_training, trainGpModel); the second test runs
+# the same check on the CLI, which must contain it, so the check is seen to fail where it should.
+add_test(NAME gripforced_links_no_training COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/no_training_code_test.sh
+                                                   $<TARGET_FILE:gripforced> $<TARGET_FILE:gripforce_training>)
+add_test(NAME no_training_check_detects_the_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/no_training_code_test.sh
+  $<TARGET_FILE:gripforce> $<TARGET_FILE:gripforce_training> --expect-training)
+set_tests_properties(gripforced_links_no_training no_training_check_detects_the_cli PROPERTIES LABELS unit)
 
 # --- vcan -----------------------------------------------------------------------------------------------------
 # The harness's QEMU path, whatever this host's default path is (docs/testing.md).
@@ -96,9 +103,9 @@ gripforce_vcan_test(log_replay LIBS gripforce_test_sim)
 find_package(benchmark REQUIRED)
 # Not in `all`: build with `cmake --build --preset release --target gp_bench ukf_bench`.
 add_executable(gp_bench EXCLUDE_FROM_ALL bench/gp_bench.cpp)
-target_link_libraries(gp_bench PRIVATE gripforce_estimators benchmark::benchmark)
+target_link_libraries(gp_bench PRIVATE gripforce_training benchmark::benchmark)
 add_executable(ukf_bench EXCLUDE_FROM_ALL bench/ukf_bench.cpp)
-target_link_libraries(ukf_bench PRIVATE gripforce_estimators benchmark::benchmark)
+target_link_libraries(ukf_bench PRIVATE gripforce_training benchmark::benchmark)
 # The I/O floor of the gripforced latency benchmark (tests/bench/latency_bench.sh).
 add_executable(can_echo EXCLUDE_FROM_ALL bench/can_echo.cpp)
 target_link_libraries(can_echo PRIVATE gripforce_drivers)

@@ -21,4 +21,4 @@ add_executable(gripforce
   ${GRIPFORCE_DAEMON_CORE_SOURCES}
 )
 target_include_directories(gripforce PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
-target_link_libraries(gripforce PRIVATE gripforce_estimators gripforce_drivers CLI11::CLI11 fmt::fmt gripforce_options)
+target_link_libraries(gripforce PRIVATE gripforce_training gripforce_estimators gripforce_drivers CLI11::CLI11 fmt::fmt gripforce_options)
