@@ -68,6 +68,9 @@ gripforce_unit_test(gp_model_format LIBS gripforce_training)
 gripforce_unit_test(recording LIBS gripforce_training gripforce_drivers
   SOURCES ${CMAKE_SOURCE_DIR}/tools/recording.cpp ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp)
 gripforce_unit_test(model_file LIBS gripforce_drivers gripforce_training SOURCES ${CMAKE_SOURCE_DIR}/tools/model_file.cpp)
+gripforce_unit_test(train_model LIBS gripforce_test_sim gripforce_training
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/train_model.cpp ${CMAKE_SOURCE_DIR}/tools/recording.cpp
+          ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp ${CMAKE_SOURCE_DIR}/tools/model_file.cpp)
 gripforce_unit_test(candump_log LIBS gripforce_drivers)
 gripforce_unit_test(can_error LIBS gripforce_drivers)
 gripforce_unit_test(can_socket LIBS gripforce_drivers)

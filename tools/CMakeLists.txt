@@ -10,6 +10,7 @@ add_executable(gripforce
   cmd_import.cpp
   import/mrdlab.cpp
   cmd_train.cpp
+  train_model.cpp
   cmd_predict.cpp
   cmd_inspect.cpp
   recording.cpp

@@ -1,23 +1,20 @@
 // SPDX-License-Identifier: MIT
-// gripforce train: a GP2/GP3 model from one or more candump logs with motor and force-sensor frames.
-#include <algorithm>
-#include <array>
+// gripforce train: a GP2/GP3 model from one or more candump logs with motor and force-sensor frames. The
+// pipeline is trainGpModel (tools/train_model.hpp); this file parses the arguments and prints.
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <ctime>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
-#include "estimators/gp_model_format.hpp"
-#include "estimators/gp_predictor.hpp"
-#include "estimators/gp_train.hpp"
+#include "estimators/gp_model.hpp"
 #include "tools/cli.hpp"
-#include "tools/gp_dataset.hpp"
 #include "tools/model_file.hpp"
-#include "tools/recording.hpp"
+#include "tools/train_model.hpp"
 #include "tools/version.hpp"
 
 namespace gripforce::cli {
@@ -40,221 +37,123 @@ struct TrainOptions {
   bool quiet = false;
 };
 
-std::string baseName(const std::string& path) {
-  const std::size_t slash = path.find_last_of('/');
-  return slash == std::string::npos ? path : path.substr(slash + 1);
-}
+/// Live output of trainGpModel: report lines to stdout, warnings and the progress line to stderr. The
+/// progress line is rewritten in place (\r) and ended before anything else is printed to stderr.
+class TrainConsole {
+ public:
+  explicit TrainConsole(int restarts) : restarts_(restarts) {}
 
-std::vector<std::size_t> countPerLog(const std::vector<std::uint32_t>& source, std::size_t logs) {
-  std::vector<std::size_t> n(logs, 0);
-  for (std::uint32_t s : source) ++n[s];
-  return n;
-}
-
-/// The model's provenance of its training logs (the format has one digest and one name; docs/real-data.md):
-/// one log: its file's SHA-256 and its file name. Several: the SHA-256 of their 32-byte SHA-256 digests
-/// concatenated in the order given, and "N logs: a.log, b.log, ..." (names that do not fit the format's
-/// limit are counted instead: "... and K more").
-void setSourceProvenance(const std::vector<std::string>& logs, const std::vector<Sha256>& digests,
-                         est::GpProvenance& p) {
-  if (logs.size() == 1) {
-    p.source_sha256 = digests.front();
-    p.source_name = baseName(logs.front());  // NAME_MAX (255) is below the format's limit
-    return;
-  }
-  std::vector<std::uint8_t> concatenated;
-  for (const Sha256& d : digests) concatenated.insert(concatenated.end(), d.begin(), d.end());
-  p.source_sha256 = sha256(concatenated.data(), concatenated.size());
-  std::string name = std::to_string(logs.size()) + " logs: ";
-  for (std::size_t i = 0; i < logs.size(); ++i) {
-    const std::string item = (i ? ", " : "") + baseName(logs[i]);
-    const std::string rest = (i ? ", ... and " : "... and ") + std::to_string(logs.size() - i) + " more";
-    const bool last = i + 1 == logs.size();
-    if (name.size() + item.size() + (last ? 0 : rest.size()) > est::kGpMaxSourceNameChars) {
-      name += rest;
-      break;
+  TrainModelHooks hooks(bool quiet, HyperSearch hyper) {
+    TrainModelHooks h;
+    h.report = [](const std::string& line) { std::printf("%s\n", line.c_str()); };
+    h.warning = [this](const std::string& line) {
+      endLine();
+      std::fprintf(stderr, "train: warning: %s\n", line.c_str());
+    };
+    if (quiet) return h;
+    if (hyper == HyperSearch::kCrossValidate) {
+      h.progress = [this](std::size_t jaw, const est::GpTrainProgress& p) {
+        startLine(jaw);
+        std::fprintf(stderr, "\rtrain: %-5s jaw  sweep %d  candidates %3d  held-out NLPD per point %9.4f",
+                     kJawName[jaw], p.start + 1, p.evaluations, -p.best_lml);
+      };
+    } else {
+      h.progress = [this](std::size_t jaw, const est::GpTrainProgress& p) {
+        startLine(jaw);
+        std::fprintf(stderr,
+                     "\rtrain: %-5s jaw  start %d/%d  evaluation %3d  log-likelihood %12.4f  best %12.4f",
+                     kJawName[jaw], p.start + 1, restarts_ + 1, p.evaluations, p.lml, p.best_lml);
+      };
     }
-    name += item;
+    return h;
   }
-  p.source_name = name;
+
+  /// Ends an open progress line.
+  void endLine() {
+    if (open_jaw_ >= 0) std::fprintf(stderr, "\n");
+    open_jaw_ = -1;
+  }
+
+ private:
+  static constexpr const char* kJawName[est::kJaws] = {"left", "right"};
+
+  void startLine(std::size_t jaw) {
+    if (open_jaw_ >= 0 && static_cast<std::size_t>(open_jaw_) != jaw) endLine();  // one line per jaw
+    open_jaw_ = static_cast<int>(jaw);
+  }
+
+  int restarts_ = 0;
+  int open_jaw_ = -1;  ///< jaw whose progress line is open, -1: none
+};
+
+/// The command line's choices as trainGpModel options; false (with a message) on a value CLI11 cannot check.
+[[nodiscard]] bool toModelOptions(const TrainOptions& o, TrainModelOptions& to) {
+  if (o.estimator == "gp2") {
+    to.kind = est::EstimatorKind::kGp2;
+  } else if (o.estimator == "gp3") {
+    to.kind = est::EstimatorKind::kGp3;
+  } else {
+    std::fprintf(stderr, "train: --estimator must be gp2 or gp3, not '%s'\n", o.estimator.c_str());
+    return false;
+  }
+  if (o.coupling == "none") {
+    to.coupling = CouplingMode::kNone;
+  } else if (o.coupling == "fit") {
+    to.coupling = CouplingMode::kFit;
+  } else {
+    std::size_t used = 0;
+    try {
+      to.coupling_rad_rad = std::stod(o.coupling, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != o.coupling.size() || !std::isfinite(to.coupling_rad_rad)) {
+      std::fprintf(stderr, "train: --coupling must be none, fit or a number [rad/rad], not '%s'\n",
+                   o.coupling.c_str());
+      return false;
+    }
+    to.coupling = CouplingMode::kFixed;
+  }
+  to.hyper = o.hyper == "paper" ? HyperSearch::kPaper
+             : o.hyper == "cv"  ? HyperSearch::kCrossValidate
+                                : HyperSearch::kMaximiseLikelihood;  // CLI::IsMember allows only these
+  to.wrist_input = o.wrist_input;
+  to.max_points = o.max_points;
+  to.decimate = o.decimate;
+  to.restarts = o.restarts;
+  to.seed = o.seed;
+  to.range_margin = o.range_margin;
+  to.ood_sigma_fraction = o.ood_sigma_fraction;
+  to.instrument = o.instrument;
+  to.tool_version = kVersion;
+  to.created_unix_s = static_cast<std::int64_t>(std::time(nullptr));
+  return true;
 }
 
 int runTrain(const TrainOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
-  est::GpFeatureConfig features;
-  if (o.estimator == "gp2") {
-    features.kind = est::EstimatorKind::kGp2;
-  } else if (o.estimator == "gp3") {
-    features.kind = est::EstimatorKind::kGp3;
-  } else {
-    std::fprintf(stderr, "train: --estimator must be gp2 or gp3, not '%s'\n", o.estimator.c_str());
-    return kExitBadInput;
-  }
-  features.wrist_input = o.wrist_input;
-
-  TrainingLogs logs;
-  std::vector<Sha256> digests;
+  TrainModelOptions to;
+  if (!toModelOptions(o, to)) return kExitBadInput;
+  TrainConsole console(o.restarts);
+  TrainedModel trained;
   try {
-    logs = loadTrainingLogs(o.logs);
-    for (const std::string& path : o.logs) digests.push_back(sha256File(path));
+    trained = trainGpModel(readTrainingInput(o.logs), to, console.hooks(o.quiet, to.hyper));
   } catch (const std::exception& e) {
+    console.endLine();
     std::fprintf(stderr, "train: %s\n", e.what());
     return kExitBadInput;
   }
-  // The same recording twice would double its weight in the pool: almost certainly an overlapping glob.
-  for (std::size_t i = 1; i < digests.size(); ++i) {
-    for (std::size_t k = 0; k < i; ++k) {
-      if (digests[i] == digests[k]) {
-        std::fprintf(stderr, "train: %s: same content as %s (SHA-256 %s); give each recording once\n",
-                     o.logs[i].c_str(), o.logs[k].c_str(), toHex(digests[i]).c_str());
-        return kExitBadInput;
-      }
-    }
-  }
-  const double period_s = logs.period_s;
-  features.velocity.sample_period_s = period_s;  // GP3's filter runs at the recordings' cycle rate
-
-  if (o.coupling == "none") {
-    features.coupling_compensation = false;
-  } else if (o.coupling == "fit") {
-    features.coupling_compensation = true;
-    features.coupling_rad_rad = fitCouplingFromRecordings(logs.recordings, features);
-  } else {
-    std::size_t used = 0;
-    double c = 0.0;
-    try {
-      c = std::stod(o.coupling, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != o.coupling.size() || !std::isfinite(c)) {
-      std::fprintf(stderr, "train: --coupling must be none, fit or a number [rad/rad], not '%s'\n",
-                   o.coupling.c_str());
-      return kExitBadInput;
-    }
-    features.coupling_compensation = true;
-    features.coupling_rad_rad = {c, c};
-  }
-
-  std::size_t decimate = o.decimate;
-  if (decimate == 0)
-    decimate = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.1 / period_s)));
-  // Each log on its own: its own velocity filter and decimation phase, nothing carried across files.
-  const GpDataset ds = buildGpDataset(logs.recordings, features, decimate);
-  const std::vector<std::size_t> points_per_log = countPerLog(ds.source, o.logs.size());
-  for (std::size_t i = 0; i < o.logs.size(); ++i) {
-    const Recording& rec = logs.recordings[i];
-    std::printf(
-        "train: %s: %zu frames, %zu complete cycles (%zu incomplete), %zu with measured force, "
-        "%.3f ms cycle, %llu frames lost by the capture, %llu rejected, %llu orphan sensor frames; "
-        "%zu samples\n",
-        o.logs[i].c_str(), static_cast<std::size_t>(rec.frames), rec.completeCycles(),
-        rec.cycles.size() - rec.completeCycles(), rec.cyclesWithForce(), rec.medianCyclePeriod_s() * 1e3,
-        static_cast<unsigned long long>(rec.dropped_frames),
-        static_cast<unsigned long long>(rec.rejected_frames),
-        static_cast<unsigned long long>(rec.orphan_sensor_frames), points_per_log[i]);
-  }
-  if (o.logs.size() > 1)
-    std::printf("train: pooled %zu samples from %zu logs (%zu labelled cycles, decimation %zu per log)\n",
-                ds.size(), o.logs.size(), ds.labelled, decimate);
-  if (ds.size() < 2) {
-    std::fprintf(stderr, "train: only %zu samples after decimation by %zu\n", ds.size(), decimate);
-    return kExitBadInput;
-  }
-
-  est::GpTrainConfig tc;
-  tc.optimize = o.hyper == "optimize";
-  tc.cross_validate = o.hyper == "cv";
-  tc.initial = est::paperHyper(features.dims());
-  tc.restarts = o.restarts;
-  tc.seed = o.seed;
-  tc.range_margin = o.range_margin;
-  tc.ood_latent_sd_fraction = o.ood_sigma_fraction;
-
-  est::GpModel model;
-  model.features = features;
-  const char* jaw_name[] = {"left", "right"};
-  std::array<std::vector<std::size_t>, est::kJaws> selected_per_log;
-  for (std::size_t j = 0; j < est::kJaws; ++j) {
-    std::vector<double> x = ds.inputs[j], y = ds.targets[j];
-    if (std::all_of(y.begin(), y.end(), [&](double v) { return v == y.front(); }))
-      std::fprintf(stderr,
-                   "train: warning: %s jaw: every measured force is %g N (no sensor on this jaw?); its model "
-                   "predicts that constant\n",
-                   jaw_name[j], y.front());
-    std::vector<std::uint32_t> source = ds.source;
-    if (y.size() > o.max_points) {
-      const auto norm = est::computeStandardisation(x, y, ds.dims);
-      const auto idx = est::selectSubset(x, ds.dims, norm, o.max_points);
-      std::vector<double> xs, ys;
-      std::vector<std::uint32_t> ss;
-      for (std::size_t i : idx) {
-        for (std::size_t k = 0; k < ds.dims; ++k) xs.push_back(x[i * ds.dims + k]);
-        ys.push_back(y[i]);
-        ss.push_back(source[i]);
-      }
-      x.swap(xs);
-      y.swap(ys);
-      source.swap(ss);
-    }
-    if (o.logs.size() > 1) selected_per_log[j] = countPerLog(source, o.logs.size());
-    est::GpProgressFn progress;
-    if (!o.quiet && tc.cross_validate) {
-      progress = [&](const est::GpTrainProgress& p) {
-        std::fprintf(stderr, "\rtrain: %-5s jaw  sweep %d  candidates %3d  held-out NLPD per point %9.4f",
-                     jaw_name[j], p.start + 1, p.evaluations, -p.best_lml);
-      };
-    } else if (!o.quiet) {
-      progress = [&](const est::GpTrainProgress& p) {
-        std::fprintf(stderr,
-                     "\rtrain: %-5s jaw  start %d/%d  evaluation %3d  log-likelihood %12.4f  best %12.4f",
-                     jaw_name[j], p.start + 1, o.restarts + 1, p.evaluations, p.lml, p.best_lml);
-      };
-    }
-    try {
-      model.jaws[j] = est::trainJaw(x, y, ds.dims, tc, progress);
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "\ntrain: %s jaw: %s\n", jaw_name[j], e.what());
-      return kExitBadInput;
-    }
-    if (!o.quiet && (tc.optimize || tc.cross_validate)) std::fprintf(stderr, "\n");
-  }
-
-  model.provenance.created_unix_s = static_cast<std::int64_t>(std::time(nullptr));
-  model.provenance.tool_version = kVersion;
-  model.provenance.instrument = o.instrument;
-  setSourceProvenance(o.logs, digests, model.provenance);
+  console.endLine();
   try {
-    writeModelFile(o.output, model);
+    writeModelFile(o.output, trained.model);
     (void)readModelFile(o.output);  // the file we wrote must load: it is what the daemon will read
   } catch (const std::exception& e) {
     std::fprintf(stderr, "train: %s\n", e.what());
     return 1;
   }
-
+  for (std::size_t i = trained.dataset_lines; i < trained.report.size(); ++i)
+    std::printf("%s\n", trained.report[i].c_str());  // the model's summary, once it is written
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("train: %s, %zu inputs (%s%s%s), decimation %zu, hyperparameters %s\n", o.estimator.c_str(),
-              ds.dims, features.kind == est::EstimatorKind::kGp3 ? "q_m, tau, qdot_m" : "q_m, tau",
-              features.wrist_input ? ", q_wrist" : "",
-              features.coupling_compensation ? "; q_m - c*q_wrist" : "", decimate, o.hyper.c_str());
-  for (std::size_t j = 0; j < est::kJaws; ++j) {
-    const est::GpJawModel& m = model.jaws[j];
-    std::printf("  %-5s N=%zu  l=(", jaw_name[j], m.size());
-    for (std::size_t k = 0; k < m.dims; ++k) std::printf(k ? ", %.4g" : "%.4g", m.hyper.length_scale[k]);
-    std::printf(")  sigma_f=%.4g  sigma_n=%.4g  log_marginal_likelihood=%.4f  training_rmse=%.4f N",
-                m.hyper.signal_sd, m.hyper.noise_sd, m.log_marginal_likelihood, m.train_rmse_n);
-    if (features.coupling_compensation) std::printf("  c=%.5g rad/rad", features.coupling_rad_rad[j]);
-    std::printf("\n");
-    if (!selected_per_log[j].empty()) {
-      std::printf("        training points per log:");
-      for (std::size_t i = 0; i < o.logs.size(); ++i)
-        std::printf(" %s %zu", baseName(o.logs[i]).c_str(), selected_per_log[j][i]);
-      std::printf("\n");
-    }
-  }
-  if (o.logs.size() > 1)
-    std::printf("train: source SHA-256 %s = SHA-256 of the %zu logs' SHA-256 digests in the order given\n",
-                toHex(model.provenance.source_sha256).c_str(), o.logs.size());
   std::printf("train: wrote %s in %.2f s\n", o.output.c_str(), secs);
   return 0;
 }

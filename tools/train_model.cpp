@@ -1,0 +1,275 @@
+// SPDX-License-Identifier: MIT
+#include "tools/train_model.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <stdexcept>
+#include <utility>
+
+#include "estimators/gp_kernel.hpp"
+#include "estimators/gp_model_format.hpp"
+#include "tools/recording.hpp"
+
+namespace gripforce::cli {
+namespace {
+
+const char* const kJawName[est::kJaws] = {"left", "right"};
+
+__attribute__((format(printf, 1, 2))) std::string format(const char* fmt, ...) {
+  va_list args;
+  va_start(args, fmt);
+  va_list again;
+  va_copy(again, args);
+  const int n = std::vsnprintf(nullptr, 0, fmt, args);
+  va_end(args);
+  std::string s(n > 0 ? static_cast<std::size_t>(n) : 0, '\0');
+  if (n > 0) std::vsnprintf(s.data(), s.size() + 1, fmt, again);
+  va_end(again);
+  return s;
+}
+
+std::string baseName(const std::string& path) {
+  const std::size_t slash = path.find_last_of('/');
+  return slash == std::string::npos ? path : path.substr(slash + 1);
+}
+
+std::vector<std::size_t> countPerLog(const std::vector<std::uint32_t>& source, std::size_t logs) {
+  std::vector<std::size_t> n(logs, 0);
+  for (std::uint32_t s : source) ++n[s];
+  return n;
+}
+
+const char* hyperName(HyperSearch h) {
+  switch (h) {
+    case HyperSearch::kPaper:
+      return "paper";
+    case HyperSearch::kCrossValidate:
+      return "cv";
+    case HyperSearch::kMaximiseLikelihood:
+      return "optimize";
+  }
+  return "?";
+}
+
+/// The model's provenance of its training logs (the format has one digest and one name; docs/real-data.md):
+/// one log: its file's SHA-256 and its file name. Several: the SHA-256 of their 32-byte SHA-256 digests
+/// concatenated in the order given, and "N logs: a.log, b.log, ..." (names that do not fit the format's
+/// limit are counted instead: "... and K more").
+void setSourceProvenance(const std::vector<std::string>& logs, const std::vector<Sha256>& digests,
+                         est::GpProvenance& p) {
+  if (logs.size() == 1) {
+    p.source_sha256 = digests.front();
+    p.source_name = baseName(logs.front());  // NAME_MAX (255) is below the format's limit
+    return;
+  }
+  std::vector<std::uint8_t> concatenated;
+  for (const Sha256& d : digests) concatenated.insert(concatenated.end(), d.begin(), d.end());
+  p.source_sha256 = sha256(concatenated.data(), concatenated.size());
+  std::string name = std::to_string(logs.size()) + " logs: ";
+  for (std::size_t i = 0; i < logs.size(); ++i) {
+    const std::string item = (i ? ", " : "") + baseName(logs[i]);
+    const std::string rest = (i ? ", ... and " : "... and ") + std::to_string(logs.size() - i) + " more";
+    const bool last = i + 1 == logs.size();
+    if (name.size() + item.size() + (last ? 0 : rest.size()) > est::kGpMaxSourceNameChars) {
+      name += rest;
+      break;
+    }
+    name += item;
+  }
+  p.source_name = name;
+}
+
+void checkOptions(const TrainingInput& in, const TrainModelOptions& o) {
+  if (in.paths.empty()) throw std::invalid_argument("no training log given");
+  if (in.logs.recordings.size() != in.paths.size() || in.digests.size() != in.paths.size())
+    throw std::invalid_argument("training input needs one recording and one digest per log");
+  if (o.kind != est::EstimatorKind::kGp2 && o.kind != est::EstimatorKind::kGp3)
+    throw std::invalid_argument("the estimator must be GP2 or GP3");
+  if (o.max_points < 2 || o.max_points > est::kGpMaxPoints)
+    throw std::invalid_argument("max points must be 2.." + std::to_string(est::kGpMaxPoints));
+  if (o.coupling == CouplingMode::kFixed && !std::isfinite(o.coupling_rad_rad))
+    throw std::invalid_argument("the coupling coefficient must be finite");
+  // The same recording twice would double its weight in the pool: almost certainly an overlapping glob.
+  for (std::size_t i = 1; i < in.digests.size(); ++i) {
+    for (std::size_t k = 0; k < i; ++k) {
+      if (in.digests[i] == in.digests[k])
+        throw std::invalid_argument(in.paths[i] + ": same content as " + in.paths[k] + " (SHA-256 " +
+                                    toHex(in.digests[i]) + "); give each recording once");
+    }
+  }
+}
+
+est::GpFeatureConfig featureConfig(const TrainingInput& in, const TrainModelOptions& o) {
+  est::GpFeatureConfig f;
+  f.kind = o.kind;
+  f.wrist_input = o.wrist_input;
+  f.velocity.sample_period_s = in.logs.period_s;  // GP3's filter runs at the recordings' cycle rate
+  switch (o.coupling) {
+    case CouplingMode::kNone:
+      f.coupling_compensation = false;
+      break;
+    case CouplingMode::kFit:
+      f.coupling_compensation = true;
+      f.coupling_rad_rad = fitCouplingFromRecordings(in.logs.recordings, f);
+      break;
+    case CouplingMode::kFixed:
+      f.coupling_compensation = true;
+      f.coupling_rad_rad = {o.coupling_rad_rad, o.coupling_rad_rad};
+      break;
+  }
+  return f;
+}
+
+/// One line per log, and one for the pool of several.
+std::vector<std::string> datasetReport(const TrainingInput& in, const GpDataset& ds, std::size_t decimate) {
+  const std::size_t logs = in.paths.size();
+  const std::vector<std::size_t> points_per_log = countPerLog(ds.source, logs);
+  std::vector<std::string> lines;
+  for (std::size_t i = 0; i < logs; ++i) {
+    const Recording& rec = in.logs.recordings[i];
+    lines.push_back(
+        format("train: %s: %zu frames, %zu complete cycles (%zu incomplete), %zu with measured force, "
+               "%.3f ms cycle, %llu frames lost by the capture, %llu rejected, %llu orphan sensor frames; "
+               "%zu samples",
+               in.paths[i].c_str(), static_cast<std::size_t>(rec.frames), rec.completeCycles(),
+               rec.cycles.size() - rec.completeCycles(), rec.cyclesWithForce(),
+               rec.medianCyclePeriod_s() * 1e3, static_cast<unsigned long long>(rec.dropped_frames),
+               static_cast<unsigned long long>(rec.rejected_frames),
+               static_cast<unsigned long long>(rec.orphan_sensor_frames), points_per_log[i]));
+  }
+  if (logs > 1)
+    lines.push_back(
+        format("train: pooled %zu samples from %zu logs (%zu labelled cycles, decimation %zu per log)",
+               ds.size(), logs, ds.labelled, decimate));
+  return lines;
+}
+
+est::GpTrainConfig trainConfig(const TrainModelOptions& o, std::size_t dims) {
+  est::GpTrainConfig tc;
+  tc.optimize = o.hyper == HyperSearch::kMaximiseLikelihood;
+  tc.cross_validate = o.hyper == HyperSearch::kCrossValidate;
+  tc.initial = est::paperHyper(dims);
+  tc.restarts = o.restarts;
+  tc.seed = o.seed;
+  tc.range_margin = o.range_margin;
+  tc.ood_latent_sd_fraction = o.ood_sigma_fraction;
+  return tc;
+}
+
+/// One jaw's training points: all of the pool, or its farthest-point subset of max_points.
+struct JawSet {
+  std::vector<double> inputs;         ///< N×D raw inputs
+  std::vector<double> targets;        ///< N measured forces [N]
+  std::vector<std::uint32_t> source;  ///< N indices of the log each point came from
+};
+
+JawSet jawSet(const GpDataset& ds, std::size_t jaw, std::size_t max_points) {
+  const std::vector<double>& x = ds.inputs[jaw];
+  const std::vector<double>& y = ds.targets[jaw];
+  if (y.size() <= max_points) return {x, y, ds.source};
+  const auto norm = est::computeStandardisation(x, y, ds.dims);
+  JawSet s;
+  for (std::size_t i : est::selectSubset(x, ds.dims, norm, max_points)) {
+    for (std::size_t k = 0; k < ds.dims; ++k) s.inputs.push_back(x[i * ds.dims + k]);
+    s.targets.push_back(y[i]);
+    s.source.push_back(ds.source[i]);
+  }
+  return s;
+}
+
+/// The summary: inputs and settings, one line per jaw (plus its points per log if pooled), the source digest.
+std::vector<std::string> modelReport(
+    const TrainingInput& in, const TrainModelOptions& o, const est::GpModel& model, std::size_t decimate,
+    const std::array<std::vector<std::size_t>, est::kJaws>& selected_per_log) {
+  const est::GpFeatureConfig& f = model.features;
+  const bool gp3 = f.kind == est::EstimatorKind::kGp3;
+  std::vector<std::string> lines;
+  lines.push_back(format("train: %s, %zu inputs (%s%s%s), decimation %zu, hyperparameters %s",
+                         gp3 ? "gp3" : "gp2", f.dims(), gp3 ? "q_m, tau, qdot_m" : "q_m, tau",
+                         f.wrist_input ? ", q_wrist" : "", f.coupling_compensation ? "; q_m - c*q_wrist" : "",
+                         decimate, hyperName(o.hyper)));
+  for (std::size_t j = 0; j < est::kJaws; ++j) {
+    const est::GpJawModel& m = model.jaws[j];
+    std::string line = format("  %-5s N=%zu  l=(", kJawName[j], m.size());
+    for (std::size_t k = 0; k < m.dims; ++k) line += format(k ? ", %.4g" : "%.4g", m.hyper.length_scale[k]);
+    line += format(")  sigma_f=%.4g  sigma_n=%.4g  log_marginal_likelihood=%.4f  training_rmse=%.4f N",
+                   m.hyper.signal_sd, m.hyper.noise_sd, m.log_marginal_likelihood, m.train_rmse_n);
+    if (f.coupling_compensation) line += format("  c=%.5g rad/rad", f.coupling_rad_rad[j]);
+    lines.push_back(std::move(line));
+    if (!selected_per_log[j].empty()) {
+      line = "        training points per log:";
+      for (std::size_t i = 0; i < in.paths.size(); ++i)
+        line += format(" %s %zu", baseName(in.paths[i]).c_str(), selected_per_log[j][i]);
+      lines.push_back(std::move(line));
+    }
+  }
+  if (in.paths.size() > 1)
+    lines.push_back(
+        format("train: source SHA-256 %s = SHA-256 of the %zu logs' SHA-256 digests in the order given",
+               toHex(model.provenance.source_sha256).c_str(), in.paths.size()));
+  return lines;
+}
+
+}  // namespace
+
+TrainingInput readTrainingInput(const std::vector<std::string>& paths) {
+  TrainingInput in;
+  in.paths = paths;
+  in.logs = loadTrainingLogs(paths);
+  for (const std::string& path : paths) in.digests.push_back(sha256File(path));
+  return in;
+}
+
+TrainedModel trainGpModel(const TrainingInput& in, const TrainModelOptions& o, const TrainModelHooks& hooks) {
+  checkOptions(in, o);
+  TrainedModel out;
+  est::GpModel& model = out.model;
+  model.features = featureConfig(in, o);
+  out.decimate = o.decimate != 0 ? o.decimate
+                                 : std::max<std::size_t>(
+                                       1, static_cast<std::size_t>(std::lround(0.1 / in.logs.period_s)));
+  // Each log on its own: its own velocity filter and decimation phase, nothing carried across files.
+  const GpDataset ds = buildGpDataset(in.logs.recordings, model.features, out.decimate);
+  for (std::string& line : datasetReport(in, ds, out.decimate)) {
+    if (hooks.report) hooks.report(line);  // before the search, which can take a while
+    out.report.push_back(std::move(line));
+  }
+  out.dataset_lines = out.report.size();
+  if (ds.size() < 2)
+    throw std::invalid_argument(format("only %zu samples after decimation by %zu", ds.size(), out.decimate));
+
+  const est::GpTrainConfig tc = trainConfig(o, ds.dims);
+  std::array<std::vector<std::size_t>, est::kJaws> selected_per_log;
+  for (std::size_t j = 0; j < est::kJaws; ++j) {
+    const std::vector<double>& all_y = ds.targets[j];
+    if (std::all_of(all_y.begin(), all_y.end(), [&](double v) { return v == all_y.front(); })) {
+      std::string w = format(
+          "%s jaw: every measured force is %g N (no sensor on this jaw?); its model predicts "
+          "that constant",
+          kJawName[j], all_y.front());
+      if (hooks.warning) hooks.warning(w);
+      out.warnings.push_back(std::move(w));
+    }
+    const JawSet s = jawSet(ds, j, o.max_points);
+    if (in.paths.size() > 1) selected_per_log[j] = countPerLog(s.source, in.paths.size());
+    est::GpProgressFn progress;
+    if (hooks.progress) progress = [&](const est::GpTrainProgress& p) { hooks.progress(j, p); };
+    try {
+      model.jaws[j] = est::trainJaw(s.inputs, s.targets, ds.dims, tc, progress);
+    } catch (const std::exception& e) {
+      throw std::invalid_argument(std::string(kJawName[j]) + " jaw: " + e.what());
+    }
+  }
+
+  model.provenance.created_unix_s = o.created_unix_s;
+  model.provenance.tool_version = o.tool_version;
+  model.provenance.instrument = o.instrument;
+  setSourceProvenance(in.paths, in.digests, model.provenance);
+  for (std::string& line : modelReport(in, o, model, out.decimate, selected_per_log))
+    out.report.push_back(std::move(line));
+  return out;
+}
+
+}  // namespace gripforce::cli
