@@ -232,6 +232,11 @@ bool Codec::encodeSensor(const SensorForce& in, CanFrame& frame) const {
 }
 
 bool Codec::encodeForce(Jaw jaw, const ForceEstimate& in, CanFrame& frame) const {
+  std::uint8_t flags_sent = 0;
+  return encodeForce(jaw, in, frame, flags_sent);
+}
+
+bool Codec::encodeForce(Jaw jaw, const ForceEstimate& in, CanFrame& frame, std::uint8_t& flags_sent) const {
   startFrame(frame, jaw == Jaw::kLeft ? config_.force_left_id : config_.force_right_id);
   bool sat = false;
   const auto f = quantise(in.force_n, config_.force_scale_n, std::numeric_limits<std::int16_t>::min(),
@@ -250,11 +255,16 @@ bool Codec::encodeForce(Jaw jaw, const ForceEstimate& in, CanFrame& frame) const
   frame.data[force_layout::kSequence] = in.sequence;
   frame.data[force_layout::kFlags] = flags;
   frame.data[force_layout::kEstimator] = static_cast<std::uint8_t>(in.estimator);
+  setForceLatency(frame, in.latency_us);
+  flags_sent = flags;
+  return sat;
+}
+
+void Codec::setForceLatency(CanFrame& frame, double latency_us) const noexcept {
   // Latency saturates at 255 by definition of the field (docs/protocol.md); it is not a clamped force.
   bool latency_sat = false;
   frame.data[force_layout::kLatency] =
-      static_cast<std::uint8_t>(quantise(in.latency_us, config_.latency_scale_us, 0, 255, latency_sat));
-  return sat;
+      static_cast<std::uint8_t>(quantise(latency_us, config_.latency_scale_us, 0, 255, latency_sat));
 }
 
 }  // namespace gripforce::drv

@@ -144,6 +144,12 @@ class Codec {
   bool encodeMotor(const MotorFeedback& in, CanFrame& frame) const;
   bool encodeSensor(const SensorForce& in, CanFrame& frame) const;
   bool encodeForce(Jaw jaw, const ForceEstimate& in, CanFrame& frame) const;
+  /// The same; flags_sent = the flag byte as it went into the frame (kValid cleared for NaN, kClamped added
+  /// on saturation).
+  bool encodeForce(Jaw jaw, const ForceEstimate& in, CanFrame& frame, std::uint8_t& flags_sent) const;
+  /// Re-encodes the latency field of an encoded force frame (saturating at 255 bits), e.g. once the send time
+  /// is known. Real-time: no allocation.
+  void setForceLatency(CanFrame& frame, double latency_us) const noexcept;
 
  private:
   ProtocolConfig config_;

@@ -137,6 +137,41 @@ TEST(Codec, latencySaturatesAt255WithoutClampingTheForce) {
   EXPECT_EQ(f.data[5] & force_flags::kClamped, 0);
 }
 
+TEST(Codec, encodeForceReportsTheFlagsAsSent) {
+  Codec codec;
+  CanFrame f;
+  std::uint8_t sent = 0;
+  (void)codec.encodeForce(Jaw::kLeft, {std::nan(""), 1000.0, 0, force_flags::kValid, EstimatorId::kGp2, 0}, f,
+                          sent);
+  EXPECT_EQ(sent, f.data[5]);
+  EXPECT_EQ(sent & force_flags::kValid, 0);    // NaN is never valid
+  EXPECT_NE(sent & force_flags::kClamped, 0);  // σ saturated
+  (void)codec.encodeForce(Jaw::kRight, {1.0, 0.1, 0, force_flags::kValid, EstimatorId::kGp2, 0}, f, sent);
+  EXPECT_EQ(sent, force_flags::kValid);
+}
+
+TEST(Codec, setForceLatencyRewritesOnlyTheLatencyField) {
+  Codec codec;
+  CanFrame f;
+  (void)codec.encodeForce(Jaw::kLeft, {1.0, 0.1, 7, force_flags::kValid, EstimatorId::kGp2, 0}, f);
+  const CanFrame before = f;
+  codec.setForceLatency(f, 123.0);
+  Jaw jaw{};
+  ForceEstimate out;
+  ASSERT_EQ(codec.decodeForce(f, jaw, out), DecodeStatus::kOk);
+  EXPECT_DOUBLE_EQ(out.latency_us, 120.0);  // 12 bits of 10 µs
+  for (int b = 0; b < 7; ++b) EXPECT_EQ(f.data[b], before.data[b]) << "byte " << b;
+  codec.setForceLatency(f, 1e6);
+  ASSERT_EQ(codec.decodeForce(f, jaw, out), DecodeStatus::kOk);
+  EXPECT_DOUBLE_EQ(out.latency_us, 2550.0);  // saturates at 255 bits
+  codec.setForceLatency(f, -5.0);
+  ASSERT_EQ(codec.decodeForce(f, jaw, out), DecodeStatus::kOk);
+  EXPECT_DOUBLE_EQ(out.latency_us, 0.0);
+  codec.setForceLatency(f, std::nan(""));
+  ASSERT_EQ(codec.decodeForce(f, jaw, out), DecodeStatus::kOk);
+  EXPECT_DOUBLE_EQ(out.latency_us, 0.0);
+}
+
 TEST(Codec, motorTorqueOverflowSaturates) {
   Codec codec;
   CanFrame f;
