@@ -3,6 +3,7 @@
 # (GRIPFORCE_DAEMON_CORE_SOURCES: offline replay runs the same cycle code) and the tests (GRIPFORCE_DAEMON_SOURCES).
 set(core_sources
   ${CMAKE_CURRENT_SOURCE_DIR}/cycle_assembler.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/cycle_engine.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/cycle_processor.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/daemon_config.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/estimator_factory.cpp)

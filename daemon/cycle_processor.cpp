@@ -1,7 +1,6 @@
 // SPDX-License-Identifier: MIT
 #include "daemon/cycle_processor.hpp"
 
-#include <algorithm>
 #include <cmath>
 
 namespace gripforce::daemon::rt {
@@ -73,15 +72,10 @@ const est::CycleOutput& CycleProcessor::process(CycleEvent event, const MotorCyc
     fe.flags = static_cast<std::uint8_t>(out_[j].flags | (overran_previous ? drv::force_flags::kOverrun : 0));
     fe.estimator = id;
     fe.latency_us = latency_us;
-    (void)codec_.encodeForce(static_cast<drv::Jaw>(j), fe, frames[j]);
-    out_[j].flags = frames[j].data[5];  // as sent, including a saturation clamp
+    // The flags as sent, including a saturation clamp.
+    (void)codec_.encodeForce(static_cast<drv::Jaw>(j), fe, frames[j], out_[j].flags);
   }
   return out_;
-}
-
-void CycleProcessor::setLatency(ForceFrames& frames, double latency_us) const noexcept {
-  const double bits = std::nearbyint(latency_us / codec_.config().latency_scale_us);
-  for (auto& f : frames) f.data[7] = static_cast<std::uint8_t>(std::clamp(bits, 0.0, 255.0));
 }
 
 }  // namespace gripforce::daemon::rt

@@ -24,12 +24,10 @@ class CycleProcessor {
   [[nodiscard]] est::Estimator* estimator() const noexcept { return estimator_; }
 
   /// One cycle: step (complete) or skip (stale), then encode both jaws' frames. overran_previous sets flag
-  /// bit5. latency_us goes into byte 7. Returns the estimate as sent (flags included).
+  /// bit5; latency_us is the latency field (the loop re-stamps it at send time, drv::Codec::setForceLatency).
+  /// Returns the estimate as sent (flags included).
   const est::CycleOutput& process(CycleEvent event, const MotorCycle& cycle, bool overran_previous,
                                   double latency_us, ForceFrames& frames) noexcept;
-
-  /// Re-encode byte 7 (latency) of already built frames once the send time is known.
-  void setLatency(ForceFrames& frames, double latency_us) const noexcept;
 
   void reset() noexcept;
 

@@ -1,13 +1,18 @@
 // SPDX-License-Identifier: MIT
 #pragma once
 // Statistics kept by the real-time loop without allocation and read by the housekeeping thread without locks.
-// Single writer (the loop): every counter is a relaxed atomic stored with load+store, never a locked RMW, so
-// the loop pays plain moves. Readers may see a snapshot that is a few increments inconsistent, never torn.
+// Counters: the loop counts in plain integers and publishes all of them between cycles as one LoopSnapshot
+// through a seqlock (LoopStatus), so a reader sees one consistent set. Histograms: single writer, relaxed
+// atomics stored with load+store (never a locked RMW), so the loop pays plain moves; a reader may see a
+// summary a few samples inconsistent, never torn.
 #include <array>
 #include <atomic>
+#include <bit>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <thread>
+#include <type_traits>
 
 namespace gripforce::daemon {
 
@@ -45,37 +50,93 @@ class LatencyHistogram {
   std::atomic<std::int64_t> max_us_{0};
 };
 
-/// Headline counters of the loop (docs/daemon.md lists each).
-struct LoopCounters {
-  std::atomic<std::uint64_t> cycles{0};               ///< cycles emitted (complete + stale)
-  std::atomic<std::uint64_t> complete{0};             ///< complete cycles estimated
-  std::atomic<std::uint64_t> stale{0};                ///< stale cycles (deadline or overtaken)
-  std::atomic<std::uint64_t> missed{0};               ///< sequence numbers never seen
-  std::atomic<std::uint64_t> duplicates{0};           ///< duplicate motor frames dropped
-  std::atomic<std::uint64_t> late{0};                 ///< late or reordered frames dropped
-  std::atomic<std::uint64_t> overruns{0};             ///< cycles whose output left after their deadline
-  std::atomic<std::uint64_t> frames_rx{0};            ///< frames read from the socket
-  std::atomic<std::uint64_t> frames_rejected{0};      ///< frames the codec rejected (wrong DLC, RTR, FD, ...)
-  std::atomic<std::uint64_t> frames_tx{0};            ///< force frames written
-  std::atomic<std::uint64_t> tx_dropped{0};           ///< force frames dropped: socket full (EAGAIN/ENOBUFS)
-  std::atomic<std::uint64_t> rx_dropped_kernel{0};    ///< SO_RXQ_OVFL: frames the kernel dropped for us
-  std::atomic<std::uint64_t> error_frames{0};         ///< CAN error frames
-  std::atomic<std::uint64_t> bus_off{0};              ///< bus-off events
-  std::atomic<std::uint64_t> link_downs{0};           ///< interface went down or away
-  std::atomic<std::uint64_t> reopens{0};              ///< socket re-opened after the interface came back
-  std::atomic<std::uint64_t> out_of_distribution{0};  ///< cycles with either jaw flagged out of distribution
-  std::atomic<std::uint64_t> model_swaps{0};          ///< hot reloads applied
-  std::atomic<std::uint64_t> wakeups{0};              ///< loop iterations
-
-  static void set(std::atomic<std::uint64_t>& c, std::uint64_t v) noexcept {
-    c.store(v, std::memory_order_relaxed);
-  }
-  static void bump(std::atomic<std::uint64_t>& c, std::uint64_t by = 1) noexcept {
-    c.store(c.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
-  }
-  static std::uint64_t get(const std::atomic<std::uint64_t>& c) noexcept {
-    return c.load(std::memory_order_relaxed);
-  }
+/// Counters of the loop's own I/O. Plain integers: only the loop thread touches them; other threads see them
+/// in the LoopSnapshot the loop publishes.
+struct LoopIoCounters {
+  std::uint64_t wakeups = 0;     ///< loop iterations
+  std::uint64_t frames_rx = 0;   ///< frames read from the socket
+  std::uint64_t frames_tx = 0;   ///< force frames written
+  std::uint64_t tx_dropped = 0;  ///< force frames dropped: socket full (EAGAIN/ENOBUFS)
+  std::uint64_t bus_off = 0;     ///< bus-off events
+  std::uint64_t link_downs = 0;  ///< interface went down or away
+  std::uint64_t reopens = 0;     ///< socket re-opened after the interface came back
 };
+
+/// Everything housekeeping reads of the loop's counters, as one consistent value (docs/daemon.md lists each).
+/// The loop publishes it between cycles through a LoopStatus; nothing else of the loop's state crosses
+/// threads but the histograms (relaxed atomics), the estimator exchange and the stop/dump flags.
+struct LoopSnapshot {
+  std::uint64_t cycles = 0;               ///< cycles emitted (complete + stale)
+  std::uint64_t complete = 0;             ///< complete cycles estimated
+  std::uint64_t stale = 0;                ///< stale cycles (deadline or overtaken)
+  std::uint64_t stale_deadline = 0;       ///< of which incomplete at their deadline
+  std::uint64_t stale_overtaken = 0;      ///< of which overtaken by a newer sequence
+  std::uint64_t missed = 0;               ///< sequence numbers never seen
+  std::uint64_t duplicates = 0;           ///< duplicate motor frames dropped
+  std::uint64_t late = 0;                 ///< late or reordered frames dropped
+  std::uint64_t resyncs = 0;              ///< sequence tracking restarted after a silence
+  std::uint64_t overruns = 0;             ///< cycles whose output left after their deadline
+  std::uint64_t frames_rx = 0;            ///< frames read from the socket
+  std::uint64_t frames_rejected = 0;      ///< frames the codec rejected (wrong DLC, RTR, FD, ...)
+  std::uint64_t frames_tx = 0;            ///< force frames written
+  std::uint64_t tx_dropped = 0;           ///< force frames dropped: socket full (EAGAIN/ENOBUFS)
+  std::uint64_t rx_dropped_kernel = 0;    ///< SO_RXQ_OVFL: frames the kernel dropped for us
+  std::uint64_t error_frames = 0;         ///< CAN error frames
+  std::uint64_t bus_off = 0;              ///< bus-off events
+  std::uint64_t link_downs = 0;           ///< interface went down or away
+  std::uint64_t reopens = 0;              ///< socket re-opened after the interface came back
+  std::uint64_t out_of_distribution = 0;  ///< cycles with either jaw flagged out of distribution
+  std::uint64_t model_swaps = 0;          ///< hot reloads applied
+  std::uint64_t wakeups = 0;              ///< loop iterations
+};
+
+/// A single-writer seqlock over a value made of 64-bit words. The writer never waits; a reader retries while
+/// a publish is in progress, so it gets the value of one publish, never a mix of two. Every word is a relaxed
+/// atomic and the sequence orders them (release stores, acquire loads), so there is no data race in the C++
+/// sense and ThreadSanitizer has nothing to report.
+template <typename T>
+class Seqlock {
+  static_assert(std::is_trivially_copyable_v<T> && sizeof(T) % sizeof(std::uint64_t) == 0,
+                "a Seqlock value is copied as 64-bit words");
+  static constexpr std::size_t kWords = sizeof(T) / sizeof(std::uint64_t);
+
+ public:
+  /// The one writer (real-time: no allocation, no system call, never blocks).
+  void publish(const T& value) noexcept {
+    const auto w = std::bit_cast<std::array<std::uint64_t, kWords>>(value);
+    const std::uint64_t s = sequence_.load(std::memory_order_relaxed);
+    sequence_.store(s + 1, std::memory_order_relaxed);  // odd: a publish is in progress
+    // Release stores: a reader that sees any new word also sees the odd sequence on its second load.
+    for (std::size_t i = 0; i < kWords; ++i) words_[i].store(w[i], std::memory_order_release);
+    sequence_.store(s + 2, std::memory_order_release);
+  }
+
+  /// Any other thread: the last value published (T{} before the first).
+  [[nodiscard]] T read() const noexcept {
+    std::array<std::uint64_t, kWords> w;
+    for (;;) {
+      const std::uint64_t before = sequence_.load(std::memory_order_acquire);
+      if ((before & 1) == 0) {
+        // Acquire loads keep the second sequence load after them.
+        for (std::size_t i = 0; i < kWords; ++i) w[i] = words_[i].load(std::memory_order_acquire);
+        if (sequence_.load(std::memory_order_relaxed) == before) break;
+      }
+      std::this_thread::yield();  // the writer is mid-publish (a few dozen stores)
+    }
+    return std::bit_cast<T>(w);
+  }
+
+  /// Publishes so far (tests, and readers that want to know whether anything changed).
+  [[nodiscard]] std::uint64_t publishes() const noexcept {
+    return sequence_.load(std::memory_order_acquire) / 2;
+  }
+
+ private:
+  std::atomic<std::uint64_t> sequence_{0};
+  std::array<std::atomic<std::uint64_t>, kWords> words_{};
+};
+
+/// The loop's side of the real-time/housekeeping boundary: the one snapshot housekeeping reads.
+using LoopStatus = Seqlock<LoopSnapshot>;
 
 }  // namespace gripforce::daemon

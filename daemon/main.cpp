@@ -9,6 +9,7 @@
 #include <systemd/sd-daemon.h>
 #include <CLI/CLI.hpp>
 
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
@@ -40,50 +41,43 @@ constexpr int kExitRealtime = 5;  // a required real-time setting failed
 constexpr int kExitInternal = 6;  // an unexpected error at start-up or shut-down (out of memory, no thread)
 
 struct Shared {
-  gd::LoopCounters counters;
+  gd::LoopStatus status;  ///< the loop's counters, published by the loop as one snapshot
   std::unique_ptr<gd::LatencyHistogram> latency;
   std::unique_ptr<gd::LatencyHistogram> compute;
   std::unique_ptr<gd::FlightRecorder> recorder;
   gd::EstimatorExchange estimators;
   std::unique_ptr<est::Estimator> slots[2];  ///< the one in use and the spare a reload fills
-  bool degraded = false;
+  std::atomic<bool> degraded{false};         ///< set by the main thread after housekeeping started
 };
 
-std::string headline(const Shared& s) {
-  using C = gd::LoopCounters;
+// Housekeeping reads the loop only through Shared: the snapshot, the histograms (relaxed atomics) and the
+// dump flag; never the loop's own objects.
+std::string headline(const Shared& s, const gd::LoopSnapshot& c) {
   const auto lat = s.latency->summary();
   char buf[512];
   std::snprintf(
       buf, sizeof(buf),
       "cycles=%llu stale=%llu missed=%llu overruns=%llu ood=%llu rx=%llu rejected=%llu tx=%llu "
       "tx_dropped=%llu kernel_drops=%llu bus_off=%llu latency_us p50=%lld p99=%lld p99.9=%lld max=%lld%s",
-      static_cast<unsigned long long>(C::get(s.counters.cycles)),
-      static_cast<unsigned long long>(C::get(s.counters.stale)),
-      static_cast<unsigned long long>(C::get(s.counters.missed)),
-      static_cast<unsigned long long>(C::get(s.counters.overruns)),
-      static_cast<unsigned long long>(C::get(s.counters.out_of_distribution)),
-      static_cast<unsigned long long>(C::get(s.counters.frames_rx)),
-      static_cast<unsigned long long>(C::get(s.counters.frames_rejected)),
-      static_cast<unsigned long long>(C::get(s.counters.frames_tx)),
-      static_cast<unsigned long long>(C::get(s.counters.tx_dropped)),
-      static_cast<unsigned long long>(C::get(s.counters.rx_dropped_kernel)),
-      static_cast<unsigned long long>(C::get(s.counters.bus_off)), static_cast<long long>(lat.p50_us),
+      static_cast<unsigned long long>(c.cycles), static_cast<unsigned long long>(c.stale),
+      static_cast<unsigned long long>(c.missed), static_cast<unsigned long long>(c.overruns),
+      static_cast<unsigned long long>(c.out_of_distribution), static_cast<unsigned long long>(c.frames_rx),
+      static_cast<unsigned long long>(c.frames_rejected), static_cast<unsigned long long>(c.frames_tx),
+      static_cast<unsigned long long>(c.tx_dropped), static_cast<unsigned long long>(c.rx_dropped_kernel),
+      static_cast<unsigned long long>(c.bus_off), static_cast<long long>(lat.p50_us),
       static_cast<long long>(lat.p99_us), static_cast<long long>(lat.p999_us),
-      static_cast<long long>(lat.max_us), s.degraded ? " DEGRADED" : "");
+      static_cast<long long>(lat.max_us), s.degraded.load() ? " DEGRADED" : "");
   return buf;
 }
 
-void logFullStatistics(const Shared& s, const gd::Loop& loop) {
-  using C = gd::LoopCounters;
-  spdlog::info("statistics: {}", headline(s));
-  const auto& a = loop.assemblerCounters();
+void logFullStatistics(const Shared& s) {
+  const gd::LoopSnapshot c = s.status.read();
+  spdlog::info("statistics: {}", headline(s, c));
   spdlog::info(
-      "statistics: cycles complete={} stale={} duplicates={} late={} missed={} resyncs={} wakeups={} "
-      "model_swaps={} link_downs={} reopens={} error_frames={}",
-      C::get(s.counters.complete), C::get(s.counters.stale), C::get(s.counters.duplicates),
-      C::get(s.counters.late), a.missed_cycles, a.resyncs, C::get(s.counters.wakeups),
-      C::get(s.counters.model_swaps), C::get(s.counters.link_downs), C::get(s.counters.reopens),
-      C::get(s.counters.error_frames));
+      "statistics: cycles complete={} stale={} (deadline={} overtaken={}) duplicates={} late={} missed={} "
+      "resyncs={} wakeups={} model_swaps={} link_downs={} reopens={} error_frames={}",
+      c.complete, c.stale, c.stale_deadline, c.stale_overtaken, c.duplicates, c.late, c.missed, c.resyncs,
+      c.wakeups, c.model_swaps, c.link_downs, c.reopens, c.error_frames);
   for (const auto& [name, h] :
        {std::pair{"latency", s.latency.get()}, std::pair{"compute", s.compute.get()}}) {
     const auto x = h->summary();
@@ -175,7 +169,7 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
       return;
     }
     if (sig == SIGHUP) reloadModel(s, config, model_path, loop);
-    if (sig == SIGUSR1) logFullStatistics(s, loop);
+    if (sig == SIGUSR1) logFullStatistics(s);
     if (sig == SIGUSR2) dumpRecorder(s, config, "requested");
     switch (loop.takeDumpRequest()) {
       case gd::DumpReason::kBusOff:
@@ -191,12 +185,12 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
         break;
     }
     if (supervised) superviseLink(monitor, socket, last_bus);
-    const std::uint64_t wakeups = gd::LoopCounters::get(s.counters.wakeups);
+    const std::uint64_t wakeups = s.status.read().wakeups;
     if (watchdog && wakeups != last_wakeups) sd_notify(0, "WATCHDOG=1");  // only while the loop advances
     last_wakeups = wakeups;
     if (summary_period.count() > 0 && clock::now() >= next_summary) {
       next_summary += std::chrono::duration_cast<clock::duration>(summary_period);
-      const std::string line = headline(s);
+      const std::string line = headline(s, s.status.read());
       spdlog::info("{}", line);
       sd_notify(0, ("STATUS=" + line).c_str());
     }
@@ -282,8 +276,7 @@ static int run(int argc, char** argv) {
       std::make_unique<gd::LatencyHistogram>(static_cast<std::size_t>(config.statistics.histogram_max_us));
   s.compute =
       std::make_unique<gd::LatencyHistogram>(static_cast<std::size_t>(config.statistics.histogram_max_us));
-  gd::Loop loop(config,
-                gd::Loop::Parts{socket, *s.recorder, s.counters, *s.latency, *s.compute, s.estimators});
+  gd::Loop loop(config, gd::Loop::Parts{socket, *s.recorder, s.status, *s.latency, *s.compute, s.estimators});
   if (!loop.init(error)) {
     spdlog::critical("loop: {}", error);
     return kExitCan;
@@ -293,8 +286,8 @@ static int run(int argc, char** argv) {
 
   const gd::RealtimeReport rt = gd::applyRealtime(config.realtime);
   for (const auto& line : rt.failures) spdlog::warn("real-time: {}", line);
-  s.degraded = rt.degraded();
-  if (s.degraded && config.realtime.required) {
+  s.degraded.store(rt.degraded());
+  if (s.degraded.load() && config.realtime.required) {
     spdlog::critical("real-time settings are required ([realtime] required = true); exiting");
     loop.requestStop();
     keeper.join();
@@ -304,13 +297,14 @@ static int run(int argc, char** argv) {
   spdlog::info("gripforced {} on {}: {} model {}, period {} us, deadline {} periods{}", gripforce::kVersion,
                config.can.interface, gd::toString(config.estimator.kind), model_path,
                config.loop.control_period_us, config.loop.deadline_periods,
-               s.degraded ? ", DEGRADED (real-time settings failed)" : "");
+               s.degraded.load() ? ", DEGRADED (real-time settings failed)" : "");
   sd_notify(0, "READY=1");
-  sd_notifyf(0, "STATUS=running on %s%s", config.can.interface.c_str(), s.degraded ? " (degraded)" : "");
+  sd_notifyf(0, "STATUS=running on %s%s", config.can.interface.c_str(),
+             s.degraded.load() ? " (degraded)" : "");
 
   const std::uint64_t cycles = loop.run();
   keeper.join();
-  logFullStatistics(s, loop);
+  logFullStatistics(s);
   spdlog::info("stopped after {} cycles", cycles);
   return 0;
 }

@@ -7,8 +7,8 @@
 #include <sys/timerfd.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
-#include <cmath>
 #include <cstring>
 #include <ctime>
 
@@ -43,33 +43,8 @@ long long threadMinorFaults() noexcept {
 
 }  // namespace
 
-// Order matters for a lock-free hand-over. The loop publishes in_use_ before it clears offered_, so the other
-// side, seeing no pending offer (acquire), also sees which estimator is in use and never loads into it.
-bool EstimatorExchange::offer(est::Estimator* next) noexcept {
-  est::Estimator* expected = nullptr;
-  return offered_.compare_exchange_strong(expected, next, std::memory_order_acq_rel);
-}
-
-est::Estimator* EstimatorExchange::take() noexcept {
-  est::Estimator* next = offered_.load(std::memory_order_acquire);
-  if (next == nullptr) return nullptr;
-  in_use_.store(next, std::memory_order_release);
-  offered_.store(nullptr, std::memory_order_release);
-  return next;
-}
-
 Loop::Loop(const DaemonConfig& config, Parts parts)
-    : config_(config),
-      parts_(parts),
-      codec_(config.protocol),
-      assembler_(
-          static_cast<std::int64_t>(std::llround(config.loop.deadline_periods *
-                                                 static_cast<double>(config.loop.control_period_us) * 1e3)),
-          static_cast<std::int64_t>(std::llround(config.loop.resync_s * 1e9))),
-      processor_(codec_, static_cast<double>(config.loop.control_period_us) * 1e-6),
-      deadline_ns_(static_cast<std::int64_t>(std::llround(
-          config.loop.deadline_periods * static_cast<double>(config.loop.control_period_us) * 1e3))),
-      heartbeat_ns_(kHeartbeatNs) {}
+    : config_(config), parts_(parts), engine_(config, &parts.estimators), heartbeat_ns_(kHeartbeatNs) {}
 
 Loop::~Loop() {
   for (int fd : {epoll_fd_, timer_fd_, event_fd_}) {
@@ -95,7 +70,8 @@ bool Loop::init(std::string& error) {
       return false;
     }
   }
-  processor_.setEstimator(parts_.estimators.inUse());
+  engine_.setEstimator(parts_.estimators.inUse());
+  publish();
   return true;
 }
 
@@ -119,63 +95,30 @@ void Loop::armTimer(std::int64_t deadline_ns) noexcept {
   if (::timerfd_settime(timer_fd_, TFD_TIMER_ABSTIME, &spec, nullptr) == 0) armed_ns_ = deadline_ns;
 }
 
-void Loop::takeEstimator() noexcept {
-  est::Estimator* next = parts_.estimators.take();
-  if (next == nullptr) return;
-  processor_.setEstimator(next);
-  LoopCounters::bump(parts_.counters.model_swaps);
-}
-
-void Loop::emit(rt::CycleEvent event, const rt::MotorCycle& cycle) noexcept {
-  const std::int64_t start_ns = monotonicNs();
-  const est::CycleOutput& out = processor_.process(event, cycle, overran_previous_, 0.0, tx_);
+void Loop::sendOutbox(std::int64_t start_ns) noexcept {
+  rt::Outbox& out = engine_.outbox();
   // Latency field: from the cycle's last motor frame to now, just before the frames leave.
   const std::int64_t now_us = realtimeUs();
   const double latency_us =
-      cycle.last_frame_kernel_us > 0 ? static_cast<double>(now_us - cycle.last_frame_kernel_us) : 0.0;
-  processor_.setLatency(tx_, latency_us);
-  for (const auto& frame : tx_) {
+      out.last_frame_kernel_us > 0 ? static_cast<double>(now_us - out.last_frame_kernel_us) : 0.0;
+  for (drv::CanFrame& frame : out.frames) {
+    engine_.codec().setForceLatency(frame, latency_us);
+    if (drv::rt::send(parts_.socket, frame) == drv::CanStatus::kOk) {
+      ++io_.frames_tx;
+    } else {
+      ++io_.tx_dropped;
+    }
     drv::CanFrame sent = frame;
     sent.time_us = now_us;
-    const drv::CanStatus s = drv::rt::send(parts_.socket, frame);
-    if (s == drv::CanStatus::kOk) {
-      LoopCounters::bump(parts_.counters.frames_tx);
-    } else {
-      LoopCounters::bump(parts_.counters.tx_dropped);
-    }
     parts_.recorder.push(sent);
   }
   const std::int64_t end_ns = monotonicNs();
   parts_.compute.record((end_ns - start_ns) / 1000);
-  if (cycle.last_frame_kernel_us > 0) parts_.latency.record(realtimeUs() - cycle.last_frame_kernel_us);
-
-  // Overrun: the output left after the cycle's deadline. The next cycle's frames carry bit5.
-  overran_previous_ = end_ns > cycle.first_frame_ns + deadline_ns_;
-  if (overran_previous_) {
-    LoopCounters::bump(parts_.counters.overruns);
-    if (end_ns - overrun_window_start_ns_ > kNsPerS) {
-      overrun_window_start_ns_ = end_ns;
-      overruns_this_second_ = 0;
-    }
-    if (++overruns_this_second_ == static_cast<std::uint64_t>(config_.recorder.overrun_burst)) {
-      dump_request_.store(static_cast<std::uint8_t>(DumpReason::kOverruns), std::memory_order_release);
-    }
+  if (out.last_frame_kernel_us > 0) parts_.latency.record(realtimeUs() - out.last_frame_kernel_us);
+  if (engine_.onSent(end_ns) == rt::SendVerdict::kOverrunBurst) {
+    dump_request_.store(static_cast<std::uint8_t>(DumpReason::kOverruns), std::memory_order_release);
   }
-  for (const auto& j : out) {
-    if ((j.flags & est::est_flags::kOutOfDistribution) != 0) {
-      LoopCounters::bump(parts_.counters.out_of_distribution);
-      break;
-    }
-  }
-  LoopCounters::bump(parts_.counters.cycles);
-  if (event == rt::CycleEvent::kComplete) {
-    LoopCounters::bump(parts_.counters.complete);
-  } else {
-    LoopCounters::bump(parts_.counters.stale);
-  }
-  if (++cycles_ == kWarmupCycles) faults_at_warmup_ = threadMinorFaults();
-  // A new estimator is taken only here, between cycles.
-  takeEstimator();
+  if (engine_.counters().cycles == kWarmupCycles) faults_at_warmup_ = threadMinorFaults();
 }
 
 void Loop::drainSocket(std::int64_t now_ns) noexcept {
@@ -185,19 +128,11 @@ void Loop::drainSocket(std::int64_t now_ns) noexcept {
     std::size_t count = 0;
     const drv::CanStatus s = drv::rt::receive(parts_.socket, rx_, count);
     // Frames in rx_[0, count) are valid whatever the status: handle them before acting on it.
-    LoopCounters::bump(parts_.counters.frames_rx, count);
+    io_.frames_rx += count;
     for (std::size_t i = 0; i < count; ++i) {
-      const drv::CanFrame& frame = rx_[i];
-      parts_.recorder.push(frame);
-      drv::MotorFeedback motor;
-      const drv::DecodeStatus d = codec_.decodeMotor(frame, motor);
-      if (d != drv::DecodeStatus::kOk) {
-        // Sensor and our own force IDs are not inputs; everything else the filter let through is counted.
-        if (d != drv::DecodeStatus::kWrongKind) LoopCounters::bump(parts_.counters.frames_rejected);
-        continue;
-      }
-      const rt::CycleEvent e = assembler_.add(motor, now_ns, frame.time_us, cycle_);
-      if (e != rt::CycleEvent::kNone) emit(e, cycle_);
+      parts_.recorder.push(rx_[i]);
+      const std::int64_t start_ns = monotonicNs();
+      if (engine_.onFrame(rx_[i], now_ns) != rt::CycleEvent::kNone) sendOutbox(start_ns);
     }
     if (s == drv::CanStatus::kClosed) {
       went_down = true;
@@ -214,27 +149,47 @@ void Loop::drainSocket(std::int64_t now_ns) noexcept {
   if (went_down) linkDown();
   const std::uint32_t events = parts_.socket.errors().takeEvents();
   if ((events & drv::can_event::kBusOff) != 0) {
-    LoopCounters::bump(parts_.counters.bus_off);
+    ++io_.bus_off;
     if (config_.recorder.dump_on_fault) {
       dump_request_.store(static_cast<std::uint8_t>(DumpReason::kBusOff), std::memory_order_release);
     }
   }
 }
 
-void Loop::publishCounters() noexcept {
-  const rt::AssemblerCounters& a = assembler_.counters();
-  LoopCounters::set(parts_.counters.missed, a.missed_cycles);
-  LoopCounters::set(parts_.counters.duplicates, a.duplicates);
-  LoopCounters::set(parts_.counters.late, a.late);
+void Loop::publish() noexcept {
+  const rt::EngineCounters& e = engine_.counters();
+  const rt::AssemblerCounters& a = engine_.assemblerCounters();
   const drv::CanSocketStats& s = parts_.socket.stats();
-  LoopCounters::set(parts_.counters.rx_dropped_kernel, s.rx_kernel_drops);
-  LoopCounters::set(parts_.counters.error_frames, s.rx_error_frames);
+  LoopSnapshot snap;
+  snap.cycles = e.cycles;
+  snap.complete = e.complete;
+  snap.stale = e.stale;
+  snap.stale_deadline = a.stale_deadline;
+  snap.stale_overtaken = a.stale_overtaken;
+  snap.missed = a.missed_cycles;
+  snap.duplicates = a.duplicates;
+  snap.late = a.late;
+  snap.resyncs = a.resyncs;
+  snap.overruns = e.overruns;
+  snap.frames_rx = io_.frames_rx;
+  snap.frames_rejected = e.frames_rejected;
+  snap.frames_tx = io_.frames_tx;
+  snap.tx_dropped = io_.tx_dropped;
+  snap.rx_dropped_kernel = s.rx_kernel_drops;
+  snap.error_frames = s.rx_error_frames;
+  snap.bus_off = io_.bus_off;
+  snap.link_downs = io_.link_downs;
+  snap.reopens = io_.reopens;
+  snap.out_of_distribution = e.out_of_distribution;
+  snap.model_swaps = e.model_swaps;
+  snap.wakeups = io_.wakeups;
+  parts_.status.publish(snap);
 }
 
 void Loop::linkDown() noexcept {
   if (link_down_) return;
   link_down_ = true;
-  LoopCounters::bump(parts_.counters.link_downs);
+  ++io_.link_downs;
   // Stop polling the dead socket (it would report EPOLLERR at every wake-up); the heartbeat retries.
   ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, socket_fd_, nullptr);
 }
@@ -248,17 +203,17 @@ void Loop::tryReopen() noexcept {
   ev.data.fd = socket_fd_;
   if (::epoll_ctl(epoll_fd_, EPOLL_CTL_ADD, socket_fd_, &ev) != 0) return;
   link_down_ = false;
-  LoopCounters::bump(parts_.counters.reopens);
-  assembler_.reset();
+  ++io_.reopens;
+  engine_.resetAssembly();
 }
 
 std::uint64_t Loop::run() {
   std::array<epoll_event, kEpollEvents> events{};
   next_heartbeat_ns_ = monotonicNs() + heartbeat_ns_;
   while (!stop_.load(std::memory_order_acquire)) {
-    armTimer(std::min(assembler_.nextDeadlineNs(), next_heartbeat_ns_));
+    armTimer(std::min(engine_.nextDeadlineNs(), next_heartbeat_ns_));
     const int n = ::epoll_wait(epoll_fd_, events.data(), kEpollEvents, -1);
-    LoopCounters::bump(parts_.counters.wakeups);
+    ++io_.wakeups;
     const std::int64_t now_ns = monotonicNs();
     for (int i = 0; i < n; ++i) {
       const int fd = events[static_cast<std::size_t>(i)].data.fd;
@@ -276,13 +231,13 @@ std::uint64_t Loop::run() {
       drainSocket(now_ns);
     }
     const std::int64_t after_ns = monotonicNs();
-    if (assembler_.poll(after_ns, cycle_) != rt::CycleEvent::kNone) emit(rt::CycleEvent::kStale, cycle_);
+    if (engine_.onTick(after_ns) != rt::CycleEvent::kNone) sendOutbox(after_ns);
     if (after_ns >= next_heartbeat_ns_) next_heartbeat_ns_ = after_ns + heartbeat_ns_;
-    takeEstimator();
-    publishCounters();
+    publish();  // between cycles
   }
   if (faults_at_warmup_ >= 0) faults_after_warmup_.store(threadMinorFaults() - faults_at_warmup_);
-  return cycles_;
+  publish();
+  return engine_.counters().cycles;
 }
 
 }  // namespace gripforce::daemon

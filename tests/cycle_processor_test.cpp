@@ -161,15 +161,29 @@ TEST(CycleProcessor, overrunAndEstimatorFlagsAreCarried) {
   EXPECT_NE(l.flags & drv::force_flags::kValid, 0);
 }
 
-TEST(CycleProcessor, latencyByteIsSetAfterEncoding) {
+TEST(CycleProcessor, latencyIsEncodedIntoBothFramesAndSaturates) {
   drv::Codec codec;
   CycleProcessor p(codec, 1e-3);
   ForceFrames frames;
-  (void)p.process(CycleEvent::kComplete, cycle(5, 0.1, 0.1), false, 0.0, frames);
-  p.setLatency(frames, 123.0);
-  EXPECT_EQ(frames[0].data[7], 12);
-  p.setLatency(frames, 1e6);
-  EXPECT_EQ(frames[1].data[7], 255);
+  (void)p.process(CycleEvent::kComplete, cycle(5, 0.1, 0.1), false, 123.0, frames);
+  EXPECT_DOUBLE_EQ(decode(frames[0]).latency_us, 120.0);  // 12 bits of 10 µs
+  EXPECT_DOUBLE_EQ(decode(frames[1]).latency_us, 120.0);
+  (void)p.process(CycleEvent::kComplete, cycle(6, 0.1, 0.1), false, 1e6, frames);
+  EXPECT_DOUBLE_EQ(decode(frames[1]).latency_us, 2550.0);  // 255 bits
+}
+
+TEST(CycleProcessor, returnedFlagsAreTheFlagsAsSent) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  // 40 N left does not fit the ±32.767 N field: the frame is clamped, and the returned estimate says so.
+  const est::CycleOutput& out = p.process(CycleEvent::kComplete, cycle(5, 4.0, 0.1), true, 0.0, frames);
+  for (std::size_t j = 0; j < 2; ++j) EXPECT_EQ(out[j].flags, decode(frames[j]).flags) << "jaw " << j;
+  EXPECT_NE(out[0].flags & drv::force_flags::kClamped, 0);
+  EXPECT_EQ(out[1].flags & drv::force_flags::kClamped, 0);
+  EXPECT_NE(out[1].flags & drv::force_flags::kOverrun, 0);
 }
 
 TEST(CycleProcessor, processDoesNotAllocate) {

@@ -40,9 +40,9 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
       << socket.describeLastError() << " (run in tools/with-vcan)";
 
   daemon::FlightRecorder recorder(60'000);
-  daemon::LoopCounters counters;
+  daemon::LoopStatus status;
   daemon::LatencyHistogram latency(10'000), compute(10'000);
-  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, counters, latency, compute, exchange});
+  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, status, latency, compute, exchange});
   ASSERT_TRUE(loop.init(error)) << error;
 
   // Motor frames of a simulated recording, repeated with a running sequence number.
@@ -64,7 +64,7 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
       // At most 16 cycles (64 frames, well inside the socket's receive queue) ahead of the loop: a flood
       // would only measure drops. Sleeping, not spinning: UML has one CPU and every sched_yield is a slow
       // system call.
-      while (daemon::LoopCounters::get(counters.cycles) + 16 < k) {
+      while (status.read().cycles + 16 < k) {
         std::this_thread::sleep_for(std::chrono::microseconds(200));
       }
       for (std::size_t i = 0; i < 4; ++i) {
@@ -75,8 +75,8 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
         while (drv::rt::send(tx, f) == drv::CanStatus::kWouldBlock) std::this_thread::yield();
       }
     }
-    while (daemon::LoopCounters::get(counters.cycles) < kCycles &&
-           daemon::LoopCounters::get(counters.wakeups) < 50 * kCycles) {
+    for (daemon::LoopSnapshot c = status.read(); c.cycles < kCycles && c.wakeups < 50 * kCycles;
+         c = status.read()) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     loop.requestStop();
@@ -89,19 +89,19 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
   const std::size_t allocations = scope.count();
   sender.join();
 
+  const daemon::LoopSnapshot c = status.read();
   std::printf(
       "cycles %llu (complete %llu, stale %llu), kernel drops %llu, allocations in the loop %zu, "
       "minor faults after warm-up %lld, compute p50 %lld us\n",
-      static_cast<unsigned long long>(cycles),
-      static_cast<unsigned long long>(daemon::LoopCounters::get(counters.complete)),
-      static_cast<unsigned long long>(daemon::LoopCounters::get(counters.stale)),
-      static_cast<unsigned long long>(daemon::LoopCounters::get(counters.rx_dropped_kernel)), allocations,
-      loop.minorFaultsAfterWarmup(), static_cast<long long>(compute.summary().p50_us));
+      static_cast<unsigned long long>(cycles), static_cast<unsigned long long>(c.complete),
+      static_cast<unsigned long long>(c.stale), static_cast<unsigned long long>(c.rx_dropped_kernel),
+      allocations, loop.minorFaultsAfterWarmup(), static_cast<long long>(compute.summary().p50_us));
   EXPECT_GE(cycles, kCycles);
   EXPECT_EQ(allocations, 0u) << "the loop allocated";
   EXPECT_EQ(loop.minorFaultsAfterWarmup(), 0) << "the loop page-faulted after warm-up";
   // Stale cycles are allowed (a guest may preempt the sender inside a cycle for longer than the deadline);
   // they are counted, and most cycles must be complete for the counts above to mean anything.
-  EXPECT_EQ(daemon::LoopCounters::get(counters.complete) + daemon::LoopCounters::get(counters.stale), cycles);
-  EXPECT_GE(daemon::LoopCounters::get(counters.complete), kCycles * 9 / 10);
+  EXPECT_EQ(c.cycles, cycles) << "the last snapshot is the loop's final count";
+  EXPECT_EQ(c.complete + c.stale, cycles);
+  EXPECT_GE(c.complete, kCycles * 9 / 10);
 }

@@ -12,8 +12,7 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "daemon/cycle_assembler.hpp"
-#include "daemon/cycle_processor.hpp"
+#include "daemon/cycle_engine.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -34,34 +33,18 @@ EstimateRow rowOf(const daemon::rt::ForceFrames& frames, const drv::Codec& codec
 
 std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& records,
                                        const daemon::DaemonConfig& config, est::Estimator* estimator) {
-  const drv::Codec codec(config.protocol);
-  const double period_us = static_cast<double>(config.loop.control_period_us);
-  daemon::rt::CycleAssembler assembler(
-      static_cast<std::int64_t>(std::llround(config.loop.deadline_periods * period_us * 1e3)),
-      static_cast<std::int64_t>(std::llround(config.loop.resync_s * 1e9)));
-  daemon::rt::CycleProcessor processor(codec, period_us * 1e-6);
-  processor.setEstimator(estimator);
+  // The daemon's engine with the log's times for the clock; no send time, so no overrun (bit5) and latency 0.
+  daemon::rt::CycleEngine engine(config);
+  engine.setEstimator(estimator);
   std::vector<EstimateRow> out;
-  daemon::rt::MotorCycle cycle;
-  daemon::rt::ForceFrames frames;
-  auto emit = [&](daemon::rt::CycleEvent e, std::int64_t time_us) {
-    (void)processor.process(e, cycle, false, 0.0, frames);
-    out.push_back(rowOf(frames, codec, time_us));
-  };
   for (const drv::CandumpRecord& r : records) {
-    const std::int64_t now_ns = r.frame.time_us * 1000;
-    // As the daemon: a deadline that passed before this frame arrived is handled first.
-    if (assembler.poll(now_ns, cycle) != daemon::rt::CycleEvent::kNone)
-      emit(daemon::rt::CycleEvent::kStale, r.frame.time_us);
-    drv::MotorFeedback motor;
-    if (codec.decodeMotor(r.frame, motor) != drv::DecodeStatus::kOk) continue;
-    const daemon::rt::CycleEvent e = assembler.add(motor, now_ns, r.frame.time_us, cycle);
-    if (e != daemon::rt::CycleEvent::kNone) emit(e, r.frame.time_us);
+    if (engine.onFrame(r.frame, r.frame.time_us * 1000) != daemon::rt::CycleEvent::kNone)
+      out.push_back(rowOf(engine.outbox().frames, engine.codec(), r.frame.time_us));
   }
-  const std::int64_t end_ns = assembler.nextDeadlineNs();
-  if (end_ns != daemon::rt::kNoDeadline && assembler.poll(end_ns, cycle) != daemon::rt::CycleEvent::kNone) {
-    emit(daemon::rt::CycleEvent::kStale, end_ns / 1000);
-  }
+  // The log ends: a cycle still pending goes stale at its deadline.
+  const std::int64_t end_ns = engine.nextDeadlineNs();
+  if (end_ns != daemon::rt::kNoDeadline && engine.onTick(end_ns) != daemon::rt::CycleEvent::kNone)
+    out.push_back(rowOf(engine.outbox().frames, engine.codec(), end_ns / 1000));
   return out;
 }
 

@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MIT
 #pragma once
 // Offline evaluation: run an estimator over a log exactly as gripforced does (the daemon's own cycle
-// assembler and processor), or read the force frames gripforced wrote into a capture, and score either
+// engine), or read the force frames gripforced wrote into a capture, and score either
 // against the truth with the statistics of the seed's Table II (mean, SD, 99th percentile and maximum of the
 // absolute error).
 #include <array>
@@ -24,8 +24,9 @@ struct EstimateRow {
   std::array<drv::CanFrame, drv::kJawCount> frames{};    ///< as sent (0x210, 0x211)
 };
 
-/// Runs `estimator` (nullptr = none: degraded outputs) over the motor frames of `records` with the daemon's
-/// CycleAssembler and CycleProcessor, the log's timestamps standing in for the clock. Byte 7 (latency) is 0.
+/// Runs `estimator` (nullptr = none: degraded outputs) over the frames of `records` with the daemon's
+/// CycleEngine, the log's timestamps standing in for the clock. Byte 7 (latency) and flag bit5 (overrun) are
+/// 0.
 [[nodiscard]] std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& records,
                                                      const daemon::DaemonConfig& config,
                                                      est::Estimator* estimator);
