@@ -6,12 +6,16 @@
 //
 // Each slot is a tiny seqlock: its stamp is odd while the loop writes it and 2·(index + 1) when done. A
 // reader keeps a slot only if the stamp is the same even value before and after its copy, so a slot
-// overwritten during the snapshot is dropped rather than torn.
+// overwritten during the snapshot is dropped rather than torn. The frame is held as atomic 64-bit words
+// (release stores, acquire loads), so a concurrent copy is no data race (ThreadSanitizer-clean) and costs the
+// loop plain moves on x86.
+#include <array>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "drivers/can_frame.hpp"
@@ -37,9 +41,12 @@ class FlightRecorder {
   [[nodiscard]] long long dump(const std::string& path, const std::string& iface, std::string& error) const;
 
  private:
+  static_assert(std::is_trivially_copyable_v<drv::CanFrame> && sizeof(drv::CanFrame) % 8 == 0,
+                "a slot holds a frame as 64-bit words");
+  static constexpr std::size_t kFrameWords = sizeof(drv::CanFrame) / 8;
   struct Slot {
     std::atomic<std::uint64_t> stamp{0};
-    drv::CanFrame frame{};
+    std::array<std::atomic<std::uint64_t>, kFrameWords> words{};
   };
   std::size_t capacity_;
   std::unique_ptr<Slot[]> slots_;
