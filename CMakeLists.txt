@@ -4,6 +4,7 @@ project(gripforce VERSION 0.1.0 DESCRIPTION "Sensorless grip force estimation" L
 
 option(GRIPFORCE_WERROR "Treat compiler warnings as errors (CI)" OFF)
 option(GRIPFORCE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(GRIPFORCE_TSAN "Build with ThreadSanitizer (docs/testing.md)" OFF)
 option(GRIPFORCE_BUILD_TESTS "Build the test suite" ON)
 
 # Every dependency is a Debian 12 package installed by tools/install-deps (docs/dependencies.md).
@@ -26,6 +27,13 @@ if(GRIPFORCE_SANITIZE)
   target_compile_options(gripforce_options INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=undefined
                                                      -fno-omit-frame-pointer)
   target_link_options(gripforce_options INTERFACE -fsanitize=address,undefined)
+endif()
+if(GRIPFORCE_TSAN)
+  if(GRIPFORCE_SANITIZE)
+    message(FATAL_ERROR "GRIPFORCE_TSAN and GRIPFORCE_SANITIZE exclude each other (one sanitizer runtime per build)")
+  endif()
+  target_compile_options(gripforce_options INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  target_link_options(gripforce_options INTERFACE -fsanitize=thread)
 endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <sstream>
 #include <string>
 #include <thread>
 
@@ -32,7 +33,33 @@ namespace {
 
 const std::string kBin = GRIPFORCE_BINARY_DIR;
 const std::string kData = kBin + "/test-data/daemon";
-constexpr int kPeriodUs = 4000;
+
+// A whole number from the environment, or `fallback` if unset; -1 if set but not a number in [lo, hi].
+long envNumber(const char* name, long fallback, long lo, long hi) {
+  const char* v = std::getenv(name);
+  if (v == nullptr || *v == '\0') return fallback;
+  char* end = nullptr;
+  const long n = std::strtol(v, &end, 10);
+  return *end == '\0' && n >= lo && n <= hi ? n : -1;
+}
+
+// One cycle per 4 ms, the whole replay log. Instrumented builds too slow for that in a guest (the tsan
+// preset; docs/testing.md) stretch the period with GRIPFORCE_DAEMON_VCAN_PERIOD_US and replay only the first
+// GRIPFORCE_DAEMON_VCAN_CYCLES cycles (at least 500: the fault test alters cycles 100 to 401).
+const long kPeriodUs = envNumber("GRIPFORCE_DAEMON_VCAN_PERIOD_US", 4000, 1000, 1'000'000);
+const long kMaxCycles = envNumber("GRIPFORCE_DAEMON_VCAN_CYCLES", 0, 500, 1'000'000);
+
+class Settings : public testing::Environment {
+ public:
+  void SetUp() override {
+    ASSERT_GT(kPeriodUs, 0) << "GRIPFORCE_DAEMON_VCAN_PERIOD_US must be a whole number of µs in [1000, 10^6]";
+    ASSERT_GE(kMaxCycles, 0) << "GRIPFORCE_DAEMON_VCAN_CYCLES must be a whole number >= 500";
+    if (kPeriodUs != 4000 || kMaxCycles != 0)
+      std::printf("daemon_vcan: period %ld us, cycles %s\n", kPeriodUs,
+                  kMaxCycles == 0 ? "all" : std::to_string(kMaxCycles).c_str());
+  }
+};
+[[maybe_unused]] testing::Environment* const kSettings = testing::AddGlobalTestEnvironment(new Settings);
 
 pid_t spawn(const std::string& command) {
   const pid_t pid = ::fork();
@@ -122,6 +149,15 @@ std::string pacedLog() {
                           "/replay.log --motor-only --period-us " + std::to_string(kPeriodUs) + " -o " + out +
                           " >/dev/null";
   EXPECT_EQ(std::system(cmd.c_str()), 0);
+  if (kMaxCycles > 0) {
+    // Motor frames only: four per cycle.
+    auto records = drv::readCandumpLog(out);
+    if (records.size() > static_cast<std::size_t>(kMaxCycles) * 4) records.resize(kMaxCycles * 4);
+    drv::CandumpWriter w;
+    EXPECT_TRUE(w.open(out)) << w.error();
+    for (const auto& r : records) EXPECT_TRUE(w.write(r.frame, r.ifaceName()));
+    EXPECT_TRUE(w.close());
+  }
   return out;
 }
 
@@ -146,7 +182,7 @@ Comparison compare(const std::vector<cli::EstimateRow>& live,
   Comparison r;
   std::vector<std::uint8_t> seqs;
   for (const auto& row : reference) seqs.push_back(row.sequence);
-  const std::vector<long> placed = cli::placeOutputs(live, seqs, kPeriodUs);
+  const std::vector<long> placed = cli::placeOutputs(live, seqs, static_cast<double>(kPeriodUs));
   int previous_seq = -1;
   for (std::size_t i = 0; i < live.size(); ++i) {
     const cli::EstimateRow& row = live[i];
@@ -291,4 +327,51 @@ TEST(Gripforced, goodModelOnSighupIsSwappedBetweenCycles) {
   const Comparison c = compare(live, reference);
   EXPECT_GE(c.valid, reference.size() * 8 / 10);
   EXPECT_EQ(c.equal, c.valid);
+}
+
+TEST(Gripforced, statisticsOnSigusr1DuringTheReplayAreOneConsistentSnapshot) {
+  const std::string log = pacedLog();
+  std::string err;
+  std::thread asker;
+  // 20 requests 100 ms apart, all within the replay (≥ 2 s at any pacing): housekeeping reads the loop's
+  // counters while the loop counts, which is what the snapshot is for (and what the tsan preset checks).
+  const auto live = runDaemon(writeConfig(kData + "/gp2.gpm"), log, err, [&](pid_t d) {
+    asker = std::thread([d] {
+      for (int i = 0; i < 20; ++i) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        ::kill(d, SIGUSR1);
+      }
+    });
+  });
+  if (asker.joinable()) asker.join();
+  EXPECT_FALSE(live.empty());
+  // Each SIGUSR1 (and the final statistics) logs the headline, then the cycle counters, of one snapshot.
+  std::istringstream lines(err);
+  std::string line;
+  unsigned long long cycles = 0, stale = 0, previous = 0;
+  int blocks = 0;
+  bool have_headline = false;
+  while (std::getline(lines, line)) {
+    unsigned long long c = 0, s = 0, complete = 0, stale2 = 0, deadline = 0, overtaken = 0;
+    const auto at = line.find("statistics: ");
+    if (at == std::string::npos) continue;
+    const char* text = line.c_str() + at;
+    if (std::sscanf(text, "statistics: cycles=%llu stale=%llu", &c, &s) == 2) {
+      cycles = c;
+      stale = s;
+      have_headline = true;
+    } else if (std::sscanf(text, "statistics: cycles complete=%llu stale=%llu (deadline=%llu overtaken=%llu)",
+                           &complete, &stale2, &deadline, &overtaken) == 4) {
+      ASSERT_TRUE(have_headline) << line;
+      ++blocks;
+      EXPECT_EQ(complete + stale2, cycles) << "not one snapshot: " << line;
+      EXPECT_EQ(stale2, stale) << line;
+      EXPECT_EQ(deadline + overtaken, stale2) << line;
+      EXPECT_GE(cycles, previous) << "counters went back";
+      previous = cycles;
+      have_headline = false;
+    }
+  }
+  EXPECT_GE(blocks, 21) << "20 requested and the final statistics\n" << err;
+  EXPECT_GE(previous, live.size()) << "the final statistics count every cycle answered";
 }

@@ -7,6 +7,8 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdio>
+#include <cstdlib>
 #include <thread>
 
 #include "daemon/estimator_factory.hpp"
@@ -18,10 +20,23 @@ using namespace gripforce;
 
 namespace {
 const std::string kData = std::string(GRIPFORCE_BINARY_DIR) + "/test-data/daemon";
-constexpr std::uint64_t kCycles = 100'000;
+
+// 10⁵ cycles. GRIPFORCE_RT_LOOP_CYCLES lowers that for instrumented builds too slow for it in a guest (the
+// tsan preset sets it; docs/testing.md); 0 if it is not a number of at least 2000 (warm-up is 1000).
+std::uint64_t cyclesToRun() {
+  const char* v = std::getenv("GRIPFORCE_RT_LOOP_CYCLES");
+  if (v == nullptr || *v == '\0') return 100'000;
+  char* end = nullptr;
+  const unsigned long long n = std::strtoull(v, &end, 10);
+  return *end == '\0' && n >= 2000 ? n : 0;
+}
 }  // namespace
 
 TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
+  const std::uint64_t kCycles = cyclesToRun();
+  ASSERT_GT(kCycles, 0u) << "GRIPFORCE_RT_LOOP_CYCLES must be a whole number >= 2000";
+  if (kCycles != 100'000)
+    std::printf("GRIPFORCE_RT_LOOP_CYCLES: %llu cycles\n", static_cast<unsigned long long>(kCycles));
   daemon::DaemonConfig config;
   config.can.interface = "vcan0";
   config.realtime.priority = 0;  // no RT kernel here; the counts do not depend on it
@@ -98,7 +113,15 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
       allocations, loop.minorFaultsAfterWarmup(), static_cast<long long>(compute.summary().p50_us));
   EXPECT_GE(cycles, kCycles);
   EXPECT_EQ(allocations, 0u) << "the loop allocated";
+#if defined(__SANITIZE_THREAD__)
+  // ThreadSanitizer's runtime faults on the loop thread for its own bookkeeping of the synchronisation it
+  // models on file descriptors (two threads ping-ponging over a socketpair take ~240 minor faults per 19,000
+  // messages under -fsanitize=thread, 0 without): the count measures the instrumentation, not the loop. It is
+  // asserted in every other build (docs/testing.md).
+  std::printf("ThreadSanitizer build: the page-fault count above is not checked\n");
+#else
   EXPECT_EQ(loop.minorFaultsAfterWarmup(), 0) << "the loop page-faulted after warm-up";
+#endif
   // Stale cycles are allowed (a guest may preempt the sender inside a cycle for longer than the deadline);
   // they are counted, and most cycles must be complete for the counts above to mean anything.
   EXPECT_EQ(c.cycles, cycles) << "the last snapshot is the loop's final count";
