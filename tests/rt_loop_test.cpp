@@ -7,6 +7,8 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdio>
+#include <cstdlib>
 #include <thread>
 
 #include "daemon/estimator_factory.hpp"
@@ -18,10 +20,23 @@ using namespace gripforce;
 
 namespace {
 const std::string kData = std::string(GRIPFORCE_BINARY_DIR) + "/test-data/daemon";
-constexpr std::uint64_t kCycles = 100'000;
+
+// 10⁵ cycles. GRIPFORCE_RT_LOOP_CYCLES lowers that for instrumented builds too slow for it in a guest (the
+// tsan preset sets it; docs/testing.md); 0 if it is not a number of at least 2000 (warm-up is 1000).
+std::uint64_t cyclesToRun() {
+  const char* v = std::getenv("GRIPFORCE_RT_LOOP_CYCLES");
+  if (v == nullptr || *v == '\0') return 100'000;
+  char* end = nullptr;
+  const unsigned long long n = std::strtoull(v, &end, 10);
+  return *end == '\0' && n >= 2000 ? n : 0;
+}
 }  // namespace
 
 TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
+  const std::uint64_t kCycles = cyclesToRun();
+  ASSERT_GT(kCycles, 0u) << "GRIPFORCE_RT_LOOP_CYCLES must be a whole number >= 2000";
+  if (kCycles != 100'000)
+    std::printf("GRIPFORCE_RT_LOOP_CYCLES: %llu cycles\n", static_cast<unsigned long long>(kCycles));
   daemon::DaemonConfig config;
   config.can.interface = "vcan0";
   config.realtime.priority = 0;  // no RT kernel here; the counts do not depend on it
@@ -40,9 +55,9 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
       << socket.describeLastError() << " (run in tools/with-vcan)";
 
   daemon::FlightRecorder recorder(60'000);
-  daemon::LoopCounters counters;
+  daemon::LoopStatus status;
   daemon::LatencyHistogram latency(10'000), compute(10'000);
-  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, counters, latency, compute, exchange});
+  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, status, latency, compute, exchange});
   ASSERT_TRUE(loop.init(error)) << error;
 
   // Motor frames of a simulated recording, repeated with a running sequence number.
@@ -64,7 +79,7 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
       // At most 16 cycles (64 frames, well inside the socket's receive queue) ahead of the loop: a flood
       // would only measure drops. Sleeping, not spinning: UML has one CPU and every sched_yield is a slow
       // system call.
-      while (daemon::LoopCounters::get(counters.cycles) + 16 < k) {
+      while (status.read().cycles + 16 < k) {
         std::this_thread::sleep_for(std::chrono::microseconds(200));
       }
       for (std::size_t i = 0; i < 4; ++i) {
@@ -75,8 +90,8 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
         while (drv::rt::send(tx, f) == drv::CanStatus::kWouldBlock) std::this_thread::yield();
       }
     }
-    while (daemon::LoopCounters::get(counters.cycles) < kCycles &&
-           daemon::LoopCounters::get(counters.wakeups) < 50 * kCycles) {
+    for (daemon::LoopSnapshot c = status.read(); c.cycles < kCycles && c.wakeups < 50 * kCycles;
+         c = status.read()) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     loop.requestStop();
@@ -89,19 +104,27 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
   const std::size_t allocations = scope.count();
   sender.join();
 
+  const daemon::LoopSnapshot c = status.read();
   std::printf(
       "cycles %llu (complete %llu, stale %llu), kernel drops %llu, allocations in the loop %zu, "
       "minor faults after warm-up %lld, compute p50 %lld us\n",
-      static_cast<unsigned long long>(cycles),
-      static_cast<unsigned long long>(daemon::LoopCounters::get(counters.complete)),
-      static_cast<unsigned long long>(daemon::LoopCounters::get(counters.stale)),
-      static_cast<unsigned long long>(daemon::LoopCounters::get(counters.rx_dropped_kernel)), allocations,
-      loop.minorFaultsAfterWarmup(), static_cast<long long>(compute.summary().p50_us));
+      static_cast<unsigned long long>(cycles), static_cast<unsigned long long>(c.complete),
+      static_cast<unsigned long long>(c.stale), static_cast<unsigned long long>(c.rx_dropped_kernel),
+      allocations, loop.minorFaultsAfterWarmup(), static_cast<long long>(compute.summary().p50_us));
   EXPECT_GE(cycles, kCycles);
   EXPECT_EQ(allocations, 0u) << "the loop allocated";
+#if defined(__SANITIZE_THREAD__)
+  // ThreadSanitizer's runtime faults on the loop thread for its own bookkeeping of the synchronisation it
+  // models on file descriptors (two threads ping-ponging over a socketpair take ~240 minor faults per 19,000
+  // messages under -fsanitize=thread, 0 without): the count measures the instrumentation, not the loop. It is
+  // asserted in every other build (docs/testing.md).
+  std::printf("ThreadSanitizer build: the page-fault count above is not checked\n");
+#else
   EXPECT_EQ(loop.minorFaultsAfterWarmup(), 0) << "the loop page-faulted after warm-up";
+#endif
   // Stale cycles are allowed (a guest may preempt the sender inside a cycle for longer than the deadline);
   // they are counted, and most cycles must be complete for the counts above to mean anything.
-  EXPECT_EQ(daemon::LoopCounters::get(counters.complete) + daemon::LoopCounters::get(counters.stale), cycles);
-  EXPECT_GE(daemon::LoopCounters::get(counters.complete), kCycles * 9 / 10);
+  EXPECT_EQ(c.cycles, cycles) << "the last snapshot is the loop's final count";
+  EXPECT_EQ(c.complete + c.stale, cycles);
+  EXPECT_GE(c.complete, kCycles * 9 / 10);
 }
