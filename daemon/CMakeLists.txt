@@ -15,7 +15,7 @@ set(GRIPFORCE_DAEMON_CORE_SOURCES ${core_sources} PARENT_SCOPE)
 set(GRIPFORCE_DAEMON_SOURCES ${daemon_sources} PARENT_SCOPE)
 
 add_executable(gripforced main.cpp ${daemon_sources})
-target_include_directories(gripforced PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
-target_link_libraries(gripforced PRIVATE gripforce_estimators gripforce_drivers CLI11::CLI11 spdlog::spdlog
+target_include_directories(gripforced PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(gripforced PRIVATE gripforce_version gripforce_estimators gripforce_drivers CLI11::CLI11 spdlog::spdlog
                                          PkgConfig::SYSTEMD Threads::Threads gripforce_options)
 install(TARGETS gripforced RUNTIME DESTINATION sbin)

@@ -6,8 +6,8 @@
 
 namespace gripforce::daemon::rt {
 namespace {
-drv::EstimatorId protocolId(const est::Estimator* e) {
-  return e == nullptr ? drv::EstimatorId::kNone : static_cast<drv::EstimatorId>(e->kind());
+est::EstimatorKind protocolId(const est::Estimator* e) {
+  return e == nullptr ? est::EstimatorKind::kNone : e->kind();
 }
 }  // namespace
 
@@ -64,7 +64,7 @@ const est::CycleOutput& CycleProcessor::process(CycleEvent event, const MotorCyc
     }
   }
 
-  const drv::EstimatorId id = protocolId(estimator_);
+  const est::EstimatorKind id = protocolId(estimator_);
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
     drv::ForceEstimate fe;
     fe.force_n = out_[j].force_n;

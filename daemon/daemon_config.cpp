@@ -3,6 +3,9 @@
 
 #include <net/if.h>
 
+#include <string_view>
+#include <vector>
+
 #include "drivers/config_toml.hpp"
 
 namespace gripforce::daemon {
@@ -25,9 +28,13 @@ DaemonConfig fromTable(drv::ConfigTable root) {
   }
   {
     drv::ConfigTable t = root.table("estimator");
-    c.estimator.kind =
-        static_cast<EstimatorChoice>(t.readChoice("kind", {"gp2", "gp3", "gp2ukf", "gp3ukf", "dynamic_ukf"},
-                                                  static_cast<std::size_t>(c.estimator.kind)));
+    std::vector<std::string_view> names;
+    std::size_t current = 0;
+    for (std::size_t i = 0; i < est::kEstimatorKinds.size(); ++i) {
+      names.push_back(est::toString(est::kEstimatorKinds[i]));
+      if (est::kEstimatorKinds[i] == c.estimator.kind) current = i;
+    }
+    c.estimator.kind = est::kEstimatorKinds[t.readChoice("kind", names, current)];
     t.read("model_path", c.estimator.model_path);
     t.read("float32_variance", c.estimator.float32_variance);
   }
@@ -61,7 +68,7 @@ DaemonConfig fromTable(drv::ConfigTable root) {
     t.read("bounding_omega", c.dynamic_ukf.bounding.omega, 0.0, 1.0);
     t.read("bounding_torque_lowpass_s", c.dynamic_ukf.bounding.torque_lowpass_s, 0.0, 10.0);
     t.read("max_dt_s", c.dynamic_ukf.max_dt_s, 1e-4, 10.0);
-    if (const std::string why = est::validate(c.dynamic_ukf); !why.empty()) {
+    if (const std::string why = est::validateDynamicUkfConfig(c.dynamic_ukf); !why.empty()) {
       throw drv::ConfigError(t.where("") + ": " + why);
     }
   }
@@ -111,22 +118,6 @@ DaemonConfig loadDaemonConfig(const std::string& path) {
 
 DaemonConfig parseDaemonConfig(const std::string& text, const std::string& path) {
   return fromTable(drv::ConfigTable::parseText(text, path));
-}
-
-const char* toString(EstimatorChoice choice) {
-  switch (choice) {
-    case EstimatorChoice::kGp2:
-      return "gp2";
-    case EstimatorChoice::kGp3:
-      return "gp3";
-    case EstimatorChoice::kGp2Ukf:
-      return "gp2ukf";
-    case EstimatorChoice::kGp3Ukf:
-      return "gp3ukf";
-    case EstimatorChoice::kDynamicUkf:
-      return "dynamic_ukf";
-  }
-  return "?";
 }
 
 }  // namespace gripforce::daemon

@@ -16,10 +16,8 @@ struct CanConfig {
   bool receive_fd_frames = false;  ///< accept CAN FD frames on the socket (they are counted and ignored)
 };
 
-enum class EstimatorChoice : std::uint8_t { kGp2, kGp3, kGp2Ukf, kGp3Ukf, kDynamicUkf };
-
 struct EstimatorConfig {
-  EstimatorChoice kind = EstimatorChoice::kGp2;         ///< which estimator runs
+  est::EstimatorKind kind = est::EstimatorKind::kGp2;   ///< which estimator runs (est::toString names)
   std::string model_path = "/etc/gripforce/model.gpm";  ///< frozen GP model (all GP-based estimators)
   bool float32_variance = false;  ///< float32 variance factor: half the memory traffic, bounded error
 };
@@ -66,7 +64,5 @@ struct DaemonConfig {
 [[nodiscard]] DaemonConfig loadDaemonConfig(const std::string& path);
 /// The same from text (tests).
 [[nodiscard]] DaemonConfig parseDaemonConfig(const std::string& text, const std::string& path);
-
-[[nodiscard]] const char* toString(EstimatorChoice choice);
 
 }  // namespace gripforce::daemon

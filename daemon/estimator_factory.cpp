@@ -14,21 +14,22 @@ bool loadGpModel(const DaemonConfig& config, const std::string& path, est::GpMod
                  std::string& error) {
   if (!drv::readModelFile(path, model, error)) return false;
   // GP2UKF runs on a GP2 model, GP3UKF on a GP3 model.
-  const bool want_gp3 =
-      config.estimator.kind == EstimatorChoice::kGp3 || config.estimator.kind == EstimatorChoice::kGp3Ukf;
-  const bool is_gp3 = model.features.kind == est::EstimatorKind::kGp3;
-  if (want_gp3 != is_gp3) {
-    error = path + ": the model is " + (is_gp3 ? "gp3" : "gp2") + " but [estimator] kind = \"" +
-            toString(config.estimator.kind) + "\" needs a " + (want_gp3 ? "gp3" : "gp2") + " model";
+  const est::EstimatorKind wanted = est::gpModelKind(config.estimator.kind);
+  if (model.features.kind != wanted) {
+    error = path + ": the model is " + est::toString(model.features.kind) + " but [estimator] kind = \"" +
+            est::toString(config.estimator.kind) + "\" needs a " + est::toString(wanted) + " model";
     return false;
   }
-  for (std::size_t j = 0; j < est::kJaws; ++j) {
-    if (model.features.jaw_motor[j] != config.protocol.jaw_motor[j]) {
-      error = path + ": the model was trained with jaw " + std::to_string(j) + " on motor " +
-              std::to_string(model.features.jaw_motor[j]) + " but [protocol] maps it to motor " +
-              std::to_string(config.protocol.jaw_motor[j]);
-      return false;
-    }
+  // The model's inputs are the motors it was trained on: the one instrument map must be the same.
+  const est::InstrumentMap& trained = model.features.instrument;
+  const est::InstrumentMap& wired = config.protocol.instrument;
+  if (trained != wired) {
+    error = path + ": the model was trained with jaw motors " + std::to_string(trained.jaw_motor[0]) + ", " +
+            std::to_string(trained.jaw_motor[1]) + " and wrist motor " + std::to_string(trained.wrist_motor) +
+            " but [protocol] maps jaw_left_motor = " + std::to_string(wired.jaw_motor[0]) +
+            ", jaw_right_motor = " + std::to_string(wired.jaw_motor[1]) +
+            ", wrist_motor = " + std::to_string(wired.wrist_motor);
+    return false;
   }
   return true;
 }
@@ -41,18 +42,18 @@ est::GpVarianceMode varianceMode(const DaemonConfig& config) {
 
 std::unique_ptr<est::Estimator> buildEstimator(const DaemonConfig& config, const std::string& model_path,
                                                std::string& error) {
-  if (config.estimator.kind == EstimatorChoice::kDynamicUkf) {
+  if (config.estimator.kind == est::EstimatorKind::kDynamicUkf) {
     // Physical parameters from [dynamic_ukf]; no model file.
-    if (const std::string why = est::validate(config.dynamic_ukf); !why.empty()) {
+    if (const std::string why = est::validateDynamicUkfConfig(config.dynamic_ukf); !why.empty()) {
       error = "[dynamic_ukf] " + why;
       return nullptr;
     }
-    return std::make_unique<est::DynamicUkf>(config.dynamic_ukf);
+    return std::make_unique<est::DynamicUkf>(config.dynamic_ukf, config.protocol.instrument);
   }
   est::GpModel model;
   if (!loadGpModel(config, model_path, model, error)) return nullptr;
-  if (config.estimator.kind == EstimatorChoice::kGp2Ukf ||
-      config.estimator.kind == EstimatorChoice::kGp3Ukf) {
+  if (config.estimator.kind == est::EstimatorKind::kGp2Ukf ||
+      config.estimator.kind == est::EstimatorKind::kGp3Ukf) {
     auto ukf = std::make_unique<est::GpUkf>();
     if (!ukf->load(model, varianceMode(config), config.gp_ukf, error)) {
       error = model_path + ": " + error;

@@ -25,7 +25,7 @@
 #include "drivers/can_socket.hpp"
 #include "drivers/config_toml.hpp"
 #include "drivers/link_monitor.hpp"
-#include "tools/version.hpp"
+#include "gripforce/version.hpp"
 
 namespace gd = gripforce::daemon;
 namespace drv = gripforce::drv;
@@ -255,7 +255,7 @@ static int run(int argc, char** argv) {
   }
   if (check_only) {
     std::printf("%s: configuration OK; %s: model OK (%s)\n", config_path.c_str(), model_path.c_str(),
-                gd::toString(config.estimator.kind));
+                est::toString(config.estimator.kind));
     return 0;
   }
   s.estimators.setInitial(s.slots[0].get());
@@ -302,7 +302,7 @@ static int run(int argc, char** argv) {
   }
 
   spdlog::info("gripforced {} on {}: {} model {}, period {} us, deadline {} periods{}", gripforce::kVersion,
-               config.can.interface, gd::toString(config.estimator.kind), model_path,
+               config.can.interface, est::toString(config.estimator.kind), model_path,
                config.loop.control_period_us, config.loop.deadline_periods,
                s.degraded ? ", DEGRADED (real-time settings failed)" : "");
   sd_notify(0, "READY=1");

@@ -167,11 +167,10 @@ void readProtocolConfig(ConfigTable& t, ProtocolConfig& c) {
   t.read("force_scale_n", c.force_scale_n, 1e-9, 1.0);
   t.read("sigma_scale_n", c.sigma_scale_n, 1e-9, 1.0);
   t.read("latency_scale_us", c.latency_scale_us, 1e-3, 1e6);
-  t.read("jaw_left_motor", c.jaw_motor[0], 0, kMotorCount - 1);
-  t.read("jaw_right_motor", c.jaw_motor[1], 0, kMotorCount - 1);
-  t.read("wrist_motor", c.wrist_motor, 0, kMotorCount - 1);
-  c.torque_source = static_cast<TorqueSource>(
-      t.readChoice("torque_source", {"current", "command"}, static_cast<std::size_t>(c.torque_source)));
+  est::InstrumentMap& m = c.instrument;
+  t.read("jaw_left_motor", m.jaw_motor[0], 0, kMotorCount - 1);
+  t.read("jaw_right_motor", m.jaw_motor[1], 0, kMotorCount - 1);
+  t.read("wrist_motor", m.wrist_motor, 0, kMotorCount - 1);
 
   // IDs must not collide: a collision would decode one frame kind as another.
   const std::uint32_t motors_end = c.motor_base_id + kMotorCount;
@@ -188,10 +187,10 @@ void readProtocolConfig(ConfigTable& t, ProtocolConfig& c) {
       }
     }
   }
-  if (c.jaw_motor[0] == c.jaw_motor[1]) {
+  if (m.jaw_motor[0] == m.jaw_motor[1]) {
     throw ConfigError(t.where("jaw_right_motor") + ": the two jaws must be driven by different motors");
   }
-  if (c.wrist_motor == c.jaw_motor[0] || c.wrist_motor == c.jaw_motor[1]) {
+  if (m.wrist_motor == m.jaw_motor[0] || m.wrist_motor == m.jaw_motor[1]) {
     throw ConfigError(t.where("wrist_motor") + ": the wrist motor cannot also drive a jaw");
   }
 }

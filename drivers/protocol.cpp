@@ -132,12 +132,6 @@ const char* toString(DecodeStatus status) {
   return "?";
 }
 
-std::uint64_t RejectCounters::total() const {
-  std::uint64_t sum = 0;
-  for (std::size_t i = 1; i < by_status.size(); ++i) sum += by_status[i];
-  return sum;
-}
-
 Codec::Codec(const ProtocolConfig& config) : config_(config) {}
 
 DecodeStatus Codec::classify(const CanFrame& frame, FrameKind& kind) const {
@@ -199,7 +193,7 @@ DecodeStatus Codec::decodeForce(const CanFrame& frame, Jaw& jaw, ForceEstimate& 
   out.sigma_n = sigma == kSigmaUnknown ? -1.0 : sigma * config_.sigma_scale_n;
   out.sequence = frame.data[force_layout::kSequence];
   out.flags = frame.data[force_layout::kFlags];
-  out.estimator = static_cast<EstimatorId>(frame.data[force_layout::kEstimator]);
+  out.estimator = static_cast<est::EstimatorKind>(frame.data[force_layout::kEstimator]);
   out.latency_us = frame.data[force_layout::kLatency] * config_.latency_scale_us;
   return DecodeStatus::kOk;
 }

@@ -7,44 +7,25 @@
 #include <cstdint>
 
 #include "drivers/can_frame.hpp"
+#include "estimators/estimator.hpp"
 
 namespace gripforce::drv {
 
-inline constexpr std::size_t kMotorCount = 4;  ///< 0 roll, 1 wrist, 2 jaw left, 3 jaw right
-inline constexpr std::size_t kJawCount = 2;    ///< 0 left, 1 right
-inline constexpr std::uint8_t kFrameDlc = 8;   ///< every protocol frame is classic CAN, DLC 8
+inline constexpr std::size_t kMotorCount = est::kMotors;  ///< motor frames per cycle (IDs motor_base_id + i)
+inline constexpr std::size_t kJawCount = est::kJaws;      ///< 0 left, 1 right
+inline constexpr std::uint8_t kFrameDlc = 8;              ///< every protocol frame is classic CAN, DLC 8
 
-enum class MotorIndex : std::uint8_t { kRoll = 0, kWrist = 1, kJawLeft = 2, kJawRight = 3 };
 enum class Jaw : std::uint8_t { kLeft = 0, kRight = 1 };
 
-/// Estimator id carried in byte 6 of a force frame.
-enum class EstimatorId : std::uint8_t {
-  kNone = 0,
-  kGp2 = 1,
-  kGp3 = 2,
-  kGp2Ukf = 3,
-  kGp3Ukf = 4,
-  kDynamicUkf = 5
-};
-
-/// Flag bits of a force frame (byte 5). A consumer reads a force as valid only if kValid is set.
-namespace force_flags {
-inline constexpr std::uint8_t kValid = 1u << 0;              ///< the force may be used
-inline constexpr std::uint8_t kStale = 1u << 1;              ///< input cycle stale or incomplete
-inline constexpr std::uint8_t kOutOfDistribution = 1u << 2;  ///< input outside the model's training data
-inline constexpr std::uint8_t kClamped = 1u << 3;   ///< bounded by a filter or saturated in its field
-inline constexpr std::uint8_t kDegraded = 1u << 4;  ///< no model: fallback output
-inline constexpr std::uint8_t kOverrun = 1u << 5;   ///< the previous cycle overran its deadline
-}  // namespace force_flags
+/// Flag bits of a force frame (byte 5), defined with the estimators' output flags. A consumer reads a force
+/// as valid only if kValid is set.
+namespace force_flags = est::est_flags;
 
 /// Drive status bits of a motor frame (byte 7).
 namespace motor_status {
 inline constexpr std::uint8_t kEnabled = 1u << 0;
 inline constexpr std::uint8_t kFault = 1u << 1;
 }  // namespace motor_status
-
-/// Which drive quantity the torque field carries (configuration; it changes what a model was trained on).
-enum class TorqueSource : std::uint8_t { kCurrent, kCommand };
 
 /// The protocol map. Defaults are the default protocol of docs/protocol.md; config/gripforced.toml overrides.
 struct ProtocolConfig {
@@ -57,9 +38,7 @@ struct ProtocolConfig {
   double force_scale_n = 1e-3;           ///< measured and estimated force [N per bit]
   double sigma_scale_n = 1e-3;           ///< estimated force 1-σ [N per bit]
   double latency_scale_us = 10.0;        ///< input-to-output latency [µs per bit]
-  std::array<std::uint8_t, kJawCount> jaw_motor{2, 3};  ///< motor index driving each jaw
-  std::uint8_t wrist_motor = 1;                         ///< motor index of the wrist (cable coupling)
-  TorqueSource torque_source = TorqueSource::kCurrent;  ///< what the torque field means
+  est::InstrumentMap instrument{};       ///< which motor drives each jaw and the wrist
 };
 
 /// One motor drive's report of one control cycle (IDs 0x110 + i).
@@ -83,7 +62,7 @@ struct ForceEstimate {
   double sigma_n = -1.0;      ///< 1-σ uncertainty [N]; negative = unknown (0xFFFF on the wire)
   std::uint8_t sequence = 0;  ///< sequence number of the input cycle
   std::uint8_t flags = 0;     ///< force_flags bits
-  EstimatorId estimator = EstimatorId::kNone;
+  est::EstimatorKind estimator = est::EstimatorKind::kNone;  ///< byte 6: which estimator produced it
   double latency_us = 0.0;  ///< input-to-output latency [µs], saturates at 255 bits
 };
 
@@ -119,13 +98,6 @@ enum class DecodeStatus : std::uint8_t {
 };
 
 [[nodiscard]] const char* toString(DecodeStatus status);
-
-/// Counters of rejected frames, kept by the caller (one per DecodeStatus other than kOk).
-struct RejectCounters {
-  std::array<std::uint64_t, 8> by_status{};
-  void count(DecodeStatus s) { ++by_status[static_cast<std::size_t>(s)]; }
-  [[nodiscard]] std::uint64_t total() const;
-};
 
 class Codec {
  public:

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 # Pure estimation math on Eigen: no I/O, no system calls, no heap allocation in any per-sample call.
 add_library(gripforce_estimators STATIC
+  estimator.cpp
   velocity_filter.cpp
   dynamic_model.cpp
   dynamic_ukf.cpp

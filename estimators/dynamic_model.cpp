@@ -29,7 +29,7 @@ inline double tanhFast(double x) {
 bool nonNegativeFinite(double v) { return std::isfinite(v) && v >= 0.0; }
 }  // namespace
 
-std::string validate(const JawModelParams& p) {
+std::string validateJawModelParams(const JawModelParams& p) {
   if (!positiveFinite(p.motor_inertia_kg_m2)) return "motor_inertia_kg_m2 must be > 0";
   if (!nonNegativeFinite(p.motor_coulomb_nm)) return "motor_coulomb_nm must be >= 0";
   if (!nonNegativeFinite(p.motor_viscous_nm_s)) return "motor_viscous_nm_s must be >= 0";

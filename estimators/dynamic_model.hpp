@@ -52,7 +52,7 @@ struct JawModelParams {
 };
 
 /// Empty when the parameters are usable, else a message naming the offending key.
-[[nodiscard]] std::string validate(const JawModelParams& p);
+[[nodiscard]] std::string validateJawModelParams(const JawModelParams& p);
 
 /// Forces and torques of the jaw model at one state (for tests, diagnostics and documentation).
 struct JawForces {

@@ -13,8 +13,6 @@ namespace {
 
 using State = JawDynamics::State;
 constexpr int kN = JawDynamics::kStateDim;
-constexpr std::size_t kFirstJawMotor = 2;  ///< motors 2, 3 are jaw left, right (estimator.hpp)
-constexpr std::size_t kWristMotor = 1;
 
 bool positiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
 
@@ -43,9 +41,9 @@ std::string validateNoise(const JawNoiseConfig& n) {
 
 }  // namespace
 
-std::string validate(const DynamicUkfConfig& c) {
+std::string validateDynamicUkfConfig(const DynamicUkfConfig& c) {
   for (std::size_t j = 0; j < kJaws; ++j) {
-    if (std::string m = validate(c.jaw[j]); !m.empty()) return prefixed("jaw", j, m);
+    if (std::string m = validateJawModelParams(c.jaw[j]); !m.empty()) return prefixed("jaw", j, m);
     if (std::string m = validateNoise(c.noise[j]); !m.empty()) return prefixed("noise", j, m);
     if (!std::isfinite(c.wrist_motor_coupling[j]))
       return prefixed("wrist_motor_coupling", j, "must be finite");
@@ -63,8 +61,14 @@ std::string validate(const DynamicUkfConfig& c) {
   return {};
 }
 
-DynamicUkf::DynamicUkf(const DynamicUkfConfig& config) : config_(config) {
-  if (std::string m = validate(config); !m.empty()) throw std::invalid_argument("dynamic UKF config: " + m);
+DynamicUkf::DynamicUkf(const DynamicUkfConfig& config, const InstrumentMap& instrument)
+    : config_(config), instrument_(instrument) {
+  if (std::string m = validateDynamicUkfConfig(config); !m.empty())
+    throw std::invalid_argument("dynamic UKF config: " + m);
+  for (const std::uint8_t motor :
+       {instrument.jaw_motor[0], instrument.jaw_motor[1], instrument.wrist_motor}) {
+    if (motor >= kMotors) throw std::invalid_argument("dynamic UKF: motor index out of range");
+  }
   for (std::size_t j = 0; j < kJaws; ++j) {
     Jaw& jaw = jaws_[j];
     jaw.model = JawDynamics(config.jaw[j]);
@@ -89,7 +93,8 @@ void DynamicUkf::reset() {
 
 double DynamicUkf::measuredMotor(std::size_t j, const CycleInput& in) const noexcept {
   // The jaw cable runs over the wrist idlers: c rad of jaw capstan per wrist-motor rad does not stretch it.
-  return in.position_rad[kFirstJawMotor + j] - config_.wrist_motor_coupling[j] * in.position_rad[kWristMotor];
+  return in.position_rad[instrument_.jaw_motor[j]] -
+         config_.wrist_motor_coupling[j] * in.position_rad[instrument_.wrist_motor];
 }
 
 void DynamicUkf::initialise(std::size_t j, double z_rad, double torque_nm) noexcept {
@@ -167,7 +172,7 @@ void DynamicUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
   for (std::size_t j = 0; j < kJaws; ++j) {
     Jaw& jaw = jaws_[j];
     const double z = measuredMotor(j, in);
-    const double torque = in.torque_nm[kFirstJawMotor + j];
+    const double torque = in.torque_nm[instrument_.jaw_motor[j]];
     if (!std::isfinite(z) || !(std::abs(torque) <= config_.max_abs_torque_nm) || !std::isfinite(in.dt_s) ||
         in.dt_s <= 0.0) {
       out[j] = JawEstimate{jaw.force_n, -1.0, est_flags::kDegraded};  // unusable input: hold, never valid

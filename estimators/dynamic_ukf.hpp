@@ -74,7 +74,7 @@ struct DynamicUkfConfig {
 };
 
 /// Empty when usable, else a message naming the offending key (e.g. "jaw[1].motor_radius_m must be > 0").
-[[nodiscard]] std::string validate(const DynamicUkfConfig& config);
+[[nodiscard]] std::string validateDynamicUkfConfig(const DynamicUkfConfig& config);
 
 /// Diagnostics of one jaw filter.
 struct JawFilterStats {
@@ -90,8 +90,10 @@ class DynamicUkf final : public Estimator {
   static constexpr int kMaxSubsteps = 64;  ///< cap on RK4 sub-steps per cycle (bounded step cost)
   using JawUkf = SquareRootUkf<JawDynamics::kStateDim, 1>;
 
-  /// Throws std::invalid_argument with validate()'s message on a bad config (construction time only).
-  explicit DynamicUkf(const DynamicUkfConfig& config = {});
+  /// Throws std::invalid_argument with validateDynamicUkfConfig()'s message on a bad config, or if the map's
+  /// motors are out of range (construction time only). `instrument` says which motors drive the jaws and
+  /// the wrist: the `[protocol]` map.
+  explicit DynamicUkf(const DynamicUkfConfig& config = {}, const InstrumentMap& instrument = {});
 
   [[nodiscard]] EstimatorKind kind() const override { return EstimatorKind::kDynamicUkf; }
   void reset() override;
@@ -99,6 +101,7 @@ class DynamicUkf final : public Estimator {
   void skip(double dt_s, CycleOutput& out) noexcept override;
 
   [[nodiscard]] const DynamicUkfConfig& config() const { return config_; }
+  [[nodiscard]] const InstrumentMap& instrument() const { return instrument_; }
   [[nodiscard]] const JawUkf& filter(std::size_t jaw) const { return jaws_[jaw].ukf; }
   [[nodiscard]] const JawDynamics& model(std::size_t jaw) const { return jaws_[jaw].model; }
   [[nodiscard]] const JawFilterStats& stats(std::size_t jaw) const { return jaws_[jaw].stats; }
@@ -122,6 +125,7 @@ class DynamicUkf final : public Estimator {
   void output(std::size_t j, JawEstimate& out, std::uint8_t flags) const noexcept;
 
   DynamicUkfConfig config_;
+  InstrumentMap instrument_;
   std::array<Jaw, kJaws> jaws_;
 };
 

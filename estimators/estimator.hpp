@@ -6,22 +6,53 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
+#include <string_view>
 
 namespace gripforce::est {
 
-inline constexpr std::size_t kMotors = 4;  ///< 0 roll, 1 wrist, 2 jaw left, 3 jaw right
+inline constexpr std::size_t kMotors = 4;  ///< motor slots of a cycle (the default map: roll, wrist, jaws)
 inline constexpr std::size_t kJaws = 2;    ///< 0 left, 1 right
 
-/// Which estimator produced an output; the numeric values are the protocol's estimator ids.
-enum class EstimatorKind : std::uint8_t { kGp2 = 1, kGp3 = 2, kGp2Ukf = 3, kGp3Ukf = 4, kDynamicUkf = 5 };
+/// Which motor of a cycle drives what: the one instrument map, read from `[protocol]` and handed to every
+/// estimator (a GP model stores the map it was trained with, and loading checks it against this one).
+struct InstrumentMap {
+  std::array<std::uint8_t, kJaws> jaw_motor{2, 3};  ///< motor index driving the left, right jaw
+  std::uint8_t wrist_motor = 1;                     ///< motor index of the wrist (cable coupling)
 
-/// Output flag bits; identical to the force-frame flags of docs/protocol.md.
+  friend bool operator==(const InstrumentMap&, const InstrumentMap&) = default;
+};
+
+/// Which estimator produced an output: the one estimator identity, used by the configuration, the models,
+/// the daemon and the protocol. The numeric values are the force frame's estimator id (byte 6).
+enum class EstimatorKind : std::uint8_t {
+  kNone = 0,  ///< no estimator (degraded output)
+  kGp2 = 1,
+  kGp3 = 2,
+  kGp2Ukf = 3,
+  kGp3Ukf = 4,
+  kDynamicUkf = 5,
+};
+/// Every estimator, in id order.
+inline constexpr std::array<EstimatorKind, 5> kEstimatorKinds{EstimatorKind::kGp2, EstimatorKind::kGp3,
+                                                              EstimatorKind::kGp2Ukf, EstimatorKind::kGp3Ukf,
+                                                              EstimatorKind::kDynamicUkf};
+/// The configuration and command-line name: "gp2", "gp3", "gp2ukf", "gp3ukf", "dynamic_ukf" ("none").
+[[nodiscard]] const char* toString(EstimatorKind kind);
+/// The estimator of a configuration name; nullopt if it names none of kEstimatorKinds.
+[[nodiscard]] std::optional<EstimatorKind> estimatorKindFromString(std::string_view name);
+/// The GP model an estimator runs on: kGp2 for GP2 and GP2UKF, kGp3 for GP3 and GP3UKF, kNone otherwise.
+[[nodiscard]] EstimatorKind gpModelKind(EstimatorKind kind);
+
+/// Output flag bits: the force frame's flags byte (docs/protocol.md), defined once here (the codec's
+/// drv::force_flags is this namespace).
 namespace est_flags {
-inline constexpr std::uint8_t kValid = 1u << 0;
-inline constexpr std::uint8_t kStale = 1u << 1;
-inline constexpr std::uint8_t kOutOfDistribution = 1u << 2;
-inline constexpr std::uint8_t kClamped = 1u << 3;
-inline constexpr std::uint8_t kDegraded = 1u << 4;
+inline constexpr std::uint8_t kValid = 1u << 0;              ///< the force may be used
+inline constexpr std::uint8_t kStale = 1u << 1;              ///< input cycle stale or incomplete
+inline constexpr std::uint8_t kOutOfDistribution = 1u << 2;  ///< input outside the model's training data
+inline constexpr std::uint8_t kClamped = 1u << 3;   ///< bounded by a filter or saturated in its field
+inline constexpr std::uint8_t kDegraded = 1u << 4;  ///< no model, a drive fault, or a failed step
+inline constexpr std::uint8_t kOverrun = 1u << 5;   ///< the previous cycle overran its deadline (the loop)
 }  // namespace est_flags
 
 /// One control cycle of motor feedback, in SI units, with motors indexed as in the protocol.

@@ -16,9 +16,9 @@ void GpFeatureBuilder::skip(double dt_s) noexcept {
 }
 
 void GpFeatureBuilder::build(const CycleInput& in, std::array<GpVector, kJaws>& out) noexcept {
-  const double q_wrist_rad = in.position_rad[config_.wrist_motor % kMotors];
+  const double q_wrist_rad = in.position_rad[config_.instrument.wrist_motor % kMotors];
   for (std::size_t j = 0; j < kJaws; ++j) {
-    const std::size_t motor = config_.jaw_motor[j] % kMotors;
+    const std::size_t motor = config_.instrument.jaw_motor[j] % kMotors;
     const double q_m_rad = in.position_rad[motor];
     GpVector& x = out[j];
     x.fill(0.0);

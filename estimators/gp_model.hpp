@@ -30,13 +30,12 @@ using GpVector = std::array<double, kGpMaxDims>;  ///< one input vector; entries
 
 /// How the GP inputs are built from a cycle (shared by training and run time: estimators/gp_features.hpp).
 struct GpFeatureConfig {
-  EstimatorKind kind = EstimatorKind::kGp2;         ///< kGp2: (q, Γ); kGp3: (q, Γ, q̇)
-  bool coupling_compensation = false;               ///< position input q_m − c·q_wrist instead of q_m
-  std::array<double, kJaws> coupling_rad_rad{};     ///< c per jaw [rad/rad] (used if coupling_compensation)
-  bool wrist_input = false;                         ///< append the wrist motor position as a last input
-  std::array<std::uint8_t, kJaws> jaw_motor{2, 3};  ///< motor index driving each jaw
-  std::uint8_t wrist_motor = 1;                     ///< motor index of the wrist
-  VelocityFilterConfig velocity{};                  ///< GP3's q̇_m filter (same in training and at run time)
+  EstimatorKind kind = EstimatorKind::kGp2;      ///< kGp2: (q, Γ); kGp3: (q, Γ, q̇)
+  bool coupling_compensation = false;            ///< position input q_m − c·q_wrist instead of q_m
+  std::array<double, kJaws> coupling_rad_rad{};  ///< c per jaw [rad/rad] (used if coupling_compensation)
+  bool wrist_input = false;                      ///< append the wrist motor position as a last input
+  InstrumentMap instrument{};                    ///< the motor map trained with (must match [protocol])
+  VelocityFilterConfig velocity{};               ///< GP3's q̇_m filter (same in training and at run time)
 
   [[nodiscard]] std::size_t dims() const {
     return (kind == EstimatorKind::kGp3 ? 3u : 2u) + (wrist_input ? 1u : 0u);

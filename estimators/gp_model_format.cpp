@@ -157,9 +157,9 @@ std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
   w.u8(static_cast<std::uint8_t>(d));
   w.u8(static_cast<std::uint8_t>((f.coupling_compensation ? kFlagCoupling : 0) |
                                  (f.wrist_input ? kFlagWristInput : 0)));
-  w.u8(f.jaw_motor[0]);
-  w.u8(f.jaw_motor[1]);
-  w.u8(f.wrist_motor);
+  w.u8(f.instrument.jaw_motor[0]);
+  w.u8(f.instrument.jaw_motor[1]);
+  w.u8(f.instrument.wrist_motor);
   w.u8(0);
   w.u8(0);
   w.u8(0);
@@ -251,14 +251,14 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
   if ((flags & ~(kFlagCoupling | kFlagWristInput)) != 0) return fail(error, "unknown feature flag bits");
   f.coupling_compensation = (flags & kFlagCoupling) != 0;
   f.wrist_input = (flags & kFlagWristInput) != 0;
-  f.jaw_motor[0] = r.u8();
-  f.jaw_motor[1] = r.u8();
-  f.wrist_motor = r.u8();
+  f.instrument.jaw_motor[0] = r.u8();
+  f.instrument.jaw_motor[1] = r.u8();
+  f.instrument.wrist_motor = r.u8();
   if (r.u8() != 0 || r.u8() != 0 || r.u8() != 0) return fail(error, "reserved header bytes are not zero");
   if (d != f.dims())
     return fail(error, "input dimension does not match the estimator kind and feature flags");
-  if (f.jaw_motor[0] >= kMotors || f.jaw_motor[1] >= kMotors || f.wrist_motor >= kMotors ||
-      f.jaw_motor[0] == f.jaw_motor[1])
+  if (f.instrument.jaw_motor[0] >= kMotors || f.instrument.jaw_motor[1] >= kMotors ||
+      f.instrument.wrist_motor >= kMotors || f.instrument.jaw_motor[0] == f.instrument.jaw_motor[1])
     return fail(error, "motor indices out of range or both jaws on one motor");
   f.coupling_rad_rad[0] = r.f64();
   f.coupling_rad_rad[1] = r.f64();

@@ -28,7 +28,7 @@ TEST(ConfigTable, absentProtocolTableGivesTheDefaultProtocol) {
   EXPECT_EQ(c.motor_base_id, d.motor_base_id);
   EXPECT_EQ(c.force_left_id, 0x210u);
   EXPECT_EQ(c.torque_scale_nm, 1e-5);
-  EXPECT_EQ(c.torque_source, TorqueSource::kCurrent);
+  EXPECT_EQ(c.instrument, gripforce::est::InstrumentMap{});
 }
 
 TEST(ConfigTable, readsEveryProtocolKey) {
@@ -45,16 +45,15 @@ latency_scale_us = 1
 jaw_left_motor = 3
 jaw_right_motor = 2
 wrist_motor = 0
-torque_source = "command"
 )");
   EXPECT_EQ(c.motor_base_id, 0x400u);
   EXPECT_EQ(c.sensor_id, 0x500u);
   EXPECT_EQ(c.force_right_id, 0x511u);
   EXPECT_EQ(c.position_scale_rad, 2e-6);
   EXPECT_EQ(c.latency_scale_us, 1.0);
-  EXPECT_EQ(c.jaw_motor[0], 3);
-  EXPECT_EQ(c.wrist_motor, 0);
-  EXPECT_EQ(c.torque_source, TorqueSource::kCommand);
+  EXPECT_EQ(c.instrument.jaw_motor[0], 3);
+  EXPECT_EQ(c.instrument.jaw_motor[1], 2);
+  EXPECT_EQ(c.instrument.wrist_motor, 0);
 }
 
 TEST(ConfigTable, unknownKeyNamesFileLineAndKey) {
@@ -83,8 +82,19 @@ TEST(ConfigTable, wrongTypeIsAnError) {
 }
 
 TEST(ConfigTable, badChoiceListsTheChoices) {
-  const std::string e = configErrorOf([] { protocolFrom("[protocol]\ntorque_source = \"sensor\"\n"); });
+  const std::string e = configErrorOf([] {
+    ConfigTable root = ConfigTable::parseText("[t]\nmode = \"sensor\"\n", "test.toml");
+    ConfigTable t = root.table("t");
+    (void)t.readChoice("mode", {"current", "command"}, 0);
+  });
+  EXPECT_NE(e.find("test.toml:2:"), std::string::npos) << e;
   EXPECT_NE(e.find("\"sensor\" is not one of \"current\", \"command\""), std::string::npos) << e;
+}
+
+TEST(ConfigTable, removedTorqueSourceKeyIsRefused) {
+  // It was parsed but changed nothing: the torque field is whatever the drives send, as in training.
+  const std::string e = configErrorOf([] { protocolFrom("[protocol]\ntorque_source = \"current\"\n"); });
+  EXPECT_NE(e.find("protocol.torque_source: unknown key"), std::string::npos) << e;
 }
 
 TEST(ConfigTable, collidingIdsAreRejected) {

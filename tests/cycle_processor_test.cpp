@@ -77,7 +77,7 @@ TEST(CycleProcessor, completeCycleRunsTheEstimatorAndEncodesBothJaws) {
   EXPECT_NEAR(l.sigma_n, 0.1, 1e-3);
   EXPECT_EQ(l.sequence, 42);
   EXPECT_EQ(l.flags, drv::force_flags::kValid);
-  EXPECT_EQ(l.estimator, drv::EstimatorId::kGp3);
+  EXPECT_EQ(l.estimator, est::EstimatorKind::kGp3);
 }
 
 TEST(CycleProcessor, staleCycleHoldsLastGoodForceAndIsNeverValid) {
@@ -131,7 +131,7 @@ TEST(CycleProcessor, noEstimatorGivesDegradedInvalidFrames) {
   const auto l = decode(frames[0]);
   EXPECT_EQ(l.flags & drv::force_flags::kValid, 0);
   EXPECT_NE(l.flags & drv::force_flags::kDegraded, 0);
-  EXPECT_EQ(l.estimator, drv::EstimatorId::kNone);
+  EXPECT_EQ(l.estimator, est::EstimatorKind::kNone);
   EXPECT_LT(l.sigma_n, 0.0);
 }
 

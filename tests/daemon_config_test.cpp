@@ -9,6 +9,7 @@
 
 using namespace gripforce::daemon;
 using gripforce::drv::ConfigError;
+namespace est = gripforce::est;
 
 namespace {
 using gripforce::test::configErrorOf;
@@ -34,7 +35,7 @@ TEST(DaemonConfig, shippedConfigParsesToTheDefaults) {
 TEST(DaemonConfig, emptyFileGivesDefaults) {
   const DaemonConfig c = parseDaemonConfig("", "empty.toml");
   EXPECT_EQ(c.can.interface, "can0");
-  EXPECT_EQ(c.estimator.kind, EstimatorChoice::kGp2);
+  EXPECT_EQ(c.estimator.kind, est::EstimatorKind::kGp2);
 }
 
 TEST(DaemonConfig, readsEverySection) {
@@ -60,7 +61,7 @@ directory = "/tmp/rec"
 )",
                                            "t.toml");
   EXPECT_EQ(c.can.interface, "vcan1");
-  EXPECT_EQ(c.estimator.kind, EstimatorChoice::kGp3);
+  EXPECT_EQ(c.estimator.kind, est::EstimatorKind::kGp3);
   EXPECT_TRUE(c.estimator.float32_variance);
   EXPECT_EQ(c.loop.control_period_us, 500);
   EXPECT_EQ(c.realtime.cpu, 1);

@@ -141,16 +141,16 @@ TEST(JawDynamics, derivativeDoesNotAllocate) {
 }
 
 TEST(JawModelParams, validateNamesTheBadKey) {
-  EXPECT_EQ(validate(JawModelParams{}), "");
+  EXPECT_EQ(validateJawModelParams(JawModelParams{}), "");
   JawModelParams p;
   p.link_inertia_kg_m2 = 0.0;
-  EXPECT_NE(validate(p).find("link_inertia_kg_m2"), std::string::npos);
+  EXPECT_NE(validateJawModelParams(p).find("link_inertia_kg_m2"), std::string::npos);
   p = {};
   p.motor_coulomb_nm = std::nan("");
-  EXPECT_NE(validate(p).find("motor_coulomb_nm"), std::string::npos);
+  EXPECT_NE(validateJawModelParams(p).find("motor_coulomb_nm"), std::string::npos);
   p = {};
   p.force_direction = 0.5;
-  EXPECT_NE(validate(p).find("force_direction"), std::string::npos);
+  EXPECT_NE(validateJawModelParams(p).find("force_direction"), std::string::npos);
 }
 
 }  // namespace

@@ -241,6 +241,39 @@ TEST(DynamicUkf, skipPredictsAndIsNeverValid) {
   EXPECT_NE(out[0].flags & est_flags::kValid, 0);
 }
 
+TEST(DynamicUkf, readsTheJawsFromTheMotorsOfTheInstrumentMap) {
+  // The same recording wired differently: jaws on motors 0 and 1, wrist on 3. With the matching map the
+  // estimates are bit for bit those of the default wiring; with the default map they are not.
+  const OwnModelRecording rec = simulateOwnModel({.duration_s = 0.5});
+  InstrumentMap rewired;
+  rewired.jaw_motor = {0, 1};
+  rewired.wrist_motor = 3;
+  DynamicUkf reference, mapped(DynamicUkfConfig{}, rewired), unmapped;
+  EXPECT_EQ(mapped.instrument(), rewired);
+  CycleOutput a, b, c;
+  bool all_equal = true, any_differs = false;
+  for (const CycleInput& in : rec.inputs) {
+    CycleInput moved{};
+    moved.dt_s = in.dt_s;
+    for (std::size_t j = 0; j < kJaws; ++j) {
+      moved.position_rad[rewired.jaw_motor[j]] = in.position_rad[2 + j];
+      moved.torque_nm[rewired.jaw_motor[j]] = in.torque_nm[2 + j];
+    }
+    reference.step(in, a);
+    mapped.step(moved, b);
+    unmapped.step(moved, c);
+    for (std::size_t j = 0; j < kJaws; ++j) {
+      all_equal = all_equal && a[j].force_n == b[j].force_n && a[j].sigma_n == b[j].sigma_n;
+      any_differs = any_differs || a[j].force_n != c[j].force_n;
+    }
+  }
+  EXPECT_TRUE(all_equal) << "the mapped filter must read exactly the motors the map names";
+  EXPECT_TRUE(any_differs) << "the default map reads motors 2 and 3, which are zero here";
+  InstrumentMap bad;
+  bad.wrist_motor = 7;
+  EXPECT_THROW(DynamicUkf(DynamicUkfConfig{}, bad), std::invalid_argument);
+}
+
 TEST(DynamicUkf, badInputAndModelFailureAreFlaggedNeverNan) {
   const OwnModelRecording rec = simulateOwnModel({.duration_s = 0.5});
   DynamicUkfConfig cfg;
@@ -279,19 +312,19 @@ TEST(DynamicUkf, badInputAndModelFailureAreFlaggedNeverNan) {
 
 TEST(DynamicUkf, rejectsInvalidConfigNamingTheKey) {
   DynamicUkfConfig cfg;
-  EXPECT_EQ(validate(cfg), "");
+  EXPECT_EQ(validateDynamicUkfConfig(cfg), "");
   cfg.jaw[1].motor_radius_m = -1.0;
-  EXPECT_EQ(validate(cfg), "jaw[1].motor_radius_m must be > 0");
+  EXPECT_EQ(validateDynamicUkfConfig(cfg), "jaw[1].motor_radius_m must be > 0");
   EXPECT_THROW(DynamicUkf{cfg}, std::invalid_argument);
   cfg = {};
   cfg.noise[0].force_rw_n_per_sqrt_s = 0.0;
-  EXPECT_EQ(validate(cfg), "noise[0].force_rw_n_per_sqrt_s must be > 0");
+  EXPECT_EQ(validateDynamicUkfConfig(cfg), "noise[0].force_rw_n_per_sqrt_s must be > 0");
   cfg = {};
   cfg.bounding.omega = 1.5;
-  EXPECT_NE(validate(cfg).find("bounding.omega"), std::string::npos);
+  EXPECT_NE(validateDynamicUkfConfig(cfg).find("bounding.omega"), std::string::npos);
   cfg = {};
   cfg.unscented.kappa = -6.0;
-  EXPECT_NE(validate(cfg).find("unscented"), std::string::npos);
+  EXPECT_NE(validateDynamicUkfConfig(cfg).find("unscented"), std::string::npos);
 }
 
 TEST(DynamicUkf, reportsItsKindAndSubsteps) {

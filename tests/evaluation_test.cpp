@@ -19,8 +19,8 @@ EstimateRow output(std::uint8_t seq, double left, double right, std::uint8_t fla
                    double sigma = 0.1) {
   EstimateRow r;
   r.sequence = seq;
-  r.jaw[0] = drv::ForceEstimate{left, sigma, seq, flags, drv::EstimatorId::kGp2, 0};
-  r.jaw[1] = drv::ForceEstimate{right, sigma, seq, flags, drv::EstimatorId::kGp2, 0};
+  r.jaw[0] = drv::ForceEstimate{left, sigma, seq, flags, est::EstimatorKind::kGp2, 0};
+  r.jaw[1] = drv::ForceEstimate{right, sigma, seq, flags, est::EstimatorKind::kGp2, 0};
   return r;
 }
 
@@ -116,12 +116,12 @@ TEST(ReadCapturedForces, pairsLeftAndRightOfOneSequenceAndCountsOrphans) {
   std::vector<drv::CandumpRecord> recs;
   drv::CanFrame f;
   for (std::uint8_t s : {1, 2}) {
-    (void)codec.encodeForce(drv::Jaw::kLeft, {0.5, 0.1, s, 1, drv::EstimatorId::kGp2, 0}, f);
+    (void)codec.encodeForce(drv::Jaw::kLeft, {0.5, 0.1, s, 1, est::EstimatorKind::kGp2, 0}, f);
     recs.push_back(record(f));
-    (void)codec.encodeForce(drv::Jaw::kRight, {0.7, 0.1, s, 1, drv::EstimatorId::kGp2, 0}, f);
+    (void)codec.encodeForce(drv::Jaw::kRight, {0.7, 0.1, s, 1, est::EstimatorKind::kGp2, 0}, f);
     recs.push_back(record(f));
   }
-  (void)codec.encodeForce(drv::Jaw::kRight, {0.7, 0.1, 9, 1, drv::EstimatorId::kGp2, 0}, f);  // no left
+  (void)codec.encodeForce(drv::Jaw::kRight, {0.7, 0.1, 9, 1, est::EstimatorKind::kGp2, 0}, f);  // no left
   recs.push_back(record(f));
   std::uint64_t unpaired = 0;
   const auto rows = cli::readCapturedForces(recs, drv::ProtocolConfig{}, unpaired);

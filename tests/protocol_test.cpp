@@ -13,6 +13,7 @@
 #include "support/alloc_counter.hpp"
 
 using namespace gripforce::drv;
+namespace est = gripforce::est;
 
 namespace {
 CanFrame classicFrame(canid_t id, std::uint8_t len) {
@@ -66,8 +67,9 @@ TEST(Codec, sensorFrameRoundTripsAndUnusedBytesAreZero) {
 
 TEST(Codec, forceFrameRoundTripsAllFields) {
   Codec codec;
-  ForceEstimate in{1.234, 0.056, 17, force_flags::kValid | force_flags::kOutOfDistribution, EstimatorId::kGp3,
-                   123.0};
+  ForceEstimate in{
+      1.234, 0.056, 17, force_flags::kValid | force_flags::kOutOfDistribution, est::EstimatorKind::kGp3,
+      123.0};
   for (Jaw jaw : {Jaw::kLeft, Jaw::kRight}) {
     CanFrame f;
     EXPECT_FALSE(codec.encodeForce(jaw, in, f));
@@ -80,7 +82,7 @@ TEST(Codec, forceFrameRoundTripsAllFields) {
     EXPECT_NEAR(out.sigma_n, in.sigma_n, 0.5e-3);
     EXPECT_EQ(out.sequence, 17);
     EXPECT_EQ(out.flags, in.flags);
-    EXPECT_EQ(out.estimator, EstimatorId::kGp3);
+    EXPECT_EQ(out.estimator, est::EstimatorKind::kGp3);
     EXPECT_DOUBLE_EQ(out.latency_us, 120.0);  // 10 µs per bit: 123 rounds to 12 bits
   }
 }
@@ -88,7 +90,7 @@ TEST(Codec, forceFrameRoundTripsAllFields) {
 TEST(Codec, unknownSigmaIsFFFF) {
   Codec codec;
   CanFrame f;
-  (void)codec.encodeForce(Jaw::kLeft, {0.5, -1.0, 0, force_flags::kValid, EstimatorId::kGp2, 0.0}, f);
+  (void)codec.encodeForce(Jaw::kLeft, {0.5, -1.0, 0, force_flags::kValid, est::EstimatorKind::kGp2, 0.0}, f);
   EXPECT_EQ(f.data[2], 0xFF);
   EXPECT_EQ(f.data[3], 0xFF);
   Jaw jaw{};
@@ -102,7 +104,7 @@ TEST(Codec, overflowingForceSaturatesAndSetsClampedNeverWraps) {
   for (double force : {40.0, -40.0, 1e9}) {
     CanFrame f;
     EXPECT_TRUE(
-        codec.encodeForce(Jaw::kLeft, {force, 0.01, 0, force_flags::kValid, EstimatorId::kGp2, 0}, f));
+        codec.encodeForce(Jaw::kLeft, {force, 0.01, 0, force_flags::kValid, est::EstimatorKind::kGp2, 0}, f));
     Jaw jaw{};
     ForceEstimate out;
     ASSERT_EQ(codec.decodeForce(f, jaw, out), DecodeStatus::kOk);
@@ -114,7 +116,8 @@ TEST(Codec, overflowingForceSaturatesAndSetsClampedNeverWraps) {
 TEST(Codec, overflowingSigmaSaturatesBelowUnknownCode) {
   Codec codec;
   CanFrame f;
-  EXPECT_TRUE(codec.encodeForce(Jaw::kRight, {1.0, 1000.0, 0, force_flags::kValid, EstimatorId::kGp2, 0}, f));
+  EXPECT_TRUE(
+      codec.encodeForce(Jaw::kRight, {1.0, 1000.0, 0, force_flags::kValid, est::EstimatorKind::kGp2, 0}, f));
   EXPECT_EQ(f.data[2], 0xFE);
   EXPECT_EQ(f.data[3], 0xFF);
   EXPECT_NE(f.data[5] & force_flags::kClamped, 0);
@@ -123,7 +126,8 @@ TEST(Codec, overflowingSigmaSaturatesBelowUnknownCode) {
 TEST(Codec, nanForceIsNeverValid) {
   Codec codec;
   CanFrame f;
-  (void)codec.encodeForce(Jaw::kLeft, {std::nan(""), 0.1, 0, force_flags::kValid, EstimatorId::kGp2, 0}, f);
+  (void)codec.encodeForce(Jaw::kLeft,
+                          {std::nan(""), 0.1, 0, force_flags::kValid, est::EstimatorKind::kGp2, 0}, f);
   EXPECT_EQ(f.data[5] & force_flags::kValid, 0);
   EXPECT_EQ(f.data[0], 0);
   EXPECT_EQ(f.data[1], 0);
@@ -132,7 +136,8 @@ TEST(Codec, nanForceIsNeverValid) {
 TEST(Codec, latencySaturatesAt255WithoutClampingTheForce) {
   Codec codec;
   CanFrame f;
-  EXPECT_FALSE(codec.encodeForce(Jaw::kLeft, {1.0, 0.1, 0, force_flags::kValid, EstimatorId::kGp2, 1e6}, f));
+  EXPECT_FALSE(
+      codec.encodeForce(Jaw::kLeft, {1.0, 0.1, 0, force_flags::kValid, est::EstimatorKind::kGp2, 1e6}, f));
   EXPECT_EQ(f.data[7], 255);
   EXPECT_EQ(f.data[5] & force_flags::kClamped, 0);
 }
@@ -184,16 +189,6 @@ TEST(Codec, rtrErrorFdAndExtendedFramesAreNeverDecodedAsData) {
   EXPECT_EQ(codec.decodeSensor(classicFrame(0x110, 8), s), DecodeStatus::kWrongKind);
 }
 
-TEST(RejectCounters, countsEachReasonAndTotalsRejectsOnly) {
-  RejectCounters c;
-  c.count(DecodeStatus::kOk);
-  c.count(DecodeStatus::kWrongDlc);
-  c.count(DecodeStatus::kWrongDlc);
-  c.count(DecodeStatus::kErrorFrame);
-  EXPECT_EQ(c.by_status[static_cast<std::size_t>(DecodeStatus::kWrongDlc)], 2u);
-  EXPECT_EQ(c.total(), 3u);
-}
-
 TEST(Codec, configuredMapChangesIdsAndScales) {
   ProtocolConfig cfg;
   cfg.motor_base_id = 0x500;
@@ -219,7 +214,7 @@ TEST(Codec, encodeAndDecodeDoNotAllocate) {
   for (int i = 0; i < 100; ++i) {
     (void)codec.encodeMotor({1, i * 0.01, 0.01, static_cast<std::uint8_t>(i), 1}, f);
     (void)codec.decodeMotor(f, m);
-    (void)codec.encodeForce(Jaw::kLeft, {1.0, 0.1, 0, 1, EstimatorId::kGp2, 5.0}, f);
+    (void)codec.encodeForce(Jaw::kLeft, {1.0, 0.1, 0, 1, est::EstimatorKind::kGp2, 5.0}, f);
   }
   EXPECT_EQ(scope.count(), 0u);
 }
@@ -299,7 +294,8 @@ TEST(GripforceDbc, encodedFramesPutEachSignalWhereTheTableSays) {
   // Encode a frame with one signal set to a distinctive raw value and check the bytes the table names.
   Codec codec;
   CanFrame f;
-  (void)codec.encodeForce(Jaw::kRight, {0.0, -1.0, 0xA5, 0x5A, EstimatorId::kDynamicUkf, 10.0 * 0x3C}, f);
+  (void)codec.encodeForce(Jaw::kRight, {0.0, -1.0, 0xA5, 0x5A, est::EstimatorKind::kDynamicUkf, 10.0 * 0x3C},
+                          f);
   for (const SignalSpec& s : signalTable()) {
     if (s.id != 0x211) continue;
     const std::string name = s.name;

@@ -361,16 +361,16 @@ TEST(Simulator, halvingTheIntegratorStepChangesForcesByLessThanOneMillinewton) {
 TEST(Simulator, rejectsOutOfRangeConfiguration) {
   sim::SimConfig c;
   c.duration_s = 0.0;
-  EXPECT_NE(sim::validate(c).find("duration_s"), std::string::npos);
+  EXPECT_NE(sim::validateSimConfig(c).find("duration_s"), std::string::npos);
   EXPECT_THROW(sim::Simulator{c}, std::invalid_argument);
   c = {};
   c.lubrication = 0.0;
-  EXPECT_NE(sim::validate(c).find("lubrication"), std::string::npos);
+  EXPECT_NE(sim::validateSimConfig(c).find("lubrication"), std::string::npos);
   c = {};
   c.friction_scale = -1.0;
-  EXPECT_NE(sim::validate(c).find("friction_scale"), std::string::npos);
+  EXPECT_NE(sim::validateSimConfig(c).find("friction_scale"), std::string::npos);
   c = {};
   c.substeps = 0;
-  EXPECT_NE(sim::validate(c).find("substeps"), std::string::npos);
-  EXPECT_TRUE(sim::validate(sim::SimConfig{}).empty());
+  EXPECT_NE(sim::validateSimConfig(c).find("substeps"), std::string::npos);
+  EXPECT_TRUE(sim::validateSimConfig(sim::SimConfig{}).empty());
 }

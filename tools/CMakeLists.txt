@@ -20,5 +20,5 @@ add_executable(gripforce
   evaluation.cpp
   ${GRIPFORCE_DAEMON_CORE_SOURCES}
 )
-target_include_directories(gripforce PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
-target_link_libraries(gripforce PRIVATE gripforce_estimators gripforce_drivers CLI11::CLI11 fmt::fmt gripforce_options)
+target_include_directories(gripforce PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(gripforce PRIVATE gripforce_version gripforce_estimators gripforce_drivers CLI11::CLI11 fmt::fmt gripforce_options)

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "daemon/daemon_config.hpp"
@@ -50,18 +51,11 @@ int runEval(const EvalOptions& o) {
     if (!o.model.empty()) config.estimator.model_path = o.model;
     if (o.estimator == "auto") {
       const est::GpModel m = readModelFile(config.estimator.model_path);
-      config.estimator.kind = m.features.kind == est::EstimatorKind::kGp3 ? daemon::EstimatorChoice::kGp3
-                                                                          : daemon::EstimatorChoice::kGp2;
+      config.estimator.kind = m.features.kind;
     } else {
-      const char* names[] = {"gp2", "gp3", "gp2ukf", "gp3ukf", "dynamic_ukf"};
-      bool found = false;
-      for (int i = 0; i < 5; ++i) {
-        if (o.estimator == names[i]) {
-          config.estimator.kind = static_cast<daemon::EstimatorChoice>(i);
-          found = true;
-        }
-      }
-      if (!found) {
+      const std::optional<est::EstimatorKind> kind = est::estimatorKindFromString(o.estimator);
+      if (kind) config.estimator.kind = *kind;
+      if (!kind) {
         std::fprintf(stderr, "eval: --estimator %s: expected auto, gp2, gp3, gp2ukf, gp3ukf or dynamic_ukf\n",
                      o.estimator.c_str());
         return kExitBadInput;
@@ -74,7 +68,7 @@ int runEval(const EvalOptions& o) {
       return kExitBadInput;
     }
     outputs = replayOffline(records, config, estimator.get());
-    std::printf("offline %s over %s: %zu output cycles\n", daemon::toString(config.estimator.kind),
+    std::printf("offline %s over %s: %zu output cycles\n", est::toString(config.estimator.kind),
                 o.log.c_str(), outputs.size());
   }
 

@@ -17,8 +17,6 @@ struct InspectOptions {
   bool json = false;
 };
 
-const char* kindName(est::EstimatorKind k) { return k == est::EstimatorKind::kGp3 ? "gp3" : "gp2"; }
-
 std::string inputName(const est::GpFeatureConfig& f, std::size_t k) {
   const bool gp3 = f.kind == est::EstimatorKind::kGp3;
   if (k == 0) return f.coupling_compensation ? "q_m_minus_c_q_wrist_rad" : "q_m_rad";
@@ -61,7 +59,7 @@ void printText(const est::GpModel& model, const std::string& path, std::size_t b
   const auto& p = model.provenance;
   std::printf("model:            %s (%zu bytes, format version %u)\n", path.c_str(), bytes,
               est::kGpModelFormatVersion);
-  std::printf("kind:             %s\n", kindName(f.kind));
+  std::printf("kind:             %s\n", est::toString(f.kind));
   std::printf("inputs:           %zu (", f.dims());
   for (std::size_t k = 0; k < f.dims(); ++k) std::printf(k ? ", %s" : "%s", inputName(f, k).c_str());
   std::printf(")\n");
@@ -69,8 +67,8 @@ void printText(const est::GpModel& model, const std::string& path, std::size_t b
   if (f.coupling_compensation)
     std::printf(", c = %.9g (left), %.9g (right) rad/rad", f.coupling_rad_rad[0], f.coupling_rad_rad[1]);
   std::printf("\nwrist input:      %s\n", f.wrist_input ? "yes" : "no");
-  std::printf("motors:           jaw left %u, jaw right %u, wrist %u\n", f.jaw_motor[0], f.jaw_motor[1],
-              f.wrist_motor);
+  std::printf("motors:           jaw left %u, jaw right %u, wrist %u\n", f.instrument.jaw_motor[0],
+              f.instrument.jaw_motor[1], f.instrument.wrist_motor);
   std::printf("velocity filter:  sample_period_s %.9g, accel_noise_rad_s2 %.9g, position_noise_rad %.9g\n",
               f.velocity.sample_period_s, f.velocity.accel_noise_rad_s2, f.velocity.position_noise_rad);
   char when[64] = "?";
@@ -110,12 +108,13 @@ void printJson(const est::GpModel& model, std::size_t bytes) {
   const auto& f = model.features;
   const auto& p = model.provenance;
   std::printf("{\"format_version\":%u,\"bytes\":%zu,\"kind\":\"%s\",\"dims\":%zu,\"inputs\":[",
-              est::kGpModelFormatVersion, bytes, kindName(f.kind), f.dims());
+              est::kGpModelFormatVersion, bytes, est::toString(f.kind), f.dims());
   for (std::size_t k = 0; k < f.dims(); ++k) std::printf(k ? ",\"%s\"" : "\"%s\"", inputName(f, k).c_str());
   std::printf("],\"coupling_compensation\":%s,\"coupling_rad_rad\":[%.17g,%.17g],\"wrist_input\":%s,",
               f.coupling_compensation ? "true" : "false", f.coupling_rad_rad[0], f.coupling_rad_rad[1],
               f.wrist_input ? "true" : "false");
-  std::printf("\"jaw_motor\":[%u,%u],\"wrist_motor\":%u,", f.jaw_motor[0], f.jaw_motor[1], f.wrist_motor);
+  std::printf("\"jaw_motor\":[%u,%u],\"wrist_motor\":%u,", f.instrument.jaw_motor[0],
+              f.instrument.jaw_motor[1], f.instrument.wrist_motor);
   std::printf(
       "\"velocity_filter\":{\"sample_period_s\":%.17g,\"accel_noise_rad_s2\":%.17g,\"position_noise_rad\":%."
       "17g},",

@@ -44,7 +44,7 @@ void runSim(const SimOptions& o) {
   config.substeps = o.substeps;
   config.measurement.torque_noise_sd_nm = o.torque_noise_sd_nm;
   config.measurement.force_noise_sd_n = o.force_noise_sd_n;
-  const std::string invalid = sim::validate(config);
+  const std::string invalid = sim::validateSimConfig(config);
   if (!invalid.empty()) {
     std::fprintf(stderr, "gripforce sim: %s\n", invalid.c_str());
     throw CLI::RuntimeError(kExitBadInput);

@@ -14,11 +14,11 @@
 #include "estimators/gp_model_format.hpp"
 #include "estimators/gp_predictor.hpp"
 #include "estimators/gp_train.hpp"
+#include "gripforce/version.hpp"
 #include "tools/cli.hpp"
 #include "tools/gp_dataset.hpp"
 #include "tools/model_file.hpp"
 #include "tools/recording.hpp"
-#include "tools/version.hpp"
 
 namespace gripforce::cli {
 namespace {

@@ -2,8 +2,8 @@
 #include <Eigen/Core>
 #include <cstdio>
 
+#include "gripforce/version.hpp"
 #include "tools/cli.hpp"
-#include "tools/version.hpp"
 
 namespace gripforce::cli {
 

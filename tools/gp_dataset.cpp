@@ -71,8 +71,8 @@ std::array<double, est::kJaws> fitCouplingFromRecordings(std::span<const Recordi
     for (const Recording& rec : recs) {
       for (const RecordedCycle& cy : rec.cycles) {
         if (!cy.complete()) continue;
-        jaw.push_back(cy.position_rad[features.jaw_motor[j] % est::kMotors]);
-        wrist.push_back(cy.position_rad[features.wrist_motor % est::kMotors]);
+        jaw.push_back(cy.position_rad[features.instrument.jaw_motor[j] % est::kMotors]);
+        wrist.push_back(cy.position_rad[features.instrument.wrist_motor % est::kMotors]);
       }
     }
     c[j] = est::fitCoupling(jaw, wrist);

@@ -136,7 +136,7 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
       "jaw_torque_nm,force_true_l_n,force_true_r_n,load_command_a\n",
       csv.get());
   const drv::Codec codec;
-  const std::size_t jaw_motor = codec.config().jaw_motor[0];
+  const std::size_t jaw_motor = codec.config().instrument.jaw_motor[0];
   ImportStats stats;
   std::int64_t previous_cycle = -1;
   for (std::size_t i = 0; i < run.rows.size(); ++i) {

@@ -104,7 +104,7 @@ struct Move {
 
 }  // namespace
 
-std::string validate(const SimConfig& c) {
+std::string validateSimConfig(const SimConfig& c) {
   auto bad = [](const char* what, double v, const char* range) {
     return fmt::format("{} = {} is out of range (allowed: {})", what, v, range);
   };
@@ -360,7 +360,7 @@ struct Simulator::Impl {
 };
 
 Simulator::Simulator(const SimConfig& config) {
-  const std::string error = validate(config);
+  const std::string error = validateSimConfig(config);
   if (!error.empty()) throw std::invalid_argument(error);
   impl_ = std::make_unique<Impl>(config);
   impl_->init();

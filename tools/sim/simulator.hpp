@@ -79,7 +79,7 @@ struct SimConfig {
 };
 
 /// Empty if the configuration is usable, else a message naming the bad field and its allowed range.
-[[nodiscard]] std::string validate(const SimConfig& config);
+[[nodiscard]] std::string validateSimConfig(const SimConfig& config);
 
 /// One 1 kHz cycle: what the drives and the force sensor report, and the truth behind it.
 struct SimSample {
