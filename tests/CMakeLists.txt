@@ -25,15 +25,21 @@ if(NOT EXISTS ${_gripforce_shared}/datasets AND EXISTS /work/shared/datasets)
 endif()
 set(GRIPFORCE_SHARED_DIR ${_gripforce_shared} CACHE PATH "folder with datasets/ for the real-data tests")
 
-# gripforce_unit_test(<module> LIBS ...): tests/<module>_test.cpp, every TEST registered with label "unit".
+# gripforce_unit_test(<module> LIBS ... [FIXTURES name]): tests/<module>_test.cpp, every TEST registered with
+# label "unit" (and requiring the ctest fixture, e.g. daemon_data, if given).
 function(gripforce_unit_test module)
-  cmake_parse_arguments(ARG "" "" "LIBS;SOURCES" ${ARGN})
+  cmake_parse_arguments(ARG "" "FIXTURES" "LIBS;SOURCES" ${ARGN})
   add_executable(${module}_test ${module}_test.cpp ${ARG_SOURCES})
   target_link_libraries(${module}_test PRIVATE ${ARG_LIBS} gripforce_test_support GTest::gtest_main)
   target_compile_definitions(${module}_test PRIVATE GRIPFORCE_TEST_DATA_DIR="${GRIPFORCE_TEST_DATA_DIR}"
     GRIPFORCE_SOURCE_DIR="${CMAKE_SOURCE_DIR}" GRIPFORCE_SHARED_DIR="${GRIPFORCE_SHARED_DIR}"
     GRIPFORCE_BINARY_DIR="${CMAKE_BINARY_DIR}")
-  gtest_discover_tests(${module}_test PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+  if(ARG_FIXTURES)
+    gtest_discover_tests(${module}_test PROPERTIES LABELS unit FIXTURES_REQUIRED ${ARG_FIXTURES}
+                         DISCOVERY_TIMEOUT 60)
+  else()
+    gtest_discover_tests(${module}_test PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+  endif()
 endfunction()
 
 # gripforce_vcan_test(<name> LIBS ...): tests/<name>_test.cpp run as one ctest inside tools/with-vcan.
@@ -79,6 +85,7 @@ gripforce_unit_test(loop_stats LIBS gripforce_test_daemon)
 gripforce_unit_test(flight_recorder LIBS gripforce_test_daemon)
 gripforce_unit_test(daemon_config LIBS gripforce_test_daemon)
 gripforce_unit_test(evaluation LIBS gripforce_test_daemon)
+gripforce_unit_test(estimator_factory LIBS gripforce_test_daemon FIXTURES daemon_data)
 
 add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
 set_tests_properties(format_check PROPERTIES LABELS unit)
@@ -110,7 +117,7 @@ set_tests_properties(systemd_unit PROPERTIES LABELS unit)
 # --- gripforced end to end --------------------------------------------------------------------------------------
 add_test(NAME daemon_test_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_daemon_test_data.sh $<TARGET_FILE:gripforce>
                                        ${CMAKE_BINARY_DIR}/test-data/daemon)
-set_tests_properties(daemon_test_data PROPERTIES FIXTURES_SETUP daemon_data LABELS vcan)
+set_tests_properties(daemon_test_data PROPERTIES FIXTURES_SETUP daemon_data LABELS "vcan;unit")
 gripforce_vcan_test(daemon_vcan LIBS gripforce_test_daemon TIMEOUT 600)
 set_tests_properties(daemon_vcan PROPERTIES FIXTURES_REQUIRED daemon_data)
 gripforce_vcan_test(rt_loop LIBS gripforce_test_daemon TIMEOUT 900)
