@@ -9,7 +9,7 @@ target_link_libraries(gripforce_test_support PUBLIC gripforce_options GTest::gte
 
 # Code of tools/ and daemon/ that tests exercise, compiled once here instead of into every test binary.
 add_library(gripforce_test_sim STATIC ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp
-                                      ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp ${CMAKE_SOURCE_DIR}/tools/sim/recording.cpp)
+                                      ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp ${CMAKE_SOURCE_DIR}/tools/sim/recording_writer.cpp)
 target_include_directories(gripforce_test_sim PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(gripforce_test_sim PUBLIC gripforce_drivers gripforce_estimators fmt::fmt gripforce_options)
 add_library(gripforce_test_daemon STATIC ${GRIPFORCE_DAEMON_SOURCES} ${CMAKE_SOURCE_DIR}/tools/evaluation.cpp)
@@ -70,9 +70,11 @@ gripforce_unit_test(simulator LIBS gripforce_test_sim)
 gripforce_unit_test(mrdlab_import LIBS gripforce_drivers fmt::fmt SOURCES ${CMAKE_SOURCE_DIR}/tools/import/mrdlab.cpp)
 add_dependencies(mrdlab_import_test gripforce)  # its CLI cases run tools/gripforce
 gripforce_unit_test(gp_model_format LIBS gripforce_estimators)
-gripforce_unit_test(recording LIBS gripforce_estimators gripforce_drivers
-  SOURCES ${CMAKE_SOURCE_DIR}/tools/recording.cpp ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp)
-gripforce_unit_test(model_file LIBS gripforce_drivers gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/tools/model_file.cpp)
+gripforce_unit_test(log_cycles LIBS gripforce_estimators gripforce_drivers
+  SOURCES ${CMAKE_SOURCE_DIR}/tools/log_cycles.cpp ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp)
+gripforce_unit_test(model_file LIBS gripforce_drivers gripforce_estimators)
+gripforce_unit_test(model_writer LIBS gripforce_drivers gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/tools/model_writer.cpp)
+gripforce_unit_test(sha256 LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/tools/sha256.cpp)
 gripforce_unit_test(candump_log LIBS gripforce_drivers)
 gripforce_unit_test(can_error LIBS gripforce_drivers)
 gripforce_unit_test(can_socket LIBS gripforce_drivers)

@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "drivers/candump_log.hpp"
-#include "tools/sim/recording.hpp"
+#include "tools/sim/recording_writer.hpp"
 #include "tools/sim/simulator.hpp"
 
 namespace sim = gripforce::cli::sim;

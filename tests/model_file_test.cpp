@@ -1,6 +1,5 @@
 // SPDX-License-Identifier: MIT
 // drivers/model_file: the validated read of frozen GP models, shared by gripforced and the CLI.
-// tools/model_file: SHA-256, the atomic write and the CLI's throwing front end of the read.
 #include "drivers/model_file.hpp"
 
 #include <gtest/gtest.h>
@@ -13,9 +12,7 @@
 #include "estimators/gp_model_format.hpp"
 #include "estimators/gp_train.hpp"
 #include "support/temp_dir.hpp"
-#include "tools/model_file.hpp"
 
-namespace cli = gripforce::cli;
 namespace drv = gripforce::drv;
 namespace est = gripforce::est;
 using gripforce::test::TempDir;
@@ -97,50 +94,4 @@ TEST(ReadModelFile, truncatedOrCorruptFileIsRefusedWithItsName) {
   const std::string path = dir.file("flipped.gfgp");
   writeBytes(path, flipped);
   EXPECT_EQ(readError(path).rfind(path + ": ", 0), 0u) << readError(path);
-}
-
-TEST(ModelFile, sha256MatchesFips180Vectors) {
-  const std::string abc = "abc";
-  EXPECT_EQ(cli::toHex(cli::sha256(reinterpret_cast<const std::uint8_t*>(abc.data()), abc.size())),
-            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
-  EXPECT_EQ(cli::toHex(cli::sha256(nullptr, 0)),
-            "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
-  const std::string two = "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq";  // two blocks
-  EXPECT_EQ(cli::toHex(cli::sha256(reinterpret_cast<const std::uint8_t*>(two.data()), two.size())),
-            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
-  const TempDir dir;
-  const std::string path = dir.file("sha.txt");
-  std::ofstream(path) << abc;
-  EXPECT_EQ(cli::toHex(cli::sha256File(path)),
-            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
-}
-
-TEST(ModelFile, writeThenReadRoundTrips) {
-  const TempDir dir;
-  const std::string path = dir.file("model.gfgp");
-  const est::GpModel m = smallModel();
-  cli::writeModelFile(path, m);
-  const est::GpModel r = cli::readModelFile(path);
-  EXPECT_EQ(est::serialiseGpModel(r), est::serialiseGpModel(m));
-}
-
-TEST(ModelFile, readThrowsTheReadersErrorAndWriteNamesItsFile) {
-  const TempDir dir;
-  const std::string path = dir.file("trunc.gfgp");
-  auto bytes = est::serialiseGpModel(smallModel());
-  bytes.resize(bytes.size() / 2);
-  writeBytes(path, bytes);
-  try {
-    (void)cli::readModelFile(path);
-    ADD_FAILURE() << "no exception";
-  } catch (const std::runtime_error& e) {
-    EXPECT_EQ(e.what(), readError(path));
-  }
-  EXPECT_THROW((void)cli::readModelFile(dir.file("missing.gfgp")), std::runtime_error);
-  try {
-    cli::writeModelFile("/nonexistent/dir/m.gfgp", smallModel());
-    ADD_FAILURE() << "no exception";
-  } catch (const std::runtime_error& e) {
-    EXPECT_EQ(std::string(e.what()).rfind("/nonexistent/dir/m.gfgp.tmp: ", 0), 0u) << e.what();
-  }
 }

@@ -20,7 +20,7 @@
 #include "drivers/candump_log.hpp"
 #include "drivers/protocol.hpp"
 #include "tools/sim/gripper_model.hpp"
-#include "tools/sim/recording.hpp"
+#include "tools/sim/recording_writer.hpp"
 #include "tools/sim/simulator.hpp"
 
 namespace sim = gripforce::cli::sim;

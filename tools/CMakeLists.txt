@@ -6,15 +6,16 @@ add_executable(gripforce
   cmd_sim.cpp
   sim/gripper_model.cpp
   sim/simulator.cpp
-  sim/recording.cpp
+  sim/recording_writer.cpp
   cmd_import.cpp
   import/mrdlab.cpp
   cmd_train.cpp
   cmd_predict.cpp
   cmd_inspect.cpp
-  recording.cpp
+  log_cycles.cpp
   gp_dataset.cpp
-  model_file.cpp
+  model_writer.cpp
+  sha256.cpp
   cmd_eval.cpp
   cmd_retime.cpp
   evaluation.cpp

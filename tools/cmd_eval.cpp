@@ -14,7 +14,7 @@
 #include "estimators/gp_model.hpp"
 #include "tools/cli.hpp"
 #include "tools/evaluation.hpp"
-#include "tools/model_file.hpp"
+#include "tools/model_writer.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -50,7 +50,7 @@ int runEval(const EvalOptions& o) {
     }
     if (!o.model.empty()) config.estimator.model_path = o.model;
     if (o.estimator == "auto") {
-      const est::GpModel m = readModelFile(config.estimator.model_path);
+      const est::GpModel m = readModelOrThrow(config.estimator.model_path);
       config.estimator.kind = m.features.kind;
     } else {
       const std::optional<est::EstimatorKind> kind = est::estimatorKindFromString(o.estimator);

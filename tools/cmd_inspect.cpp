@@ -7,7 +7,8 @@
 #include "estimators/gp_model_format.hpp"
 #include "estimators/gp_predictor.hpp"
 #include "tools/cli.hpp"
-#include "tools/model_file.hpp"
+#include "tools/model_writer.hpp"
+#include "tools/sha256.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -173,7 +174,7 @@ void addInspectCommand(CLI::App& app) {
   cmd->callback([opts] {
     est::GpModel model;
     try {
-      model = readModelFile(opts->model);
+      model = readModelOrThrow(opts->model);
     } catch (const std::exception& e) {
       std::fprintf(stderr, "inspect: %s\n", e.what());
       throw CLI::RuntimeError(kExitBadInput);

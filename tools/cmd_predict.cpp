@@ -13,7 +13,7 @@
 
 #include "estimators/gp_predictor.hpp"
 #include "tools/cli.hpp"
-#include "tools/model_file.hpp"
+#include "tools/model_writer.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -50,7 +50,7 @@ bool parseRow(const std::string& line, std::vector<double>& out) {
 int runPredict(const PredictOptions& o) {
   est::GpModel model;
   try {
-    model = readModelFile(o.model);
+    model = readModelOrThrow(o.model);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "predict: %s\n", e.what());
     return kExitBadInput;

@@ -10,7 +10,7 @@
 #include <string>
 
 #include "tools/cli.hpp"
-#include "tools/sim/recording.hpp"
+#include "tools/sim/recording_writer.hpp"
 
 namespace gripforce::cli {
 

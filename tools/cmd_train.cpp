@@ -17,8 +17,9 @@
 #include "gripforce/version.hpp"
 #include "tools/cli.hpp"
 #include "tools/gp_dataset.hpp"
-#include "tools/model_file.hpp"
-#include "tools/recording.hpp"
+#include "tools/log_cycles.hpp"
+#include "tools/model_writer.hpp"
+#include "tools/sha256.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -226,7 +227,7 @@ int runTrain(const TrainOptions& o) {
   setSourceProvenance(o.logs, digests, model.provenance);
   try {
     writeModelFile(o.output, model);
-    (void)readModelFile(o.output);  // the file we wrote must load: it is what the daemon will read
+    (void)readModelOrThrow(o.output);  // the file we wrote must load: it is what the daemon will read
   } catch (const std::exception& e) {
     std::fprintf(stderr, "train: %s\n", e.what());
     return 1;

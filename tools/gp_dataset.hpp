@@ -12,7 +12,7 @@
 
 #include "drivers/protocol.hpp"
 #include "estimators/gp_model.hpp"
-#include "tools/recording.hpp"
+#include "tools/log_cycles.hpp"
 
 namespace gripforce::cli {
 

@@ -1,16 +1,13 @@
 // SPDX-License-Identifier: MIT
-#include "tools/model_file.hpp"
+#include "tools/sha256.hpp"
 
-#include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <memory>
 #include <stdexcept>
 #include <vector>
-
-#include "drivers/model_file.hpp"
-#include "estimators/gp_model_format.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -139,32 +136,6 @@ std::string toHex(const Sha256& digest) {
     s.push_back(kHex[b & 15]);
   }
   return s;
-}
-
-void writeModelFile(const std::string& path, const est::GpModel& model) {
-  const std::vector<std::uint8_t> bytes = est::serialiseGpModel(model);
-  const std::string tmp = path + ".tmp";
-  std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) ioError(tmp, std::strerror(errno));
-  const bool wrote = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
-  const bool flushed = std::fflush(f) == 0;
-  const bool closed = std::fclose(f) == 0;
-  if (!wrote || !flushed || !closed) {
-    std::remove(tmp.c_str());
-    ioError(tmp, "write failed");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string why = std::strerror(errno);
-    std::remove(tmp.c_str());
-    ioError(path, why);
-  }
-}
-
-est::GpModel readModelFile(const std::string& path) {
-  est::GpModel model;
-  std::string error;
-  if (!drv::readModelFile(path, model, error)) throw std::runtime_error(error);
-  return model;
 }
 
 }  // namespace gripforce::cli

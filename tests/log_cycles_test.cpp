@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MIT
 // tools/recording: pairing motor and force-sensor frames of a candump log into cycles by sequence number;
 // tools/gp_dataset: GP training sets from one or several recordings.
-#include "tools/recording.hpp"
+#include "tools/log_cycles.hpp"
 
 #include <gtest/gtest.h>
 

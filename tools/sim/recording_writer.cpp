@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: MIT
-#include "tools/sim/recording.hpp"
+#include "tools/sim/recording_writer.hpp"
 
 #include <algorithm>
 #include <cerrno>

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: MIT
-#include "tools/recording.hpp"
+#include "tools/log_cycles.hpp"
 
 #include <algorithm>
 #include <array>

@@ -1,0 +1,18 @@
+// SPDX-License-Identifier: MIT
+#pragma once
+// Frozen GP model files for the CLI (format: docs/model-format.md, codec: estimators/gp_model_format.hpp):
+// the atomic write, and a throwing front end of the one reader, drv::readModelFile (drivers/model_file.hpp).
+#include <string>
+
+#include "estimators/gp_model.hpp"
+
+namespace gripforce::cli {
+
+/// Writes atomically (a temporary file beside `path`, then rename), so a failed write never leaves a
+/// half-written model; throws std::runtime_error("path: reason").
+void writeModelFile(const std::string& path, const est::GpModel& model);
+
+/// drv::readModelFile for the CLI: throws std::runtime_error("path: reason") instead of returning false.
+[[nodiscard]] est::GpModel readModelOrThrow(const std::string& path);
+
+}  // namespace gripforce::cli
