@@ -5,13 +5,15 @@
 // equations (1)-(3)); docs/estimators.md derives every line.
 //
 // State x = [q_m, q̇_m, q_l, q̇_l, f_ex]ᵀ (paper eq. 3 for one jaw), input Γ (motor torque):
-//   Δ   = q_m r_m − q_l r_l                                   cable stretch [m]            (eq. 2)
-//   γ   = k_e (e^{Δ} − e^{−Δ}) + 2 b_e (q̇_m r_m − q̇_l r_l)    cable tension [N]            (eq. 2)
-//   F_m = F_cm tanh(q̇_m / v_c) + F_vm q̇_m                     motor friction [N·m]         (eq. 2, smooth
-//   sign) A_m q̈_m = Γ − r_m γ − F_m                                 motor side                   (eq. 2, see
-//   sign note) F_l = F_cl tanh(q̇_l / v_c) + F_vl q̇_l                     link friction [N·m]          (eq. 1,
-//   diag terms) A_l q̈_l = r_l γ − F_l + s L f_ex                          link side, Jᵀ F_ex = s L f   (eq.
-//   1) ḟ_ex = 0 (+ white noise in the filter)                     random-walk force state
+// clang-format off
+//   Δ      = q_m r_m − q_l r_l                                  cable stretch [m]             (eq. 2)
+//   γ      = k_e (e^{Δ} − e^{−Δ}) + 2 b_e (q̇_m r_m − q̇_l r_l)   cable tension [N]             (eq. 2)
+//   F_m    = F_cm tanh(q̇_m / v_c) + F_vm q̇_m                    motor friction [N·m]          (eq. 2, smooth sign)
+//   A_m q̈_m = Γ − r_m γ − F_m                                   motor side                    (eq. 2, see sign note)
+//   F_l    = F_cl tanh(q̇_l / v_c) + F_vl q̇_l                    link friction [N·m]           (eq. 1, diag terms)
+//   A_l q̈_l = r_l γ − F_l + s L f_ex                             link side, Jᵀ F_ex = s L f    (eq. 1)
+//   ḟ_ex   = 0 (+ white noise in the filter)                    random-walk force state
+// clang-format on
 // Sign note: eq. 2 prints F_l = −r_m γ inside q̈_m = (Γ − F_l − F_m)/A_m, which makes a leading motor pull
 // itself further ahead (positive feedback, unstable). The physical reading, used here and by the simulator,
 // is that the cable's reaction on the motor is −r_m γ. The convention (as in tools/sim): positive Γ and a

@@ -24,7 +24,7 @@ inline constexpr std::size_t kGpMaxPoints = 1024;
 inline constexpr std::size_t kGpMaxDims = 4;
 /// Probe inputs stored per jaw and recomputed at load.
 inline constexpr std::size_t kGpMaxProbes = 16;
-static_assert(kGpMaxPoints >= 1024, "issue 5: at least 1024 training points per jaw");
+static_assert(kGpMaxPoints >= 1024, "docs promise at least 1024 training points per jaw");
 
 using GpVector = std::array<double, kGpMaxDims>;  ///< one input vector; entries past dims() are unused
 

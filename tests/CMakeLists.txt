@@ -125,7 +125,7 @@ set_tests_properties(daemon_vcan PROPERTIES FIXTURES_REQUIRED daemon_data)
 gripforce_vcan_test(rt_loop LIBS gripforce_test_daemon TIMEOUT 900)
 set_tests_properties(rt_loop PROPERTIES FIXTURES_REQUIRED daemon_data LABELS "vcan;soak")
 
-# --- gripforce eval over every estimator (issue 6) --------------------------------------------------------------
+# --- gripforce eval over every estimator -------------------------------------------------------------------------
 add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimators_test.sh $<TARGET_FILE:gripforce>
                                       ${CMAKE_SOURCE_DIR})
 set_tests_properties(eval_estimators PROPERTIES LABELS eval TIMEOUT 120)

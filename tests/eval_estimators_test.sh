@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: MIT
-# Issue 6's "Done when": `gripforce eval` runs each of the five estimators over a simulated recording. Trains GP2
+# `gripforce eval` runs each of the five estimators over a simulated recording. Trains GP2
 # and GP3 (seed hyperparameters, and GP2 also with the default cross-validated ones) on 20 s, evaluates gp2, gp2ukf, gp3, gp3ukf and dynamic_ukf on another 6 s and
 # checks that every cycle is scored with a finite, bounded error; a model of the wrong kind is refused.
 #   tests/eval_estimators_test.sh GRIPFORCE_BINARY SOURCE_DIR

@@ -25,7 +25,7 @@ Recording simulate(std::uint64_t seed, double duration_s) {
   cli::sim::SimConfig cfg;
   cfg.seed = seed;
   cfg.duration_s = duration_s;
-  cfg.wrist_motion = false;  // the published GP2 inputs are ambiguous under wrist motion (issue 5)
+  cfg.wrist_motion = false;  // the published GP2 inputs are ambiguous under wrist motion (docs/gp.md)
   cli::sim::Simulator sim(cfg);
   cli::sim::SimSample s;
   Recording rec;

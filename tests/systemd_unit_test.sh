@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: MIT
 # systemd/gripforced.service: `systemd-analyze verify` passes (with ExecStart pointed at the built daemon, which
-# verify requires to exist) and the settings issue 7 asks for are present.
+# verify requires to exist) and the settings the daemon relies on are present (docs/daemon.md).
 #   tests/systemd_unit_test.sh SOURCE_DIR GRIPFORCED_BINARY
 set -euo pipefail
 src=$1

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: MIT
-# gripforced I/O latency against a raw-socket echo (the I/O floor), in the same run (issue 7, docs/performance.md).
+# gripforced I/O latency against a raw-socket echo (the I/O floor), in the same run (docs/performance.md).
 #   tests/bench/latency_bench.sh [--cycles N (10000)] [--period-us P (8000)] [--build-dir DIR] [--keep]
 # Simulates N cycles (gripforce sim), paces them to one cycle per P us (gripforce retime --motor-only), then
 # inside tools/with-vcan runs, one after the other, can_echo and gripforced on vcan0. For each: the program
