@@ -1,21 +1,27 @@
 # SPDX-License-Identifier: MIT
-# gripforced, the real-time daemon. Its parts other than main() are also compiled into the offline tool
-# (GRIPFORCE_DAEMON_CORE_SOURCES: offline replay runs the same cycle code) and the tests (GRIPFORCE_DAEMON_SOURCES).
-set(core_sources
-  ${CMAKE_CURRENT_SOURCE_DIR}/cycle_assembler.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/cycle_processor.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/daemon_config.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/estimator_factory.cpp)
-set(daemon_sources ${core_sources}
-  ${CMAKE_CURRENT_SOURCE_DIR}/flight_recorder.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/loop_stats.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/realtime.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/rt_loop.cpp)
-set(GRIPFORCE_DAEMON_CORE_SOURCES ${core_sources} PARENT_SCOPE)
-set(GRIPFORCE_DAEMON_SOURCES ${daemon_sources} PARENT_SCOPE)
+# gripforced, the real-time daemon, as two libraries and main():
+#   gripforce_daemon_core  the cycle logic the offline replay (`gripforce eval`) shares with the daemon, and the
+#                          configuration and estimator factory: no sockets, no threads, no logging
+#   gripforce_daemon_rt    the real-time loop around it (epoll, timerfd, the CAN socket), the flight recorder,
+#                          the statistics and the real-time set-up
+add_library(gripforce_daemon_core STATIC
+  cycle_assembler.cpp
+  cycle_processor.cpp
+  daemon_config.cpp
+  estimator_factory.cpp
+)
+target_include_directories(gripforce_daemon_core PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(gripforce_daemon_core PUBLIC gripforce_drivers gripforce_estimators gripforce_options)
 
-add_executable(gripforced main.cpp ${daemon_sources})
-target_include_directories(gripforced PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(gripforced PRIVATE gripforce_version gripforce_estimators gripforce_drivers CLI11::CLI11 spdlog::spdlog
-                                         PkgConfig::SYSTEMD Threads::Threads gripforce_options)
+add_library(gripforce_daemon_rt STATIC
+  flight_recorder.cpp
+  loop_stats.cpp
+  realtime.cpp
+  rt_loop.cpp
+)
+target_link_libraries(gripforce_daemon_rt PUBLIC gripforce_daemon_core Threads::Threads)
+
+add_executable(gripforced main.cpp)
+target_link_libraries(gripforced PRIVATE gripforce_daemon_rt gripforce_version CLI11::CLI11 spdlog::spdlog
+                                         PkgConfig::SYSTEMD)
 install(TARGETS gripforced RUNTIME DESTINATION sbin)

@@ -7,15 +7,6 @@ add_library(gripforce_test_support OBJECT support/alloc_counter.cpp)
 target_include_directories(gripforce_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(gripforce_test_support PUBLIC gripforce_options GTest::gtest)
 
-# Code of tools/ and daemon/ that tests exercise, compiled once here instead of into every test binary.
-add_library(gripforce_test_sim STATIC ${CMAKE_SOURCE_DIR}/tools/sim/gripper_model.cpp
-                                      ${CMAKE_SOURCE_DIR}/tools/sim/simulator.cpp ${CMAKE_SOURCE_DIR}/tools/sim/recording_writer.cpp)
-target_include_directories(gripforce_test_sim PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(gripforce_test_sim PUBLIC gripforce_drivers gripforce_estimators fmt::fmt gripforce_options)
-add_library(gripforce_test_daemon STATIC ${GRIPFORCE_DAEMON_SOURCES} ${CMAKE_SOURCE_DIR}/tools/evaluation.cpp)
-target_include_directories(gripforce_test_daemon PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(gripforce_test_daemon PUBLIC gripforce_drivers gripforce_estimators fmt::fmt gripforce_options)
-
 set(GRIPFORCE_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
 # The shared folder (datasets/, papers/) beside the checkout; a clone elsewhere (e.g. a clean clone in /tmp)
 # falls back to this workplace's /work/shared. Without either, the real-data tests skip, saying so.
@@ -28,8 +19,8 @@ set(GRIPFORCE_SHARED_DIR ${_gripforce_shared} CACHE PATH "folder with datasets/ 
 # gripforce_unit_test(<module> LIBS ... [FIXTURES name]): tests/<module>_test.cpp, every TEST registered with
 # label "unit" (and requiring the ctest fixture, e.g. daemon_data, if given).
 function(gripforce_unit_test module)
-  cmake_parse_arguments(ARG "" "FIXTURES" "LIBS;SOURCES" ${ARGN})
-  add_executable(${module}_test ${module}_test.cpp ${ARG_SOURCES})
+  cmake_parse_arguments(ARG "" "FIXTURES" "LIBS" ${ARGN})
+  add_executable(${module}_test ${module}_test.cpp)
   target_link_libraries(${module}_test PRIVATE ${ARG_LIBS} gripforce_test_support GTest::gtest_main)
   target_compile_definitions(${module}_test PRIVATE GRIPFORCE_TEST_DATA_DIR="${GRIPFORCE_TEST_DATA_DIR}"
     GRIPFORCE_SOURCE_DIR="${CMAKE_SOURCE_DIR}" GRIPFORCE_SHARED_DIR="${GRIPFORCE_SHARED_DIR}"
@@ -45,11 +36,11 @@ endfunction()
 # gripforce_vcan_test(<name> LIBS ...): tests/<name>_test.cpp run as one ctest inside tools/with-vcan.
 # RESOURCE_LOCK: on a host kernel all vcan tests share vcan0/vcan1, so they never run at the same time.
 function(gripforce_vcan_test name)
-  cmake_parse_arguments(ARG "" "TIMEOUT" "LIBS;SOURCES" ${ARGN})
+  cmake_parse_arguments(ARG "" "TIMEOUT" "LIBS" ${ARGN})
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
   endif()
-  add_executable(${name}_test ${name}_test.cpp ${ARG_SOURCES})
+  add_executable(${name}_test ${name}_test.cpp)
   target_link_libraries(${name}_test PRIVATE ${ARG_LIBS} gripforce_test_support GTest::gtest_main)
   target_compile_definitions(${name}_test PRIVATE GRIPFORCE_TEST_DATA_DIR="${GRIPFORCE_TEST_DATA_DIR}"
     GRIPFORCE_SOURCE_DIR="${CMAKE_SOURCE_DIR}" GRIPFORCE_SHARED_DIR="${GRIPFORCE_SHARED_DIR}"
@@ -63,33 +54,34 @@ gripforce_unit_test(velocity_filter LIBS gripforce_estimators)
 gripforce_unit_test(ukf LIBS gripforce_estimators)
 gripforce_unit_test(rk4 LIBS gripforce_estimators)
 gripforce_unit_test(dynamic_model LIBS gripforce_estimators)
-gripforce_unit_test(dynamic_ukf LIBS gripforce_test_sim)
-gripforce_unit_test(gp_ukf LIBS gripforce_test_sim gripforce_estimators)
+gripforce_unit_test(dynamic_ukf LIBS gripforce_sim)
+gripforce_unit_test(gp_ukf LIBS gripforce_sim gripforce_estimators)
 gripforce_unit_test(gp LIBS gripforce_estimators)
-gripforce_unit_test(simulator LIBS gripforce_test_sim)
-gripforce_unit_test(mrdlab_import LIBS gripforce_drivers fmt::fmt SOURCES ${CMAKE_SOURCE_DIR}/tools/import/mrdlab.cpp)
+gripforce_unit_test(simulator LIBS gripforce_sim)
+gripforce_unit_test(mrdlab_import LIBS gripforce_cli)
 add_dependencies(mrdlab_import_test gripforce)  # its CLI cases run tools/gripforce
 gripforce_unit_test(gp_model_format LIBS gripforce_estimators)
-gripforce_unit_test(log_cycles LIBS gripforce_estimators gripforce_drivers
-  SOURCES ${CMAKE_SOURCE_DIR}/tools/log_cycles.cpp ${CMAKE_SOURCE_DIR}/tools/gp_dataset.cpp)
+gripforce_unit_test(log_cycles LIBS gripforce_cli)
 gripforce_unit_test(model_file LIBS gripforce_drivers gripforce_estimators)
-gripforce_unit_test(model_writer LIBS gripforce_drivers gripforce_estimators SOURCES ${CMAKE_SOURCE_DIR}/tools/model_writer.cpp)
-gripforce_unit_test(sha256 LIBS gripforce_drivers SOURCES ${CMAKE_SOURCE_DIR}/tools/sha256.cpp)
+gripforce_unit_test(model_writer LIBS gripforce_cli)
+gripforce_unit_test(sha256 LIBS gripforce_cli)
 gripforce_unit_test(candump_log LIBS gripforce_drivers)
 gripforce_unit_test(can_error LIBS gripforce_drivers)
 gripforce_unit_test(can_socket LIBS gripforce_drivers)
 gripforce_unit_test(link_monitor LIBS gripforce_drivers)
 gripforce_unit_test(protocol LIBS gripforce_drivers)
 gripforce_unit_test(config_toml LIBS gripforce_drivers)
-gripforce_unit_test(cycle_assembler LIBS gripforce_test_daemon)
-gripforce_unit_test(cycle_processor LIBS gripforce_test_daemon)
-gripforce_unit_test(loop_stats LIBS gripforce_test_daemon)
-gripforce_unit_test(flight_recorder LIBS gripforce_test_daemon)
-gripforce_unit_test(daemon_config LIBS gripforce_test_daemon)
-gripforce_unit_test(evaluation LIBS gripforce_test_daemon)
-gripforce_unit_test(estimator_factory LIBS gripforce_test_daemon FIXTURES daemon_data)
+gripforce_unit_test(cycle_assembler LIBS gripforce_daemon_core)
+gripforce_unit_test(cycle_processor LIBS gripforce_daemon_core)
+gripforce_unit_test(loop_stats LIBS gripforce_daemon_rt)
+gripforce_unit_test(flight_recorder LIBS gripforce_daemon_rt)
+gripforce_unit_test(daemon_config LIBS gripforce_daemon_core)
+gripforce_unit_test(evaluation LIBS gripforce_cli)
+gripforce_unit_test(estimator_factory LIBS gripforce_daemon_core FIXTURES daemon_data)
 
 add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
+add_test(NAME build_structure COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/build_structure_test.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(build_structure PROPERTIES LABELS unit)
 set_tests_properties(format_check PROPERTIES LABELS unit)
 
 # --- vcan -----------------------------------------------------------------------------------------------------
@@ -98,7 +90,7 @@ add_test(NAME with_vcan_qemu COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/with_vcan_test.
 set_tests_properties(with_vcan_qemu PROPERTIES LABELS vcan RESOURCE_LOCK vcan TIMEOUT 300)
 gripforce_vcan_test(vcan_smoke LIBS gripforce_drivers)
 gripforce_vcan_test(socketcan_vcan LIBS gripforce_drivers)
-gripforce_vcan_test(log_replay LIBS gripforce_test_sim)
+gripforce_vcan_test(log_replay LIBS gripforce_sim)
 
 # --- benchmarks (Google Benchmark; not registered with ctest: docs/performance.md) ------------------------------
 find_package(benchmark REQUIRED)
@@ -120,9 +112,9 @@ set_tests_properties(systemd_unit PROPERTIES LABELS unit)
 add_test(NAME daemon_test_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_daemon_test_data.sh $<TARGET_FILE:gripforce>
                                        ${CMAKE_BINARY_DIR}/test-data/daemon)
 set_tests_properties(daemon_test_data PROPERTIES FIXTURES_SETUP daemon_data LABELS "vcan;unit")
-gripforce_vcan_test(daemon_vcan LIBS gripforce_test_daemon TIMEOUT 600)
+gripforce_vcan_test(daemon_vcan LIBS gripforce_daemon_rt gripforce_cli TIMEOUT 600)
 set_tests_properties(daemon_vcan PROPERTIES FIXTURES_REQUIRED daemon_data)
-gripforce_vcan_test(rt_loop LIBS gripforce_test_daemon TIMEOUT 900)
+gripforce_vcan_test(rt_loop LIBS gripforce_daemon_rt TIMEOUT 900)
 set_tests_properties(rt_loop PROPERTIES FIXTURES_REQUIRED daemon_data LABELS "vcan;soak")
 
 # --- gripforce eval over every estimator -------------------------------------------------------------------------

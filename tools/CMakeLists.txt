@@ -1,25 +1,39 @@
 # SPDX-License-Identifier: MIT
-# The offline CLI `gripforce` (one sub-command per cmd_*.cpp). Helper scripts live beside it.
+# The offline side, as two libraries and the `gripforce` executable (one sub-command per cmd_*.cpp):
+#   gripforce_sim  the gripper simulator and the writer of its recordings (tools/sim/)
+#   gripforce_cli  recordings as cycles, GP datasets, evaluation (offline replay through the daemon's core),
+#                  import of real recordings, model files and digests
+# Helper scripts live beside them.
+add_library(gripforce_sim STATIC
+  sim/gripper_model.cpp
+  sim/simulator.cpp
+  sim/recording_writer.cpp
+)
+target_include_directories(gripforce_sim PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(gripforce_sim PUBLIC gripforce_drivers gripforce_options PRIVATE fmt::fmt)
+
+add_library(gripforce_cli STATIC
+  log_cycles.cpp
+  gp_dataset.cpp
+  evaluation.cpp
+  import/mrdlab.cpp
+  model_writer.cpp
+  sha256.cpp
+)
+target_include_directories(gripforce_cli PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(gripforce_cli PUBLIC gripforce_daemon_core gripforce_drivers gripforce_estimators
+                                           gripforce_options PRIVATE fmt::fmt)
+
 add_executable(gripforce
   gripforce.cpp
   cmd_version.cpp
   cmd_sim.cpp
-  sim/gripper_model.cpp
-  sim/simulator.cpp
-  sim/recording_writer.cpp
   cmd_import.cpp
-  import/mrdlab.cpp
   cmd_train.cpp
   cmd_predict.cpp
   cmd_inspect.cpp
-  log_cycles.cpp
-  gp_dataset.cpp
-  model_writer.cpp
-  sha256.cpp
   cmd_eval.cpp
   cmd_retime.cpp
-  evaluation.cpp
-  ${GRIPFORCE_DAEMON_CORE_SOURCES}
 )
-target_include_directories(gripforce PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(gripforce PRIVATE gripforce_version gripforce_estimators gripforce_drivers CLI11::CLI11 fmt::fmt gripforce_options)
+target_link_libraries(gripforce PRIVATE gripforce_cli gripforce_sim gripforce_version CLI11::CLI11 fmt::fmt
+                                        gripforce_options)
