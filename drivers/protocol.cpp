@@ -3,30 +3,10 @@
 
 #include <cmath>
 #include <limits>
+#include <string_view>
 
 namespace gripforce::drv {
 namespace {
-
-// Byte layout of the default protocol (docs/protocol.md). Offsets are fixed; scales come from ProtocolConfig.
-namespace motor_layout {
-inline constexpr int kPosition = 0;  // int32, 4 bytes
-inline constexpr int kTorque = 4;    // int16
-inline constexpr int kSequence = 6;  // uint8
-inline constexpr int kStatus = 7;    // uint8
-}  // namespace motor_layout
-namespace sensor_layout {
-inline constexpr int kForceLeft = 0;   // int16
-inline constexpr int kForceRight = 2;  // int16
-inline constexpr int kSequence = 4;    // uint8
-}  // namespace sensor_layout
-namespace force_layout {
-inline constexpr int kForce = 0;      // int16
-inline constexpr int kSigma = 2;      // uint16, 0xFFFF unknown
-inline constexpr int kSequence = 4;   // uint8
-inline constexpr int kFlags = 5;      // uint8
-inline constexpr int kEstimator = 6;  // uint8
-inline constexpr int kLatency = 7;    // uint8, saturating
-}  // namespace force_layout
 
 inline constexpr std::uint16_t kSigmaUnknown = 0xFFFF;
 inline constexpr std::uint16_t kSigmaMax = 0xFFFE;  // largest σ that is not "unknown"
@@ -63,15 +43,87 @@ constexpr std::array<SignalSpec, kSignalCount> kSignals{
 #undef GRIPFORCE_MOTOR_SIGNALS
 #undef GRIPFORCE_FORCE_SIGNALS
 
-// The codec's offsets must be the table's (the table is what the DBC and docs are checked against).
-static_assert(kSignals[0].start_byte == motor_layout::kPosition &&
-              kSignals[1].start_byte == motor_layout::kTorque);
-static_assert(kSignals[2].start_byte == motor_layout::kSequence &&
-              kSignals[3].start_byte == motor_layout::kStatus);
-static_assert(kSignals[17].start_byte == sensor_layout::kForceRight &&
-              kSignals[18].start_byte == sensor_layout::kSequence);
-static_assert(kSignals[20].start_byte == force_layout::kSigma &&
-              kSignals[24].start_byte == force_layout::kLatency);
+// The byte layout comes from the table: each offset below is looked up in kSignals by message and signal
+// name, so the codec, the DBC and docs/protocol.md (both checked against the table by
+// tests/protocol_test.cpp) cannot disagree. The codec reads each field with a fixed C++ type; checkField()
+// holds the table to it.
+constexpr std::size_t signalIndex(std::string_view message, std::string_view name) {
+  for (std::size_t i = 0; i < kSignals.size(); ++i) {
+    if (message == kSignals[i].message && name == kSignals[i].name) return i;
+  }
+  return kSignals.size();  // not found: the static_asserts below fail on it
+}
+constexpr bool checkField(std::size_t i, std::uint8_t size_bytes, bool is_signed) {
+  return i < kSignals.size() && kSignals[i].size_bytes == size_bytes && kSignals[i].is_signed == is_signed &&
+         kSignals[i].start_byte + size_bytes <= kFrameDlc;
+}
+constexpr const SignalSpec& spec(std::string_view message, std::string_view name) {
+  return kSignals[signalIndex(message, name)];
+}
+constexpr std::uint8_t offsetOf(std::string_view message, std::string_view name) {
+  return spec(message, name).start_byte;
+}
+// Every message of one kind shares one layout: the codec decodes all four motors and both jaws alike.
+constexpr bool sameLayout(std::string_view a, std::string_view b) {
+  for (const SignalSpec& s : kSignals) {
+    if (a != s.message) continue;
+    const std::size_t j = signalIndex(b, s.name);
+    if (j == kSignals.size() || kSignals[j].start_byte != s.start_byte ||
+        kSignals[j].size_bytes != s.size_bytes || kSignals[j].is_signed != s.is_signed)
+      return false;
+  }
+  return true;
+}
+static_assert(sameLayout("MotorRoll", "MotorWrist") && sameLayout("MotorRoll", "MotorJawLeft") &&
+              sameLayout("MotorRoll", "MotorJawRight") && sameLayout("ForceLeft", "ForceRight"));
+
+namespace motor_layout {
+inline constexpr int kPosition = offsetOf("MotorRoll", "Position");  // int32
+inline constexpr int kTorque = offsetOf("MotorRoll", "Torque");      // int16
+inline constexpr int kSequence = offsetOf("MotorRoll", "Sequence");  // uint8
+inline constexpr int kStatus = offsetOf("MotorRoll", "Status");      // uint8
+static_assert(checkField(signalIndex("MotorRoll", "Position"), 4, true) &&
+              checkField(signalIndex("MotorRoll", "Torque"), 2, true) &&
+              checkField(signalIndex("MotorRoll", "Sequence"), 1, false) &&
+              checkField(signalIndex("MotorRoll", "Status"), 1, false));
+}  // namespace motor_layout
+namespace sensor_layout {
+inline constexpr int kForceLeft = offsetOf("GripSensor", "ForceLeft");    // int16
+inline constexpr int kForceRight = offsetOf("GripSensor", "ForceRight");  // int16
+inline constexpr int kSequence = offsetOf("GripSensor", "Sequence");      // uint8
+static_assert(checkField(signalIndex("GripSensor", "ForceLeft"), 2, true) &&
+              checkField(signalIndex("GripSensor", "ForceRight"), 2, true) &&
+              checkField(signalIndex("GripSensor", "Sequence"), 1, false));
+static_assert(kForceRight == kForceLeft + 2, "encodeSensor writes the jaws' forces side by side");
+}  // namespace sensor_layout
+namespace force_layout {
+inline constexpr int kForce = offsetOf("ForceLeft", "Force");            // int16
+inline constexpr int kSigma = offsetOf("ForceLeft", "Sigma");            // uint16, 0xFFFF unknown
+inline constexpr int kSequence = offsetOf("ForceLeft", "Sequence");      // uint8
+inline constexpr int kFlags = offsetOf("ForceLeft", "Flags");            // uint8
+inline constexpr int kEstimator = offsetOf("ForceLeft", "EstimatorId");  // uint8
+inline constexpr int kLatency = offsetOf("ForceLeft", "Latency");        // uint8, saturating
+static_assert(checkField(signalIndex("ForceLeft", "Force"), 2, true) &&
+              checkField(signalIndex("ForceLeft", "Sigma"), 2, false) &&
+              checkField(signalIndex("ForceLeft", "Sequence"), 1, false) &&
+              checkField(signalIndex("ForceLeft", "Flags"), 1, false) &&
+              checkField(signalIndex("ForceLeft", "EstimatorId"), 1, false) &&
+              checkField(signalIndex("ForceLeft", "Latency"), 1, false));
+}  // namespace force_layout
+
+// ProtocolConfig's defaults are the table's IDs and scales (the table is the default protocol).
+constexpr ProtocolConfig kDefaultProtocol{};
+static_assert(kDefaultProtocol.motor_base_id == spec("MotorRoll", "Position").id &&
+              kDefaultProtocol.sensor_id == spec("GripSensor", "Sequence").id &&
+              kDefaultProtocol.force_left_id == spec("ForceLeft", "Force").id &&
+              kDefaultProtocol.force_right_id == spec("ForceRight", "Force").id);
+static_assert(spec("MotorJawRight", "Position").id == kDefaultProtocol.motor_base_id + kMotorCount - 1);
+static_assert(kDefaultProtocol.position_scale_rad == spec("MotorRoll", "Position").scale &&
+              kDefaultProtocol.torque_scale_nm == spec("MotorRoll", "Torque").scale &&
+              kDefaultProtocol.force_scale_n == spec("GripSensor", "ForceLeft").scale &&
+              kDefaultProtocol.force_scale_n == spec("ForceLeft", "Force").scale &&
+              kDefaultProtocol.sigma_scale_n == spec("ForceLeft", "Sigma").scale &&
+              kDefaultProtocol.latency_scale_us == spec("ForceLeft", "Latency").scale);
 
 void putLe(CanFrame& f, int at, std::uint32_t v, int bytes) {
   for (int i = 0; i < bytes; ++i) f.data[at + i] = static_cast<std::uint8_t>(v >> (8 * i));

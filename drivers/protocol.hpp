@@ -1,7 +1,10 @@
 // SPDX-License-Identifier: MIT
 #pragma once
 // The gripforce frame protocol (docs/protocol.md, config/gripforce.dbc): a pure codec, no I/O, no allocation.
-// Every signal is described once in kSignals; encode/decode and the DBC test are driven by that table.
+// Every signal of the default protocol is described once, in the table signalTable() returns: the codec's
+// byte offsets are looked up in it and its field widths checked against it at compile time, ProtocolConfig's
+// default IDs and scales are checked against it, and tests/protocol_test.cpp compares config/gripforce.dbc
+// and docs/protocol.md with it.
 #include <array>
 #include <cstddef>
 #include <cstdint>
