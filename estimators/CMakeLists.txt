@@ -2,6 +2,7 @@
 # Pure estimation math on Eigen: no I/O, no system calls, no heap allocation in any per-sample call.
 # gripforce_estimators is what runs: the estimators, the GP kernel, predictor and model codec. gripforced links it.
 add_library(gripforce_estimators STATIC
+  estimator.cpp
   velocity_filter.cpp
   dynamic_model.cpp
   dynamic_ukf.cpp

@@ -325,7 +325,7 @@ TEST(CycleEngine, noEstimatorGivesDegradedFramesEveryCycle) {
   const auto fe = decode(e.outbox().frames[0]);
   EXPECT_EQ(fe.flags & drv::force_flags::kValid, 0);
   EXPECT_NE(fe.flags & drv::force_flags::kDegraded, 0);
-  EXPECT_EQ(fe.estimator, drv::EstimatorId::kNone);
+  EXPECT_EQ(fe.estimator, est::EstimatorKind::kNone);
 }
 
 TEST(CycleEngine, resetAssemblyDropsThePendingCycleAndTheSequenceReference) {

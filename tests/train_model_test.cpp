@@ -10,7 +10,7 @@
 
 #include "estimators/gp_model_format.hpp"
 #include "support/temp_dir.hpp"
-#include "tools/sim/recording.hpp"
+#include "tools/sim/recording_writer.hpp"
 
 namespace cli = gripforce::cli;
 namespace est = gripforce::est;

@@ -12,10 +12,10 @@
 #include <vector>
 
 #include "estimators/gp_model.hpp"
+#include "gripforce/version.hpp"
 #include "tools/cli.hpp"
-#include "tools/model_file.hpp"
+#include "tools/model_writer.hpp"
 #include "tools/train_model.hpp"
-#include "tools/version.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -146,7 +146,7 @@ int runTrain(const TrainOptions& o) {
   console.endLine();
   try {
     writeModelFile(o.output, trained.model);
-    (void)readModelFile(o.output);  // the file we wrote must load: it is what the daemon will read
+    (void)readModelOrThrow(o.output);  // the file we wrote must load: it is what the daemon will read
   } catch (const std::exception& e) {
     std::fprintf(stderr, "train: %s\n", e.what());
     return 1;

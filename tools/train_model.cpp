@@ -10,7 +10,7 @@
 
 #include "estimators/gp_kernel.hpp"
 #include "estimators/gp_model_format.hpp"
-#include "tools/recording.hpp"
+#include "tools/log_cycles.hpp"
 
 namespace gripforce::cli {
 namespace {

@@ -15,7 +15,7 @@
 #include "estimators/gp_model.hpp"
 #include "estimators/gp_train.hpp"
 #include "tools/gp_dataset.hpp"
-#include "tools/model_file.hpp"
+#include "tools/sha256.hpp"
 
 namespace gripforce::cli {
 
