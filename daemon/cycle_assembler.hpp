@@ -4,10 +4,11 @@
 // calls).
 //
 // A cycle is the kMotorCount motor frames sharing one sequence number. It is emitted
+// clang-format off
 //   - complete, as soon as its last motor frame arrives;
-//   - stale, when it is still incomplete at its deadline (deadline_ns after its first frame), or when a frame
-//   of a
-//     newer sequence overtakes it.
+//   - stale, when it is still incomplete at its deadline (deadline_ns after its first frame), or when a frame of
+//     a newer sequence overtakes it.
+// clang-format on
 // Sequence numbers wrap at 256 and are compared as signed 8-bit differences: a frame whose sequence is not
 // newer than the last emitted cycle (a duplicate, a late frame of an emitted cycle, or reordering across
 // cycles) is counted and dropped, so it can never produce a second or a wrong output. A second frame of the

@@ -54,12 +54,11 @@ const est::CycleOutput& CycleProcessor::process(CycleEvent event, const MotorCyc
     last_good_ = out_;
   } else {
     // Stale or incomplete: filters predict only; the output holds the last good force and is never valid.
-    est::CycleOutput predicted{};
-    estimator_->skip(dt_s, predicted);
+    const est::JawFlags raised = estimator_->skip(dt_s);
     out_ = last_good_;
     for (std::size_t j = 0; j < est::kJaws; ++j) {
-      out_[j].flags = static_cast<std::uint8_t>(
-          (predicted[j].flags | out_[j].flags | est::est_flags::kStale) & ~est::est_flags::kValid);
+      out_[j].flags = static_cast<std::uint8_t>((raised[j] | out_[j].flags | est::est_flags::kStale) &
+                                                ~est::est_flags::kValid);
     }
   }
 

@@ -232,7 +232,13 @@ std::uint64_t Loop::run() {
     }
     const std::int64_t after_ns = monotonicNs();
     if (engine_.onTick(after_ns) != rt::CycleEvent::kNone) sendOutbox(after_ns);
-    if (after_ns >= next_heartbeat_ns_) next_heartbeat_ns_ = after_ns + heartbeat_ns_;
+    if (after_ns >= next_heartbeat_ns_) {
+      next_heartbeat_ns_ = after_ns + heartbeat_ns_;
+      // SO_RXQ_OVFL reports drops only with the next queued frame, so drops at the end of a burst or before
+      // a silence would stay uncounted; one getsockopt per heartbeat (SO_MEMINFO) brings the count up to
+      // date.
+      if (!link_down_) (void)parts_.socket.syncKernelDrops();
+    }
     publish();  // between cycles
   }
   if (faults_at_warmup_ >= 0) faults_after_warmup_.store(threadMinorFaults() - faults_at_warmup_);

@@ -204,12 +204,12 @@ void DynamicUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
   }
 }
 
-void DynamicUkf::skip(double dt_s, CycleOutput& out) noexcept {
+JawFlags DynamicUkf::skip(double dt_s) noexcept {
+  JawFlags flags{};
   for (std::size_t j = 0; j < kJaws; ++j) {
     Jaw& jaw = jaws_[j];
     if (!jaw.initialised || !std::isfinite(dt_s) || dt_s <= 0.0 || dt_s > config_.max_dt_s) {
       jaw.initialised = false;  // too long a gap to predict across: restart at the next measurement
-      out[j] = JawEstimate{jaw.force_n, -1.0, est_flags::kStale};
       continue;
     }
     const UkfStatus status = predict(j, jaw.last_torque_nm, dt_s);
@@ -217,13 +217,12 @@ void DynamicUkf::skip(double dt_s, CycleOutput& out) noexcept {
     if (status != UkfStatus::kOk) {
       ++jaw.stats.failures;
       jaw.initialised = false;
-      out[j] =
-          JawEstimate{jaw.force_n, -1.0, static_cast<std::uint8_t>(est_flags::kStale | est_flags::kDegraded)};
+      flags[j] = est_flags::kDegraded;
       continue;
     }
     jaw.force_n = jaw.ukf.state()(JawDynamics::kForce);
-    output(j, out[j], est_flags::kStale);
   }
+  return flags;
 }
 
 }  // namespace gripforce::est

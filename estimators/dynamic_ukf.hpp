@@ -98,7 +98,7 @@ class DynamicUkf final : public Estimator {
   [[nodiscard]] EstimatorKind kind() const override { return EstimatorKind::kDynamicUkf; }
   void reset() override;
   void step(const CycleInput& in, CycleOutput& out) noexcept override;
-  void skip(double dt_s, CycleOutput& out) noexcept override;
+  [[nodiscard]] JawFlags skip(double dt_s) noexcept override;
 
   [[nodiscard]] const DynamicUkfConfig& config() const { return config_; }
   [[nodiscard]] const InstrumentMap& instrument() const { return instrument_; }

@@ -70,6 +70,8 @@ struct JawEstimate {
 };
 
 using CycleOutput = std::array<JawEstimate, kJaws>;
+/// Per-jaw est_flags bits.
+using JawFlags = std::array<std::uint8_t, kJaws>;
 
 class Estimator {
  public:
@@ -79,9 +81,11 @@ class Estimator {
   virtual void reset() = 0;
   /// A complete cycle arrived: estimate both jaws. Real-time safe.
   virtual void step(const CycleInput& in, CycleOutput& out) noexcept = 0;
-  /// The cycle was stale or incomplete: advance time without a measurement (filters predict only, stateless
-  /// estimators hold). The caller marks the output stale and never valid. Real-time safe.
-  virtual void skip(double dt_s, CycleOutput& out) noexcept = 0;
+  /// The cycle was stale or incomplete: advance time by dt_s without a measurement (filters predict only,
+  /// stateless estimators do nothing). It computes no output: the caller holds its last output, marked stale
+  /// and never valid. Returns per jaw the flags the step raised (kDegraded if a filter failed and restarts at
+  /// the next measurement). Real-time safe.
+  [[nodiscard]] virtual JawFlags skip(double dt_s) noexcept = 0;
 };
 
 }  // namespace gripforce::est

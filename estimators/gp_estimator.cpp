@@ -24,10 +24,7 @@ bool GpEstimator::load(const GpModel& model, GpVarianceMode mode, std::string& e
   return true;
 }
 
-void GpEstimator::reset() {
-  builder_.reset();
-  for (auto& e : last_) e = JawEstimate{};
-}
+void GpEstimator::reset() { builder_.reset(); }
 
 void GpEstimator::step(const CycleInput& in, CycleOutput& out) noexcept {
   std::array<GpVector, kJaws> x;
@@ -41,13 +38,11 @@ void GpEstimator::step(const CycleInput& in, CycleOutput& out) noexcept {
     e.flags = est_flags::kValid;
     if (p.out_of_distribution) e.flags |= est_flags::kOutOfDistribution;
   }
-  last_ = out;
 }
 
-void GpEstimator::skip(double dt_s, CycleOutput& out) noexcept {
+JawFlags GpEstimator::skip(double dt_s) noexcept {
   builder_.skip(dt_s);  // GP3's velocity filters predict over the lost cycle
-  out = last_;
-  for (auto& e : out) e.flags = static_cast<std::uint8_t>((e.flags & ~est_flags::kValid) | est_flags::kStale);
+  return {};
 }
 
 }  // namespace gripforce::est

@@ -22,12 +22,11 @@ class GpEstimator final : public Estimator {
   void reset() override;
   void step(const CycleInput& in, CycleOutput& out) noexcept override;
   /// A stateless regression: the last estimate is held (GP3's velocity filters wait for the next sample).
-  void skip(double dt_s, CycleOutput& out) noexcept override;
+  [[nodiscard]] JawFlags skip(double dt_s) noexcept override;
 
  private:
   GpFeatureBuilder builder_{};
   std::array<GpJawPredictor, kJaws> jaws_{};
-  CycleOutput last_{};
 };
 
 }  // namespace gripforce::est

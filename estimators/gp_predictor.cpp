@@ -46,46 +46,7 @@ __attribute__((target("avx2,fma"))) double hsum(__m256d v) noexcept {
   return _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
 }
 
-// Four accumulators: an FMA has ~4–5 cycles of latency, so fewer chains would cap the read rate below what
-// L2/L3 deliver (two chains measured 2× slower than a streaming read).
-__attribute__((target("avx2,fma"))) double dotF64Avx2(const double* a, const double* b,
-                                                      std::size_t n) noexcept {
-  __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd(), s2 = _mm256_setzero_pd(),
-          s3 = _mm256_setzero_pd();
-  std::size_t i = 0;
-  for (; i + 16 <= n; i += 16) {
-    s0 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i), _mm256_loadu_pd(b + i), s0);
-    s1 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i + 4), _mm256_loadu_pd(b + i + 4), s1);
-    s2 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i + 8), _mm256_loadu_pd(b + i + 8), s2);
-    s3 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i + 12), _mm256_loadu_pd(b + i + 12), s3);
-  }
-  if (i < n) {  // n is a multiple of 8: at most one block of 8 left
-    s0 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i), _mm256_loadu_pd(b + i), s0);
-    s1 = _mm256_fmadd_pd(_mm256_loadu_pd(a + i + 4), _mm256_loadu_pd(b + i + 4), s1);
-  }
-  return hsum(_mm256_add_pd(_mm256_add_pd(s0, s1), _mm256_add_pd(s2, s3)));
-}
-
-/// float32 products accumulated in float32: 4 accumulators × 8 lanes, so each lane sums at most
-/// n/32 + 3 terms, then 2 more additions and a float64 horizontal sum (kF32SumTerms bounds the count).
-__attribute__((target("avx2,fma"))) double dotF32Avx2(const float* a, const float* b,
-                                                      std::size_t n) noexcept {
-  __m256 s0 = _mm256_setzero_ps(), s1 = _mm256_setzero_ps(), s2 = _mm256_setzero_ps(),
-         s3 = _mm256_setzero_ps();
-  std::size_t i = 0;
-  for (; i + 32 <= n; i += 32) {
-    s0 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i), s0);
-    s1 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 8), _mm256_loadu_ps(b + i + 8), s1);
-    s2 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 16), _mm256_loadu_ps(b + i + 16), s2);
-    s3 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 24), _mm256_loadu_ps(b + i + 24), s3);
-  }
-  for (; i < n; i += 8) s0 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i), s0);
-  const __m256 s = _mm256_add_ps(_mm256_add_ps(s0, s1), _mm256_add_ps(s2, s3));
-  return hsum(_mm256_add_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(s)),
-                            _mm256_cvtps_pd(_mm256_extractf128_ps(s, 1))));
-}
-
-/// Terms a float32 lane of dot4F32Avx2 accumulates for a row of n (dotF32Avx2 sums fewer).
+/// Terms a float32 lane of dot4F32Avx2 accumulates for a row of n.
 constexpr std::size_t kF32SumTerms(std::size_t n) { return n / 16 + 2; }
 
 /// Eight dots of length n (a multiple of 4) of rows r[0..7] with the same vector b: b is loaded once for all
@@ -142,12 +103,7 @@ void dot4F32Generic(const float* const* r, const float* b, std::size_t n, double
   for (int k = 0; k < 4; ++k) out[k] = dotF32Generic(r[k], b, n);
 }
 
-using DotF64 = double (*)(const double*, const double*, std::size_t) noexcept;
-using DotF32 = double (*)(const float*, const float*, std::size_t) noexcept;
-
 const bool kAvx2 = cpuHasAvx2Fma();
-const DotF64 kDotF64 = kAvx2 ? dotF64Avx2 : dotF64Generic;
-const DotF32 kDotF32 = kAvx2 ? dotF32Avx2 : dotF32Generic;
 using Dot8F64 = void (*)(const double* const*, const double*, std::size_t, double*) noexcept;
 using Dot4F32 = void (*)(const float* const*, const float*, std::size_t, double*) noexcept;
 const Dot8F64 kDot8F64 = kAvx2 ? dot8F64Avx2 : dot8F64Generic;

@@ -10,7 +10,7 @@ namespace {
 bool positiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
 }  // namespace
 
-std::string validate(const GpUkfConfig& c) {
+std::string validateGpUkfConfig(const GpUkfConfig& c) {
   for (std::size_t k = 0; k < kGpMaxDims; ++k) {
     if (!positiveFinite(c.input_sd[k])) return "input_sd[" + std::to_string(k) + "] must be > 0";
   }
@@ -26,7 +26,7 @@ std::string validate(const GpUkfConfig& c) {
 
 bool GpUkf::load(const GpModel& model, GpVarianceMode mode, const GpUkfConfig& config, std::string& error) {
   loaded_ = false;
-  if (std::string m = validate(config); !m.empty()) {
+  if (std::string m = validateGpUkfConfig(config); !m.empty()) {
     error = "GP-UKF config: " + m;
     return false;
   }
@@ -121,19 +121,18 @@ void GpUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
   }
 }
 
-void GpUkf::skip(double dt_s, CycleOutput& out) noexcept {
+JawFlags GpUkf::skip(double dt_s) noexcept {
   builder_.skip(dt_s);
   for (std::size_t j = 0; j < kJaws; ++j) {
     Jaw& jaw = jaws_[j];
     if (!loaded_ || !jaw.initialised || !std::isfinite(dt_s) || dt_s <= 0.0 || dt_s > config_.max_dt_s) {
-      jaw.initialised = false;
-      out[j] = JawEstimate{jaw.force_n, -1.0, est_flags::kStale};
+      jaw.initialised = false;  // too long a gap: restart the force state at the next measurement
       continue;
     }
     const double q = config_.force_rw_n_per_sqrt_s;
     jaw.p_n2 += q * q * dt_s;
-    out[j] = JawEstimate{jaw.force_n, std::sqrt(jaw.p_n2 + jaw.noise_n2), est_flags::kStale};
   }
+  return {};
 }
 
 }  // namespace gripforce::est

@@ -48,7 +48,7 @@ struct GpUkfConfig {
 };
 
 /// Empty when usable, else a message naming the offending key.
-[[nodiscard]] std::string validate(const GpUkfConfig& config);
+[[nodiscard]] std::string validateGpUkfConfig(const GpUkfConfig& config);
 
 class GpUkf final : public Estimator {
  public:
@@ -60,8 +60,10 @@ class GpUkf final : public Estimator {
   [[nodiscard]] EstimatorKind kind() const override { return kind_; }
   void reset() override;
   void step(const CycleInput& in, CycleOutput& out) noexcept override;
-  /// Predict only: the force is held, its variance grows by q² dt; the output is stale, never valid.
-  void skip(double dt_s, CycleOutput& out) noexcept override;
+  /// Predict only: the force state is held, its variance grows by q² dt.
+  [[nodiscard]] JawFlags skip(double dt_s) noexcept override;
+  /// P of a jaw's random-walk force state [N²].
+  [[nodiscard]] double forceVarianceN2(std::size_t jaw) const { return jaws_[jaw].p_n2; }
 
   /// Last pseudo-measurement of a jaw: UT mean and its variance R = var_ut + var_gp [N, N²].
   [[nodiscard]] double lastMeasurement(std::size_t jaw) const { return jaws_[jaw].y_n; }

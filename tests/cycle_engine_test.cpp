@@ -30,9 +30,9 @@ class FakeEstimator final : public est::Estimator {
     }
     if (on_step) on_step();
   }
-  void skip(double, est::CycleOutput& out) noexcept override {
+  est::JawFlags skip(double) noexcept override {
     ++skips;
-    out = est::CycleOutput{};
+    return {};
   }
   int steps = 0, skips = 0, resets = 0;
   void (*on_step)() = nullptr;  ///< runs inside step(), i.e. while a cycle is being estimated

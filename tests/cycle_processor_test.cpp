@@ -28,11 +28,12 @@ class FakeEstimator final : public est::Estimator {
     }
     if (nan) out[0].force_n = std::nan("");
   }
-  void skip(double dt_s, est::CycleOutput& out) noexcept override {
+  est::JawFlags skip(double dt_s) noexcept override {
     ++skips;
     last_dt = dt_s;
-    out = est::CycleOutput{};
+    return skip_flags;
   }
+  est::JawFlags skip_flags{};
   int steps = 0, skips = 0, resets = 0;
   double last_dt = 0.0;
   std::uint8_t extra_flags = 0;
@@ -94,6 +95,20 @@ TEST(CycleProcessor, staleCycleHoldsLastGoodForceAndIsNeverValid) {
   EXPECT_EQ(l.sequence, 2);
   EXPECT_EQ(l.flags & drv::force_flags::kValid, 0);
   EXPECT_NE(l.flags & drv::force_flags::kStale, 0);
+}
+
+TEST(CycleProcessor, flagsTheEstimatorRaisesWhilePredictingAreSentOnTheStaleCycle) {
+  drv::Codec codec;
+  CycleProcessor p(codec, 1e-3);
+  FakeEstimator e;
+  p.setEstimator(&e);
+  ForceFrames frames;
+  (void)p.process(CycleEvent::kComplete, cycle(1, 0.1, 0.2), false, 0.0, frames);
+  e.skip_flags = {0, est::est_flags::kDegraded};  // the right jaw's filter failed to predict
+  (void)p.process(CycleEvent::kStale, cycle(2, 0.3, 0.3, 0x03), false, 0.0, frames);
+  EXPECT_EQ(decode(frames[0]).flags & drv::force_flags::kDegraded, 0);
+  EXPECT_NE(decode(frames[1]).flags & drv::force_flags::kDegraded, 0);
+  EXPECT_EQ(decode(frames[1]).flags & drv::force_flags::kValid, 0);
 }
 
 TEST(CycleProcessor, skippedCyclesLengthenTheTimeStep) {

@@ -213,7 +213,7 @@ TEST(DynamicUkf, stepAndSkipDoNotAllocate) {
   test::AllocationScope scope;
   for (std::size_t k = 1; k < rec.inputs.size(); ++k) {
     if (k % 50 == 0) {
-      ukf.skip(1e-3, out);
+      (void)ukf.skip(1e-3);
     } else {
       ukf.step(rec.inputs[k], out);
     }
@@ -223,20 +223,22 @@ TEST(DynamicUkf, stepAndSkipDoNotAllocate) {
   EXPECT_EQ(scope.count(), 0u);
 }
 
-TEST(DynamicUkf, skipPredictsAndIsNeverValid) {
+TEST(DynamicUkf, skipPredictsWithoutAMeasurement) {
   const OwnModelRecording rec = simulateOwnModel({.duration_s = 1.0});
   DynamicUkf ukf;
   CycleOutput out;
   for (const CycleInput& in : rec.inputs) ukf.step(in, out);
-  const double sigma_before = out[0].sigma_n;
-  ukf.skip(1e-3, out);
-  for (const JawEstimate& e : out) {
-    EXPECT_EQ(e.flags & est_flags::kValid, 0);
-    EXPECT_NE(e.flags & est_flags::kStale, 0);
-    EXPECT_TRUE(std::isfinite(e.force_n));
-  }
-  EXPECT_GT(out[0].sigma_n, sigma_before);  // predict-only: the force uncertainty grows
-  ukf.skip(1.0, out);                       // a gap longer than max_dt_s: restart at the next measurement
+  const auto forceVariance = [&](std::size_t j) {
+    const auto& s = ukf.filter(j).sqrtCovariance();
+    return (s * s.transpose())(JawDynamics::kForce, JawDynamics::kForce);
+  };
+  const double variance_before = forceVariance(0);
+  const std::uint64_t steps_before = ukf.stats(0).steps;
+  const JawFlags raised = ukf.skip(1e-3);
+  EXPECT_EQ(raised, (JawFlags{0, 0}));
+  EXPECT_GT(forceVariance(0), variance_before);  // predict-only: the force uncertainty grows
+  EXPECT_EQ(ukf.stats(0).steps, steps_before);   // and no measurement was fused
+  EXPECT_EQ(ukf.skip(1.0), (JawFlags{0, 0}));  // a gap longer than max_dt_s: restart at the next measurement
   ukf.step(rec.inputs.back(), out);
   EXPECT_NE(out[0].flags & est_flags::kValid, 0);
 }

@@ -39,7 +39,7 @@ class PositionEstimator final : public est::Estimator {
   void step(const est::CycleInput& in, est::CycleOutput& out) noexcept override {
     for (auto& j : out) j = est::JawEstimate{in.position_rad[2], 0.05, est::est_flags::kValid};
   }
-  void skip(double, est::CycleOutput& out) noexcept override { out = est::CycleOutput{}; }
+  est::JawFlags skip(double) noexcept override { return {}; }
 };
 }  // namespace
 

@@ -538,11 +538,9 @@ TEST(GpEstimator, stepIsAllocationFreeAndMatchesThePredictor) {
   {
     gripforce::test::AllocationScope scope;
     for (int i = 0; i < 50; ++i) e.step(in, out);
-    e.skip(1e-3, out);
+    EXPECT_EQ(e.skip(1e-3), (est::JawFlags{0, 0}));
     EXPECT_EQ(scope.count(), 0u);
   }
-  EXPECT_TRUE(out[0].flags & est::est_flags::kStale);
-  EXPECT_FALSE(out[0].flags & est::est_flags::kValid);
   e.step(in, out);
   GpJawPredictor p;
   ASSERT_TRUE(p.load(model.jaws[1], GpVarianceMode::kExact, err));

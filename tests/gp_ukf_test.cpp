@@ -352,7 +352,7 @@ TEST(GpUkf, gp3ModelRunsAsGp3UkfOverASimulatedRecording) {
   EXPECT_LT(eb, ea + 0.1);
 }
 
-TEST(GpUkf, stepAndSkipDoNotAllocateAndSkipIsStale) {
+TEST(GpUkf, stepAndSkipDoNotAllocateAndSkipGrowsTheForceVariance) {
   const Fixture& fx = fixture();
   std::string err;
   GpUkf f;
@@ -361,12 +361,12 @@ TEST(GpUkf, stepAndSkipDoNotAllocateAndSkipIsStale) {
   f.step(fx.test.inputs[0], out);
   test::AllocationScope scope;
   for (std::size_t k = 1; k < 500; ++k) f.step(fx.test.inputs[k], out);
-  const double sigma = out[0].sigma_n;
-  f.skip(1e-3, out);
+  const double p_before = f.forceVarianceN2(0);
+  EXPECT_EQ(f.skip(1e-3), (JawFlags{0, 0}));
   EXPECT_EQ(scope.count(), 0u);
-  EXPECT_EQ(out[0].flags & est_flags::kValid, 0);
-  EXPECT_NE(out[0].flags & est_flags::kStale, 0);
-  EXPECT_GT(out[0].sigma_n, sigma);
+  // P grows by q² dt (Algorithm 1's P_q = P + Q).
+  const double q = GpUkfConfig{}.force_rw_n_per_sqrt_s;
+  EXPECT_NEAR(f.forceVarianceN2(0), p_before + q * q * 1e-3, 1e-15);
 }
 
 TEST(GpUkf, rejectsBadConfigAndInput) {
