@@ -11,6 +11,7 @@
 #include "drivers/model_file.hpp"
 #include "estimators/gp_model_format.hpp"
 #include "estimators/gp_train.hpp"
+#include "support/model_files.hpp"
 #include "support/temp_dir.hpp"
 
 namespace cli = gripforce::cli;
@@ -18,32 +19,9 @@ namespace drv = gripforce::drv;
 namespace est = gripforce::est;
 using gripforce::test::TempDir;
 
-namespace {
-
-est::GpModel smallModel() {
-  est::GpModel m;
-  est::GpTrainConfig c;
-  c.optimize = false;
-  c.initial = est::paperHyper(2);
-  for (auto& j : m.jaws) j = est::trainJaw({0.0, 0.0, 0.5, 0.01, 1.0, 0.03}, {0.0, 1.0, 3.0}, 2, c);
-  m.provenance.instrument = "test";
-  return m;
-}
-
-void writeBytes(const std::string& path, const std::vector<std::uint8_t>& bytes) {
-  std::ofstream out(path, std::ios::binary);
-  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
-  ASSERT_TRUE(out.good()) << path;
-}
-
-/// drv::readModelFile's error for `path`, or "" if it read a model.
-std::string readError(const std::string& path) {
-  est::GpModel model;
-  std::string error;
-  return drv::readModelFile(path, model, error) ? std::string() : error;
-}
-
-}  // namespace
+using gripforce::test::readError;
+using gripforce::test::smallModel;
+using gripforce::test::writeBytes;
 
 TEST(ModelWriter, writeThenReadRoundTrips) {
   const TempDir dir;
