@@ -119,7 +119,9 @@ std::vector<cli::EstimateRow> runDaemon(const std::string& config, const std::st
   const std::string capture = tempDir() + "/capture" + std::to_string(run) + ".log";
   const std::string err = tempDir() + "/gripforced" + std::to_string(run) + ".stderr";
   const pid_t d = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + err);
-  const pid_t c = spawn("candump -L vcan0,210:7FE >" + capture);
+  // An 8 MiB receive buffer (-r; root in the guest): a busy guest schedules candump late, and its default
+  // queue then overflows and loses force frames the daemon did send.
+  const pid_t c = spawn("candump -L -r 8388608 vcan0,210:7FE >" + capture);
   // Ready when it logged its start line (just before READY=1); candump binds meanwhile.
   for (int i = 0; i < 200; ++i) {
     std::ifstream e(err);
@@ -134,6 +136,16 @@ std::vector<cli::EstimateRow> runDaemon(const std::string& config, const std::st
   const int status = stop(d, SIGTERM);
   EXPECT_TRUE(WIFEXITED(status)) << "gripforced did not exit on SIGTERM";
   EXPECT_EQ(WEXITSTATUS(status), 0);
+  // candump may still be reading its queue in a busy guest; SIGINT would lose what it has not read yet (a
+  // pair cut in two). Stop it once its output has not grown for 1 s (at most 10 s).
+  std::uintmax_t size = 0;
+  for (int quiet = 0, i = 0; quiet < 4 && i < 40; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    std::error_code ec;
+    const std::uintmax_t now = std::filesystem::file_size(capture, ec);
+    quiet = (!ec && now == size) ? quiet + 1 : 0;
+    size = ec ? 0 : now;
+  }
   stop(c, SIGINT);
   std::ifstream in(err);
   stderr_text.assign(std::istreambuf_iterator<char>(in), {});
@@ -372,6 +384,11 @@ TEST(Gripforced, statisticsOnSigusr1DuringTheReplayAreOneConsistentSnapshot) {
       have_headline = false;
     }
   }
-  EXPECT_GE(blocks, 21) << "20 requested and the final statistics\n" << err;
+  // Standard signals do not queue: a SIGUSR1 that arrives while another is pending is merged with it, which a
+  // busy guest's housekeeping thread (writing a recorder dump, say) makes likely. So not every request gets
+  // its own block; some must, and every block must be one snapshot.
+  EXPECT_GE(blocks, 3) << "20 requested and the final statistics\n" << err;
+  EXPECT_LE(blocks, 21) << err;
+  std::printf("SIGUSR1: 20 sent, %d statistics blocks logged (the final one included)\n", blocks);
   EXPECT_GE(previous, live.size()) << "the final statistics count every cycle answered";
 }
