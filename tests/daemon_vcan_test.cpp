@@ -192,9 +192,19 @@ struct Comparison {
 Comparison compare(const std::vector<cli::EstimateRow>& live,
                    const std::vector<cli::EstimateRow>& reference) {
   Comparison r;
-  std::vector<std::uint8_t> seqs;
-  for (const auto& row : reference) seqs.push_back(row.sequence);
-  const std::vector<long> placed = cli::placeOutputs(live, seqs, static_cast<double>(kPeriodUs));
+  // Placed by order, not by time: the daemon answers cycles in order, so each output is the first reference
+  // cycle after the previous output's with its sequence number. (cli::placeOutputs also weighs the capture
+  // times, which a busy guest distorts: a stall followed by a burst of backlog looks like a jump of 256.)
+  // Wrong only if 256 cycles in a row lost both frames in the capture, which `unpaired` and the valid count
+  // would show.
+  std::vector<long> placed(live.size(), -1);
+  std::size_t next = 0;
+  for (std::size_t i = 0; i < live.size() && next < reference.size(); ++i) {
+    const std::size_t m = next + static_cast<std::uint8_t>(live[i].sequence - reference[next].sequence);
+    if (m >= reference.size()) break;
+    placed[i] = static_cast<long>(m);
+    next = m + 1;
+  }
   int previous_seq = -1;
   for (std::size_t i = 0; i < live.size(); ++i) {
     const cli::EstimateRow& row = live[i];
