@@ -58,14 +58,18 @@ drv::ForceEstimate decode(const drv::CanFrame& f) {
   EXPECT_EQ(codec.decodeForce(f, jaw, fe), drv::DecodeStatus::kOk);
   return fe;
 }
+// The processor under test with a fake estimator attached, at 1 kHz.
+class CycleProcessorTest : public ::testing::Test {
+ protected:
+  CycleProcessorTest() { p.setEstimator(&e); }
+  drv::Codec codec;
+  CycleProcessor p{codec, 1e-3};
+  FakeEstimator e;
+  ForceFrames frames;
+};
 }  // namespace
 
-TEST(CycleProcessor, completeCycleRunsTheEstimatorAndEncodesBothJaws) {
-  drv::Codec codec;
-  CycleProcessor p(codec, 1e-3);
-  FakeEstimator e;
-  p.setEstimator(&e);
-  ForceFrames frames;
+TEST_F(CycleProcessorTest, completeCycleRunsTheEstimatorAndEncodesBothJaws) {
   (void)p.process(CycleEvent::kComplete, cycle(42, 0.1, 0.2), false, 0.0, frames);
   EXPECT_EQ(e.steps, 1);
   EXPECT_DOUBLE_EQ(e.last_dt, 1e-3);
@@ -81,12 +85,7 @@ TEST(CycleProcessor, completeCycleRunsTheEstimatorAndEncodesBothJaws) {
   EXPECT_EQ(l.estimator, est::EstimatorKind::kGp3);
 }
 
-TEST(CycleProcessor, staleCycleHoldsLastGoodForceAndIsNeverValid) {
-  drv::Codec codec;
-  CycleProcessor p(codec, 1e-3);
-  FakeEstimator e;
-  p.setEstimator(&e);
-  ForceFrames frames;
+TEST_F(CycleProcessorTest, staleCycleHoldsLastGoodForceAndIsNeverValid) {
   (void)p.process(CycleEvent::kComplete, cycle(1, 0.1, 0.2), false, 0.0, frames);
   (void)p.process(CycleEvent::kStale, cycle(2, 0.3, 0.3, 0x03), false, 0.0, frames);
   EXPECT_EQ(e.skips, 1);
@@ -97,12 +96,7 @@ TEST(CycleProcessor, staleCycleHoldsLastGoodForceAndIsNeverValid) {
   EXPECT_NE(l.flags & drv::force_flags::kStale, 0);
 }
 
-TEST(CycleProcessor, flagsTheEstimatorRaisesWhilePredictingAreSentOnTheStaleCycle) {
-  drv::Codec codec;
-  CycleProcessor p(codec, 1e-3);
-  FakeEstimator e;
-  p.setEstimator(&e);
-  ForceFrames frames;
+TEST_F(CycleProcessorTest, flagsTheEstimatorRaisesWhilePredictingAreSentOnTheStaleCycle) {
   (void)p.process(CycleEvent::kComplete, cycle(1, 0.1, 0.2), false, 0.0, frames);
   e.skip_flags = {0, est::est_flags::kDegraded};  // the right jaw's filter failed to predict
   (void)p.process(CycleEvent::kStale, cycle(2, 0.3, 0.3, 0x03), false, 0.0, frames);
@@ -111,24 +105,14 @@ TEST(CycleProcessor, flagsTheEstimatorRaisesWhilePredictingAreSentOnTheStaleCycl
   EXPECT_EQ(decode(frames[1]).flags & drv::force_flags::kValid, 0);
 }
 
-TEST(CycleProcessor, skippedCyclesLengthenTheTimeStep) {
-  drv::Codec codec;
-  CycleProcessor p(codec, 1e-3);
-  FakeEstimator e;
-  p.setEstimator(&e);
-  ForceFrames frames;
+TEST_F(CycleProcessorTest, skippedCyclesLengthenTheTimeStep) {
   MotorCycle c = cycle(9, 0.0, 0.0);
   c.skipped_before = 3;
   (void)p.process(CycleEvent::kComplete, c, false, 0.0, frames);
   EXPECT_DOUBLE_EQ(e.last_dt, 4e-3);
 }
 
-TEST(CycleProcessor, driveFaultMakesTheOutputInvalidAndDegraded) {
-  drv::Codec codec;
-  CycleProcessor p(codec, 1e-3);
-  FakeEstimator e;
-  p.setEstimator(&e);
-  ForceFrames frames;
+TEST_F(CycleProcessorTest, driveFaultMakesTheOutputInvalidAndDegraded) {
   MotorCycle c = cycle(5, 0.1, 0.1);
   c.motor[3].status |= drv::motor_status::kFault;
   (void)p.process(CycleEvent::kComplete, c, false, 0.0, frames);
@@ -187,12 +171,7 @@ TEST(CycleProcessor, latencyIsEncodedIntoBothFramesAndSaturates) {
   EXPECT_DOUBLE_EQ(decode(frames[1]).latency_us, 2550.0);  // 255 bits
 }
 
-TEST(CycleProcessor, returnedFlagsAreTheFlagsAsSent) {
-  drv::Codec codec;
-  CycleProcessor p(codec, 1e-3);
-  FakeEstimator e;
-  p.setEstimator(&e);
-  ForceFrames frames;
+TEST_F(CycleProcessorTest, returnedFlagsAreTheFlagsAsSent) {
   // 40 N left does not fit the ±32.767 N field: the frame is clamped, and the returned estimate says so.
   const est::CycleOutput& out = p.process(CycleEvent::kComplete, cycle(5, 4.0, 0.1), true, 0.0, frames);
   for (std::size_t j = 0; j < 2; ++j) EXPECT_EQ(out[j].flags, decode(frames[j]).flags) << "jaw " << j;
@@ -201,12 +180,7 @@ TEST(CycleProcessor, returnedFlagsAreTheFlagsAsSent) {
   EXPECT_NE(out[1].flags & drv::force_flags::kOverrun, 0);
 }
 
-TEST(CycleProcessor, processDoesNotAllocate) {
-  drv::Codec codec;
-  CycleProcessor p(codec, 1e-3);
-  FakeEstimator e;
-  p.setEstimator(&e);
-  ForceFrames frames;
+TEST_F(CycleProcessorTest, processDoesNotAllocate) {
   const MotorCycle c = cycle(5, 0.1, 0.1);
   test::AllocationScope scope;
   for (int i = 0; i < 1000; ++i)
