@@ -45,33 +45,33 @@ CycleEngine::CycleEngine(const DaemonConfig& config, EstimatorExchange* exchange
 void CycleEngine::setEstimator(est::Estimator* estimator) noexcept { processor_.setEstimator(estimator); }
 
 CycleEvent CycleEngine::onFrame(const drv::CanFrame& frame, std::int64_t now_ns) noexcept {
-  // A deadline that passed by now is handled before the frame, so the frame cannot complete a cycle that is
-  // already stale. Nothing is pending after that, so the frame can only start a new cycle, never emit one:
-  // one call emits at most one cycle.
-  static_assert(drv::kMotorCount > 1, "a frame that starts a cycle must not also complete it");
-  const CycleEvent expired = assembler_.poll(now_ns, cycle_);
-  if (expired != CycleEvent::kNone) emit(CycleEvent::kStale);
-
+  // Deadlines that passed by now are handled before the frame, so the frame cannot complete a cycle that is
+  // already stale.
+  assembler_.expire(now_ns);
   drv::MotorFeedback motor;
   const drv::DecodeStatus d = codec_.decodeMotor(frame, motor);
-  CycleEvent added = CycleEvent::kNone;
   if (d == drv::DecodeStatus::kOk) {
-    added = assembler_.add(motor, now_ns, frame.time_us, cycle_);
-    if (added != CycleEvent::kNone) emit(added);
+    assembler_.add(motor, now_ns, frame.time_us);
   } else if (d != drv::DecodeStatus::kWrongKind) {
     // Sensor and force frames are valid frames, but not inputs; anything else is counted.
     ++counters_.frames_rejected;
   }
-  const CycleEvent emitted = added != CycleEvent::kNone ? added : expired;
-  if (emitted != CycleEvent::kNone) takeOffered();  // between cycles
-  return emitted;
+  return emitNext();
 }
 
 CycleEvent CycleEngine::onTick(std::int64_t now_ns) noexcept {
-  const CycleEvent expired = assembler_.poll(now_ns, cycle_);
-  if (expired != CycleEvent::kNone) emit(CycleEvent::kStale);
-  takeOffered();  // nothing is being estimated: between cycles
-  return expired;
+  assembler_.expire(now_ns);
+  const CycleEvent e = emitNext();
+  if (e == CycleEvent::kNone) takeOffered();  // nothing is being estimated: between cycles
+  return e;
+}
+
+CycleEvent CycleEngine::emitNext() noexcept {
+  const CycleEvent e = assembler_.pop(cycle_);
+  if (e == CycleEvent::kNone) return e;
+  emit(e);
+  takeOffered();  // between cycles
+  return e;
 }
 
 SendVerdict CycleEngine::onSent(std::int64_t sent_ns) noexcept {
@@ -104,6 +104,14 @@ void CycleEngine::emit(CycleEvent event) noexcept {
   ++counters_.cycles;
   if (event == CycleEvent::kComplete) {
     ++counters_.complete;
+    for (const auto& j : out) {
+      if ((j.flags & est::est_flags::kDegraded) != 0) {
+        ++counters_.degraded;
+        break;
+      }
+    }
+  } else if (event == CycleEvent::kInconsistent) {
+    ++counters_.inconsistent;
   } else {
     ++counters_.stale;
   }

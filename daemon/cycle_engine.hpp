@@ -5,15 +5,17 @@
 // replay (`gripforce eval`, tools/evaluation.cpp) with the log's timestamps, so both run the same code in the
 // same order and the daemon's forces equal the offline ones bit for bit.
 //
-//   onFrame(frame, now)  first a deadline that passed by `now` (the pending cycle goes stale), then decode
-//                        and assemble the frame; a cycle it completes or overtakes is estimated and encoded
-//   onTick(now)          a pending cycle whose deadline has passed is emitted stale
+//   onFrame(frame, now)  first the deadlines that passed by `now` (those cycles go stale), then decode and
+//                        assemble the frame; the oldest cycle, if done, is estimated and encoded
+//   onTick(now)          the same without a frame (timer, heartbeat, end of a log)
 //   outbox()             the two force frames of the cycle just emitted, for the caller to stamp and send
 //   onSent(sent)         the caller sent them at `sent`: after the cycle's deadline is an overrun, which sets
 //                        flag bit5 on the next cycle's frames
-//   nextDeadlineNs()     when onTick() must run next (the loop arms its timer there)
+//   nextDeadlineNs()     when onTick() must run next (the loop arms its timer there); a past time when
+//                        another cycle is done already
 //
-// One call emits at most one cycle. Between cycles (after an emission, and in every onTick) the engine takes
+// One call emits at most one cycle, so a caller calls onTick() again while nextDeadlineNs() has passed.
+// Cycles leave in sequence order. Between cycles (after an emission, and in every onTick) the engine takes
 // an estimator offered through an EstimatorExchange. Real-time: no allocation, no system calls, no locks.
 #include <atomic>
 #include <cstdint>
@@ -62,9 +64,11 @@ struct CycleTiming {
 /// loop publishes them to other threads in its LoopSnapshot).
 struct EngineCounters {
   std::uint64_t frames_rejected = 0;      ///< frames the codec rejected (wrong DLC, RTR, FD, unknown ID, ...)
-  std::uint64_t cycles = 0;               ///< cycles emitted (complete + stale)
+  std::uint64_t cycles = 0;               ///< cycles emitted (complete + stale + inconsistent)
   std::uint64_t complete = 0;             ///< complete cycles estimated
   std::uint64_t stale = 0;                ///< stale cycles (deadline or overtaken)
+  std::uint64_t inconsistent = 0;         ///< cycles where a motor sent two different frames (not estimated)
+  std::uint64_t degraded = 0;             ///< complete cycles sent degraded: a drive not ready, no model, ...
   std::uint64_t overruns = 0;             ///< cycles sent after their deadline (onSent)
   std::uint64_t out_of_distribution = 0;  ///< cycles with either jaw flagged out of distribution
   std::uint64_t model_swaps = 0;          ///< offered estimators taken
@@ -73,7 +77,7 @@ struct EngineCounters {
 /// The cycle the last onFrame()/onTick() emitted.
 struct Outbox {
   ForceFrames frames{};                   ///< left (0x210), right (0x211); latency field 0 until stamped
-  CycleEvent event = CycleEvent::kNone;   ///< kComplete or kStale; kNone before the first emission
+  CycleEvent event = CycleEvent::kNone;   ///< the cycle's verdict; kNone before the first emission
   std::int64_t last_frame_kernel_us = 0;  ///< kernel receive time of the cycle's latest frame [µs, REALTIME]
   std::int64_t deadline_ns = 0;           ///< the cycle's deadline: sent after it is an overrun [ns]
 };
@@ -105,9 +109,10 @@ class CycleEngine {
   /// The caller sent outbox() at sent_ns. A caller without a send time (offline replay) never calls it, so
   /// its outputs carry no overrun.
   [[nodiscard]] SendVerdict onSent(std::int64_t sent_ns) noexcept;
-  /// When onTick() will emit the pending cycle, or kNoDeadline.
+  /// When onTick() will emit a cycle (a past time: at once), or kNoDeadline.
   [[nodiscard]] std::int64_t nextDeadlineNs() const noexcept { return assembler_.nextDeadlineNs(); }
-  /// Forget the pending cycle and the sequence reference (the link was re-opened; drives may have restarted).
+  /// Forget the pending cycles and the sequence reference (the link was re-opened; drives may have
+  /// restarted).
   void resetAssembly() noexcept { assembler_.reset(); }
 
   [[nodiscard]] Outbox& outbox() noexcept { return outbox_; }
@@ -117,6 +122,7 @@ class CycleEngine {
   [[nodiscard]] const AssemblerCounters& assemblerCounters() const noexcept { return assembler_.counters(); }
 
  private:
+  CycleEvent emitNext() noexcept;
   void emit(CycleEvent event) noexcept;
   void takeOffered() noexcept;
 

@@ -28,8 +28,6 @@ const est::CycleOutput& CycleProcessor::process(CycleEvent event, const MotorCyc
                                                 ForceFrames& frames) noexcept {
   // Time since the previous emitted cycle: whole cycles that never arrived count too.
   const double dt_s = period_s_ * (1.0 + cycle.skipped_before);
-  bool drive_fault = false;
-  for (const auto& m : cycle.motor) drive_fault |= (m.status & drv::motor_status::kFault) != 0;
 
   if (estimator_ == nullptr) {
     for (auto& j : out_) j = est::JawEstimate{0.0, -1.0, est::est_flags::kDegraded};
@@ -46,19 +44,25 @@ const est::CycleOutput& CycleProcessor::process(CycleEvent event, const MotorCyc
       if (!std::isfinite(j.force_n))
         j.flags = static_cast<std::uint8_t>((j.flags & ~est::est_flags::kValid) | est::est_flags::kDegraded);
     }
-    if (drive_fault) {
-      for (auto& j : out_) {
-        j.flags = static_cast<std::uint8_t>((j.flags & ~est::est_flags::kValid) | est::est_flags::kDegraded);
+    const auto status = cycle.status();
+    for (std::size_t j = 0; j < est::kJaws; ++j) {
+      if (!drv::jawInputsReady(status, codec_.config().instrument, j)) {
+        out_[j].flags =
+            static_cast<std::uint8_t>((out_[j].flags & ~est::est_flags::kValid) | est::est_flags::kDegraded);
       }
     }
     last_good_ = out_;
   } else {
-    // Stale or incomplete: filters predict only; the output holds the last good force and is never valid.
+    // Stale, incomplete or inconsistent: filters predict only; the output holds the last good force and is
+    // never valid.
     const est::JawFlags raised = estimator_->skip(dt_s);
+    const std::uint8_t why =
+        event == CycleEvent::kInconsistent
+            ? static_cast<std::uint8_t>(est::est_flags::kStale | est::est_flags::kInconsistent)
+            : est::est_flags::kStale;
     out_ = last_good_;
     for (std::size_t j = 0; j < est::kJaws; ++j) {
-      out_[j].flags = static_cast<std::uint8_t>((raised[j] | out_[j].flags | est::est_flags::kStale) &
-                                                ~est::est_flags::kValid);
+      out_[j].flags = static_cast<std::uint8_t>((raised[j] | out_[j].flags | why) & ~est::est_flags::kValid);
     }
   }
 

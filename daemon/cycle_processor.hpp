@@ -23,9 +23,9 @@ class CycleProcessor {
   void setEstimator(est::Estimator* estimator) noexcept;
   [[nodiscard]] est::Estimator* estimator() const noexcept { return estimator_; }
 
-  /// One cycle: step (complete) or skip (stale), then encode both jaws' frames. overran_previous sets flag
-  /// bit5; latency_us is the latency field (the loop re-stamps it at send time, drv::Codec::setForceLatency).
-  /// Returns the estimate as sent (flags included).
+  /// One cycle: step (complete) or skip (stale or inconsistent), then encode both jaws' frames.
+  /// overran_previous sets flag bit5; latency_us is the latency field (the loop re-stamps it at send time,
+  /// drv::Codec::setForceLatency). Returns the estimate as sent (flags included).
   const est::CycleOutput& process(CycleEvent event, const MotorCycle& cycle, bool overran_previous,
                                   double latency_us, ForceFrames& frames) noexcept;
 

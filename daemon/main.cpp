@@ -74,10 +74,12 @@ void logFullStatistics(const Shared& s) {
   const gd::LoopSnapshot c = s.status.read();
   spdlog::info("statistics: {}", headline(s, c));
   spdlog::info(
-      "statistics: cycles complete={} stale={} (deadline={} overtaken={}) duplicates={} late={} missed={} "
-      "resyncs={} wakeups={} model_swaps={} link_downs={} reopens={} error_frames={}",
-      c.complete, c.stale, c.stale_deadline, c.stale_overtaken, c.duplicates, c.late, c.missed, c.resyncs,
-      c.wakeups, c.model_swaps, c.link_downs, c.reopens, c.error_frames);
+      "statistics: cycles complete={} (degraded={}) stale={} (deadline={} overtaken={}) "
+      "inconsistent={} frames duplicates={} conflicts={} late={} out_of_window={} missed={} resyncs={} "
+      "(by evidence={} abandoned={}) wakeups={} model_swaps={} link_downs={} reopens={} error_frames={}",
+      c.complete, c.degraded, c.stale, c.stale_deadline, c.stale_overtaken, c.inconsistent, c.duplicates,
+      c.conflicts, c.late, c.out_of_window, c.missed, c.resyncs, c.resyncs_evidence, c.abandoned, c.wakeups,
+      c.model_swaps, c.link_downs, c.reopens, c.error_frames);
   for (const auto& [name, h] :
        {std::pair{"latency", s.latency.get()}, std::pair{"compute", s.compute.get()}}) {
     const auto x = h->summary();

@@ -166,6 +166,12 @@ void Loop::publish() noexcept {
   snap.stale = e.stale;
   snap.stale_deadline = a.stale_deadline;
   snap.stale_overtaken = a.stale_overtaken;
+  snap.inconsistent = e.inconsistent;
+  snap.degraded = e.degraded;
+  snap.conflicts = a.conflicts;
+  snap.out_of_window = a.out_of_window;
+  snap.resyncs_evidence = a.resyncs_evidence;
+  snap.abandoned = a.abandoned;
   snap.missed = a.missed_cycles;
   snap.duplicates = a.duplicates;
   snap.late = a.late;
@@ -231,7 +237,8 @@ std::uint64_t Loop::run() {
       drainSocket(now_ns);
     }
     const std::int64_t after_ns = monotonicNs();
-    if (engine_.onTick(after_ns) != rt::CycleEvent::kNone) sendOutbox(after_ns);
+    // One cycle per call; more are done at once when a newer cycle completes and overtakes older ones.
+    while (engine_.onTick(after_ns) != rt::CycleEvent::kNone) sendOutbox(after_ns);
     if (after_ns >= next_heartbeat_ns_) {
       next_heartbeat_ns_ = after_ns + heartbeat_ns_;
       // SO_RXQ_OVFL reports drops only with the next queued frame, so drops at the end of a burst or before

@@ -51,8 +51,9 @@ inline constexpr std::uint8_t kValid = 1u << 0;              ///< the force may 
 inline constexpr std::uint8_t kStale = 1u << 1;              ///< input cycle stale or incomplete
 inline constexpr std::uint8_t kOutOfDistribution = 1u << 2;  ///< input outside the model's training data
 inline constexpr std::uint8_t kClamped = 1u << 3;   ///< bounded by a filter or saturated in its field
-inline constexpr std::uint8_t kDegraded = 1u << 4;  ///< no model, a drive fault, or a failed step
+inline constexpr std::uint8_t kDegraded = 1u << 4;  ///< no model, a drive not ready, or a failed step
 inline constexpr std::uint8_t kOverrun = 1u << 5;   ///< the previous cycle overran its deadline (the loop)
+inline constexpr std::uint8_t kInconsistent = 1u << 6;  ///< a motor sent two different frames for the cycle
 }  // namespace est_flags
 
 /// One control cycle of motor feedback, in SI units, with motors indexed as in the protocol.

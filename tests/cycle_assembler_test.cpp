@@ -3,10 +3,13 @@
 
 #include <gtest/gtest.h>
 
+#include <vector>
+
 #include "support/alloc_counter.hpp"
 
 using gripforce::daemon::rt::CycleAssembler;
 using gripforce::daemon::rt::CycleEvent;
+using gripforce::daemon::rt::kNoDeadline;
 using gripforce::daemon::rt::MotorCycle;
 using gripforce::daemon::rt::sequenceDelta;
 using gripforce::drv::MotorFeedback;
@@ -19,15 +22,54 @@ constexpr std::int64_t kResync = 100 * kMs;
 MotorFeedback frame(std::uint8_t motor, std::uint8_t seq) {
   return MotorFeedback{motor, 0.1 * motor + seq * 1e-3, 0.01 * motor, seq, 1};
 }
+MotorFeedback stray(std::uint8_t motor, std::uint8_t seq) {
+  MotorFeedback f = frame(motor, seq);
+  f.torque_nm = 0.25;  // what one stray frame on a drive's ID would say instead
+  return f;
+}
 
-// Feeds the 4 frames of `seq` at time t; returns the last event.
-CycleEvent feedCycle(CycleAssembler& a, std::uint8_t seq, std::int64_t t, MotorCycle& out) {
-  CycleEvent e = CycleEvent::kNone;
-  for (std::uint8_t m = 0; m < 4; ++m) {
-    const CycleEvent ev = a.add(frame(m, seq), t, 1000, out);
-    if (ev != CycleEvent::kNone) e = ev;
+struct Emitted {
+  CycleEvent event;
+  MotorCycle cycle;
+};
+
+// Drives the assembler as the engine does: deadlines first, then the frame, then every cycle that is done.
+class Feeder {
+ public:
+  Feeder() : a(kDeadline, kResync) {}
+  std::vector<Emitted> offer(const MotorFeedback& f, std::int64_t t) {
+    a.expire(t);
+    a.add(f, t, t / 1000);
+    return drain();
   }
-  return e;
+  std::vector<Emitted> cycle(std::uint8_t seq, std::int64_t t) {
+    std::vector<Emitted> all;
+    for (std::uint8_t m = 0; m < 4; ++m) {
+      for (const Emitted& e : offer(frame(m, seq), t + m)) all.push_back(e);
+    }
+    return all;
+  }
+  std::vector<Emitted> tick(std::int64_t t) {
+    a.expire(t);
+    return drain();
+  }
+  CycleAssembler a;
+
+ private:
+  std::vector<Emitted> drain() {
+    std::vector<Emitted> out;
+    MotorCycle c;
+    for (CycleEvent e = a.pop(c); e != CycleEvent::kNone; e = a.pop(c)) out.push_back({e, c});
+    return out;
+  }
+};
+
+::testing::AssertionResult isOne(const std::vector<Emitted>& got, CycleEvent event, std::uint8_t seq) {
+  if (got.size() != 1) return ::testing::AssertionFailure() << got.size() << " cycles emitted, not 1";
+  if (got[0].event != event || got[0].cycle.sequence != seq)
+    return ::testing::AssertionFailure()
+           << "cycle " << int(got[0].cycle.sequence) << " event " << int(got[0].event);
+  return ::testing::AssertionSuccess();
 }
 }  // namespace
 
@@ -40,127 +82,223 @@ TEST(CycleAssembler, sequenceDeltaWrapsAt256) {
 }
 
 TEST(CycleAssembler, completeCycleIsEmittedOnItsLastFrame) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  EXPECT_EQ(a.add(frame(0, 5), 0, 1, out), CycleEvent::kNone);
-  EXPECT_EQ(a.add(frame(2, 5), 10, 2, out), CycleEvent::kNone);
-  EXPECT_EQ(a.add(frame(1, 5), 20, 3, out), CycleEvent::kNone);
-  ASSERT_EQ(a.add(frame(3, 5), 30, 4, out), CycleEvent::kComplete);
-  EXPECT_EQ(out.sequence, 5);
-  EXPECT_TRUE(out.complete());
-  EXPECT_EQ(out.first_frame_ns, 0);
-  EXPECT_EQ(out.last_frame_ns, 30);
-  EXPECT_EQ(out.last_frame_kernel_us, 4);
-  EXPECT_DOUBLE_EQ(out.motor[2].position_rad, frame(2, 5).position_rad);
-  EXPECT_EQ(a.counters().complete, 1u);
-  EXPECT_EQ(a.nextDeadlineNs(), gripforce::daemon::rt::kNoDeadline);
+  Feeder f;
+  EXPECT_TRUE(f.offer(frame(0, 5), 0).empty());
+  EXPECT_TRUE(f.offer(frame(2, 5), 10).empty());
+  EXPECT_TRUE(f.offer(frame(1, 5), 20).empty());
+  const auto got = f.offer(frame(3, 5), 30'000);
+  ASSERT_TRUE(isOne(got, CycleEvent::kComplete, 5));
+  const MotorCycle& c = got[0].cycle;
+  EXPECT_TRUE(c.complete());
+  EXPECT_EQ(c.conflict_mask, 0);
+  EXPECT_EQ(c.first_frame_ns, 0);
+  EXPECT_EQ(c.last_frame_ns, 30'000);
+  EXPECT_EQ(c.last_frame_kernel_us, 30);
+  EXPECT_DOUBLE_EQ(c.motor[2].position_rad, frame(2, 5).position_rad);
+  EXPECT_EQ(f.a.counters().complete, 1u);
+  EXPECT_EQ(f.a.nextDeadlineNs(), kNoDeadline);
 }
 
 TEST(CycleAssembler, incompleteCycleGoesStaleAtItsDeadline) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  (void)a.add(frame(0, 9), 1000, 1, out);
-  (void)a.add(frame(1, 9), 1100, 1, out);
-  EXPECT_EQ(a.nextDeadlineNs(), 1000 + kDeadline);
-  EXPECT_EQ(a.poll(1000 + kDeadline - 1, out), CycleEvent::kNone);
-  ASSERT_EQ(a.poll(1000 + kDeadline, out), CycleEvent::kStale);
-  EXPECT_EQ(out.sequence, 9);
-  EXPECT_EQ(out.received_mask, 0b0011);
-  EXPECT_EQ(a.counters().stale_deadline, 1u);
+  Feeder f;
+  (void)f.offer(frame(0, 9), 1000);
+  (void)f.offer(frame(1, 9), 1100);
+  EXPECT_EQ(f.a.nextDeadlineNs(), 1000 + kDeadline);
+  EXPECT_TRUE(f.tick(1000 + kDeadline - 1).empty());
+  const auto got = f.tick(1000 + kDeadline);
+  ASSERT_TRUE(isOne(got, CycleEvent::kStale, 9));
+  EXPECT_EQ(got[0].cycle.received_mask, 0b0011);
+  EXPECT_EQ(f.a.counters().stale_deadline, 1u);
   // Its missing frames arriving late never produce a second output.
-  EXPECT_EQ(a.add(frame(2, 9), 1000 + 2 * kDeadline, 1, out), CycleEvent::kNone);
-  EXPECT_EQ(a.add(frame(3, 9), 1000 + 2 * kDeadline, 1, out), CycleEvent::kNone);
-  EXPECT_EQ(a.counters().late, 2u);
-  EXPECT_EQ(a.counters().complete, 0u);
+  EXPECT_TRUE(f.offer(frame(2, 9), 1000 + 2 * kDeadline).empty());
+  EXPECT_TRUE(f.offer(frame(3, 9), 1000 + 2 * kDeadline).empty());
+  EXPECT_EQ(f.a.counters().late, 2u);
+  EXPECT_EQ(f.a.counters().complete, 0u);
 }
 
-TEST(CycleAssembler, newerSequenceOvertakesAnIncompleteCycle) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  (void)a.add(frame(0, 1), 0, 1, out);
-  (void)a.add(frame(1, 1), 0, 1, out);
-  ASSERT_EQ(a.add(frame(0, 2), 100, 1, out), CycleEvent::kStale);
-  EXPECT_EQ(out.sequence, 1);
-  EXPECT_EQ(a.counters().stale_overtaken, 1u);
-  (void)a.add(frame(1, 2), 110, 1, out);
-  (void)a.add(frame(2, 2), 120, 1, out);
-  ASSERT_EQ(a.add(frame(3, 2), 130, 1, out), CycleEvent::kComplete);
-  EXPECT_EQ(out.sequence, 2);
-  EXPECT_EQ(out.skipped_before, 0);
+TEST(CycleAssembler, frameAfterItsCyclesDeadlineCannotCompleteIt) {
+  Feeder f;
+  for (std::uint8_t m = 0; m < 3; ++m) (void)f.offer(frame(m, 4), 0);
+  ASSERT_TRUE(isOne(f.offer(frame(3, 4), kDeadline), CycleEvent::kStale, 4));
+  EXPECT_EQ(f.a.counters().late, 1u);
 }
 
-TEST(CycleAssembler, duplicateFrameIsDroppedAndTheFirstKept) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  (void)a.add(frame(0, 3), 0, 1, out);
-  MotorFeedback dup = frame(0, 3);
-  dup.position_rad = 99.0;
-  EXPECT_EQ(a.add(dup, 1, 1, out), CycleEvent::kNone);
-  EXPECT_EQ(a.counters().duplicates, 1u);
-  (void)a.add(frame(1, 3), 2, 1, out);
-  (void)a.add(frame(2, 3), 3, 1, out);
-  ASSERT_EQ(a.add(frame(3, 3), 4, 1, out), CycleEvent::kComplete);
-  EXPECT_DOUBLE_EQ(out.motor[0].position_rad, frame(0, 3).position_rad);
+TEST(CycleAssembler, earlyFrameOfTheNextCycleDoesNotCostTheCycleInHand) {
+  Feeder f;
+  (void)f.offer(frame(0, 1), 0);
+  (void)f.offer(frame(1, 1), 10);
+  EXPECT_TRUE(f.offer(frame(0, 2), 20).empty());  // cycle 2 begins before cycle 1 is whole
+  (void)f.offer(frame(2, 1), 30);
+  ASSERT_TRUE(isOne(f.offer(frame(3, 1), 40), CycleEvent::kComplete, 1));
+  for (std::uint8_t m = 1; m < 3; ++m) EXPECT_TRUE(f.offer(frame(m, 2), kMs).empty());
+  ASSERT_TRUE(isOne(f.offer(frame(3, 2), kMs), CycleEvent::kComplete, 2));
+  EXPECT_EQ(f.a.counters().stale_overtaken + f.a.counters().stale_deadline, 0u);
+}
+
+TEST(CycleAssembler, newerCompleteCycleOvertakesAnIncompleteOneAndBothLeaveInOrder) {
+  Feeder f;
+  for (std::uint8_t m = 0; m < 3; ++m) (void)f.offer(frame(m, 1), 0);  // motor 3 of cycle 1 is lost
+  for (std::uint8_t m = 0; m < 3; ++m) EXPECT_TRUE(f.offer(frame(m, 2), 100).empty());
+  const auto got = f.offer(frame(3, 2), 200);
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(got[0].event, CycleEvent::kStale);
+  EXPECT_EQ(got[0].cycle.sequence, 1);
+  EXPECT_EQ(got[1].event, CycleEvent::kComplete);
+  EXPECT_EQ(got[1].cycle.sequence, 2);
+  EXPECT_EQ(got[1].cycle.skipped_before, 0);
+  EXPECT_EQ(f.a.counters().stale_overtaken, 1u);
+}
+
+TEST(CycleAssembler, identicalRepeatIsADuplicateNotAConflict) {
+  Feeder f;
+  (void)f.offer(frame(0, 3), 0);
+  EXPECT_TRUE(f.offer(frame(0, 3), 1).empty());
+  EXPECT_EQ(f.a.counters().duplicates, 1u);
+  (void)f.offer(frame(1, 3), 2);
+  (void)f.offer(frame(2, 3), 3);
+  ASSERT_TRUE(isOne(f.offer(frame(3, 3), 4), CycleEvent::kComplete, 3));
   // A whole repeated cycle after it was emitted is late, not a second cycle.
-  EXPECT_EQ(feedCycle(a, 3, 10, out), CycleEvent::kNone);
-  EXPECT_EQ(a.counters().late, 4u);
-  EXPECT_EQ(a.counters().complete, 1u);
+  EXPECT_TRUE(f.cycle(3, 10).empty());
+  EXPECT_EQ(f.a.counters().late, 4u);
+  EXPECT_EQ(f.a.counters().complete, 1u);
+}
+
+TEST(CycleAssembler, conflictingFrameMakesTheCycleInconsistentWhicheverCameFirst) {
+  for (const bool stray_first : {true, false}) {
+    Feeder f;
+    if (stray_first) (void)f.offer(stray(2, 7), 0);
+    (void)f.offer(frame(0, 7), 10);
+    (void)f.offer(frame(1, 7), 20);
+    (void)f.offer(frame(2, 7), 30);
+    if (!stray_first) (void)f.offer(stray(2, 7), 40);
+    const auto got = f.offer(frame(3, 7), 50);
+    ASSERT_TRUE(isOne(got, CycleEvent::kInconsistent, 7)) << "stray first: " << stray_first;
+    EXPECT_EQ(got[0].cycle.conflict_mask, 0b0100);
+    EXPECT_EQ(f.a.counters().conflicts, 1u);
+    EXPECT_EQ(f.a.counters().inconsistent, 1u);
+    EXPECT_EQ(f.a.counters().complete, 0u);
+    // The next cycle is unaffected.
+    ASSERT_TRUE(isOne(f.cycle(8, kMs), CycleEvent::kComplete, 8));
+  }
+}
+
+TEST(CycleAssembler, strayFrameAfterItsCycleLeftIsLateAndHarmless) {
+  Feeder f;
+  ASSERT_TRUE(isOne(f.cycle(7, 0), CycleEvent::kComplete, 7));
+  EXPECT_TRUE(f.offer(stray(2, 7), 100).empty());
+  EXPECT_EQ(f.a.counters().late, 1u);
+  ASSERT_TRUE(isOne(f.cycle(8, kMs), CycleEvent::kComplete, 8));
 }
 
 TEST(CycleAssembler, framesReorderedWithinACycleStillComplete) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  for (std::uint8_t m : {3, 1, 0}) EXPECT_EQ(a.add(frame(m, 7), 0, 1, out), CycleEvent::kNone);
-  EXPECT_EQ(a.add(frame(2, 7), 0, 1, out), CycleEvent::kComplete);
+  Feeder f;
+  for (std::uint8_t m : {3, 1, 0}) EXPECT_TRUE(f.offer(frame(m, 7), 0).empty());
+  EXPECT_TRUE(isOne(f.offer(frame(2, 7), 0), CycleEvent::kComplete, 7));
 }
 
-TEST(CycleAssembler, frameOfAnOlderCycleAfterANewerOneStartedIsLate) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  ASSERT_EQ(feedCycle(a, 10, 0, out), CycleEvent::kComplete);
-  (void)a.add(frame(0, 12), 1, 1, out);
-  EXPECT_EQ(a.add(frame(1, 11), 2, 1, out), CycleEvent::kNone);
-  EXPECT_EQ(a.counters().late, 1u);
+TEST(CycleAssembler, frameOfAnOlderCycleIsLate) {
+  Feeder f;
+  ASSERT_TRUE(isOne(f.cycle(10, 0), CycleEvent::kComplete, 10));
+  EXPECT_TRUE(f.offer(frame(1, 9), 2).empty());
+  EXPECT_TRUE(f.offer(frame(1, 10), 2).empty());
+  EXPECT_EQ(f.a.counters().late, 2u);
 }
 
 TEST(CycleAssembler, sequenceWrapsFrom255To0) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  for (int i = 0; i < 600; ++i) {
-    ASSERT_EQ(feedCycle(a, static_cast<std::uint8_t>(i), i * kMs, out), CycleEvent::kComplete) << i;
-    EXPECT_EQ(out.sequence, static_cast<std::uint8_t>(i));
-  }
-  EXPECT_EQ(a.counters().complete, 600u);
-  EXPECT_EQ(a.counters().late, 0u);
-  EXPECT_EQ(a.counters().missed_cycles, 0u);
+  Feeder f;
+  for (int i = 0; i < 600; ++i)
+    ASSERT_TRUE(isOne(f.cycle(static_cast<std::uint8_t>(i), i * kMs), CycleEvent::kComplete,
+                      static_cast<std::uint8_t>(i)))
+        << i;
+  EXPECT_EQ(f.a.counters().complete, 600u);
+  EXPECT_EQ(f.a.counters().late, 0u);
+  EXPECT_EQ(f.a.counters().missed_cycles, 0u);
 }
 
-TEST(CycleAssembler, missingWholeCyclesAreCountedAndReported) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  ASSERT_EQ(feedCycle(a, 250, 0, out), CycleEvent::kComplete);
-  ASSERT_EQ(feedCycle(a, 2, 8 * kMs, out), CycleEvent::kComplete);  // 251..1 never arrived: 6 cycles
-  EXPECT_EQ(out.skipped_before, 7);
-  EXPECT_EQ(a.counters().missed_cycles, 7u);
+TEST(CycleAssembler, missingWholeCyclesWithinTheWindowAreCountedAndReported) {
+  Feeder f;
+  ASSERT_TRUE(isOne(f.cycle(254, 0), CycleEvent::kComplete, 254));
+  const auto got = f.cycle(1, 3 * kMs);  // 255 and 0 never arrived
+  ASSERT_TRUE(isOne(got, CycleEvent::kComplete, 1));
+  EXPECT_EQ(got[0].cycle.skipped_before, 2);
+  EXPECT_EQ(f.a.counters().missed_cycles, 2u);
+}
+
+TEST(CycleAssembler, oneStrayFrameFarAheadIsDroppedAndOutputGoesOn) {
+  Feeder f;
+  ASSERT_TRUE(isOne(f.cycle(10, 0), CycleEvent::kComplete, 10));
+  EXPECT_TRUE(f.offer(stray(0, 110), kMs / 2).empty());
+  EXPECT_EQ(f.a.counters().out_of_window, 1u);
+  for (int i = 11; i < 120; ++i)
+    ASSERT_TRUE(isOne(f.cycle(static_cast<std::uint8_t>(i), (i - 10) * kMs), CycleEvent::kComplete,
+                      static_cast<std::uint8_t>(i)))
+        << i;
+  EXPECT_EQ(f.a.counters().late, 0u);
+  EXPECT_EQ(f.a.counters().resyncs_evidence, 0u);
+}
+
+TEST(CycleAssembler, cyclesLostBeyondTheWindowResynchroniseOnTheFirstCompleteCycle) {
+  Feeder f;
+  ASSERT_TRUE(isOne(f.cycle(250, 0), CycleEvent::kComplete, 250));
+  const auto got = f.cycle(2, 8 * kMs);  // 251..1 never arrived: 7 cycles, more than the window
+  ASSERT_TRUE(isOne(got, CycleEvent::kComplete, 2));
+  EXPECT_EQ(got[0].cycle.skipped_before, 7);
+  EXPECT_EQ(f.a.counters().missed_cycles, 7u);
+  EXPECT_EQ(f.a.counters().resyncs_evidence, 1u);
+  ASSERT_TRUE(isOne(f.cycle(3, 9 * kMs), CycleEvent::kComplete, 3));
+}
+
+TEST(CycleAssembler, drivesRestartingAtAnOlderSequenceAreFollowedWithinOneCycle) {
+  Feeder f;
+  ASSERT_TRUE(isOne(f.cycle(100, 0), CycleEvent::kComplete, 100));
+  (void)f.offer(frame(0, 101), kMs);  // cycle 101 is cut short by the restart
+  const auto got = f.cycle(0, 2 * kMs);
+  ASSERT_TRUE(isOne(got, CycleEvent::kComplete, 0));
+  EXPECT_EQ(got[0].cycle.skipped_before, 0);
+  EXPECT_EQ(f.a.counters().abandoned, 1u);
+  ASSERT_TRUE(isOne(f.cycle(1, 3 * kMs), CycleEvent::kComplete, 1));
+}
+
+TEST(CycleAssembler, inconsistentOutOfWindowFramesAreNoEvidence) {
+  Feeder f;
+  ASSERT_TRUE(isOne(f.cycle(100, 0), CycleEvent::kComplete, 100));
+  (void)f.offer(stray(1, 0), kMs);
+  EXPECT_TRUE(f.cycle(0, kMs).empty());  // motor 1 conflicts: not a cycle to follow
+  EXPECT_EQ(f.a.counters().resyncs_evidence, 0u);
+  ASSERT_TRUE(isOne(f.cycle(101, 2 * kMs), CycleEvent::kComplete, 101));
+}
+
+TEST(CycleAssembler, strayFirstFrameIsCorrectedByTheDrivesFirstCycle) {
+  Feeder f;
+  (void)f.offer(stray(0, 200), 0);  // sets the reference: the drives' sequence 5 is out of its window
+  const auto got = f.cycle(5, kMs);
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_EQ(got[0].event, CycleEvent::kComplete);
+  EXPECT_EQ(got[0].cycle.sequence, 5);
+  EXPECT_EQ(f.a.counters().abandoned, 1u);
+  ASSERT_TRUE(isOne(f.cycle(6, 2 * kMs), CycleEvent::kComplete, 6));
 }
 
 TEST(CycleAssembler, longSilenceResynchronisesToAnySequence) {
-  CycleAssembler a(kDeadline, kResync);
-  MotorCycle out;
-  ASSERT_EQ(feedCycle(a, 100, 0, out), CycleEvent::kComplete);
-  // Drives restarted and count from 0 again: 0 is "older" than 100, but after the silence it is accepted.
-  ASSERT_EQ(feedCycle(a, 0, kResync + kMs, out), CycleEvent::kComplete);
-  EXPECT_EQ(a.counters().resyncs, 1u);
-  EXPECT_EQ(a.counters().late, 0u);
+  Feeder f;
+  ASSERT_TRUE(isOne(f.cycle(100, 0), CycleEvent::kComplete, 100));
+  // Drives restarted and count from 90: "older" than 100, but after the silence it is accepted at once.
+  ASSERT_TRUE(isOne(f.cycle(90, kResync + kMs), CycleEvent::kComplete, 90));
+  EXPECT_EQ(f.a.counters().resyncs, 1u);
+  EXPECT_EQ(f.a.counters().late, 0u);
 }
 
-TEST(CycleAssembler, addAndPollDoNotAllocate) {
+TEST(CycleAssembler, addExpireAndPopDoNotAllocate) {
   CycleAssembler a(kDeadline, kResync);
   MotorCycle out;
   gripforce::test::AllocationScope scope;
   for (int i = 0; i < 1000; ++i) {
-    (void)feedCycle(a, static_cast<std::uint8_t>(i), i * kMs, out);
-    (void)a.poll(i * kMs, out);
+    for (std::uint8_t m = 0; m < 4; ++m) {
+      a.expire(i * kMs);
+      a.add(frame(m, static_cast<std::uint8_t>(i % 7 == 0 ? i + 60 : i)), i * kMs, 0);
+      while (a.pop(out) != CycleEvent::kNone) {
+      }
+    }
   }
   EXPECT_EQ(scope.count(), 0u);
 }

@@ -3,6 +3,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <random>
+#include <vector>
+
 #include "support/alloc_counter.hpp"
 
 using namespace gripforce;
@@ -135,20 +141,24 @@ TEST(CycleEngine, incompleteCycleGoesStaleAtItsDeadline) {
   EXPECT_EQ(e.onTick(kT0Ns + 10 * kMs), CycleEvent::kNone);  // emitted once
 }
 
-TEST(CycleEngine, newerSequenceOvertakesAnIncompleteCycleAsStale) {
+TEST(CycleEngine, newerCompleteCycleOvertakesAnIncompleteOneAndTheTickSendsIt) {
   CycleEngine e(config());
   FakeEstimator est;
   e.setEstimator(&est);
   ASSERT_EQ(feed(e, 1, kT0Ns, 2), CycleEvent::kNone);
-  EXPECT_EQ(e.onFrame(motorFrame(0, 2), kT0Ns + 500'000), CycleEvent::kStale);  // before the deadline
+  // Cycle 2 beginning does not give up cycle 1; cycle 2 whole does.
+  for (std::uint8_t m = 0; m < 3; ++m)
+    EXPECT_EQ(e.onFrame(motorFrame(m, 2), kT0Ns + 500'000), CycleEvent::kNone);
+  EXPECT_EQ(e.onFrame(motorFrame(3, 2), kT0Ns + 520'000), CycleEvent::kStale);  // before the deadline
   EXPECT_EQ(decode(e.outbox().frames[1]).sequence, 1);
   EXPECT_NE(decode(e.outbox().frames[1]).flags & drv::force_flags::kStale, 0);
   EXPECT_EQ(e.assemblerCounters().stale_overtaken, 1u);
   EXPECT_EQ(e.assemblerCounters().stale_deadline, 0u);
-  // The overtaking frame started cycle 2, which completes normally.
-  for (std::uint8_t m = 1; m < 3; ++m)
-    EXPECT_EQ(e.onFrame(motorFrame(m, 2), kT0Ns + 510'000), CycleEvent::kNone);
-  EXPECT_EQ(e.onFrame(motorFrame(3, 2), kT0Ns + 520'000), CycleEvent::kComplete);
+  // One emission per call: cycle 2 is due at once, and the next tick sends it.
+  EXPECT_LE(e.nextDeadlineNs(), kT0Ns + 520'000);
+  EXPECT_EQ(e.onTick(kT0Ns + 530'000), CycleEvent::kComplete);
+  EXPECT_EQ(decode(e.outbox().frames[1]).sequence, 2);
+  EXPECT_EQ(e.nextDeadlineNs(), daemon::rt::kNoDeadline);
   EXPECT_EQ(est.steps, 1);
   EXPECT_EQ(est.skips, 1);
 }
@@ -372,4 +382,217 @@ TEST(CycleEngine, cyclesAllocateNothing) {
   EXPECT_EQ(e.assemblerCounters().stale_overtaken, 500u);
   EXPECT_EQ(e.counters().model_swaps, 30u);
   EXPECT_GT(e.counters().overruns, 0u);
+}
+
+namespace {
+// Property test material. A genuine frame of cycle k says position (k·1000 + m·100) µrad and torque
+// 2·((7k + m) mod 100) steps: an even number of steps, while a stray frame's torque is odd, so the estimator
+// below can tell from its inputs alone whether they are one cycle's genuine frames.
+constexpr double kPositionStep = 1e-6;  // the default protocol's scales
+constexpr double kTorqueStep = 1e-5;
+
+drv::MotorFeedback genuine(int k, std::uint8_t m) {
+  return drv::MotorFeedback{m, (k * 1000.0 + m * 100.0) * kPositionStep,
+                            2.0 * ((7 * k + m) % 100) * kTorqueStep, static_cast<std::uint8_t>(k),
+                            drv::motor_status::kEnabled};
+}
+
+// Estimates nothing: checks that its input is cycle k's genuine frames, records k, answers f(k).
+class WitnessEstimator final : public est::Estimator {
+ public:
+  static double forceOf(int k) { return (k % 1000) * 0.01; }
+  est::EstimatorKind kind() const override { return est::EstimatorKind::kGp2; }
+  void reset() override {}
+  void step(const est::CycleInput& in, est::CycleOutput& out) noexcept override {
+    const long k = std::lround(in.position_rad[0] / kPositionStep) / 1000;
+    bool genuine_set = true;
+    for (std::uint8_t m = 0; m < drv::kMotorCount; ++m) {
+      const drv::MotorFeedback g = genuine(static_cast<int>(k), m);
+      genuine_set &=
+          std::lround(in.position_rad[m] / kPositionStep) == std::lround(g.position_rad / kPositionStep) &&
+          std::lround(in.torque_nm[m] / kTorqueStep) == std::lround(g.torque_nm / kTorqueStep);
+    }
+    if (!genuine_set) ++mixed;
+    cycles.push_back(genuine_set ? static_cast<int>(k) : -1);
+    for (auto& j : out) j = est::JawEstimate{forceOf(static_cast<int>(k)), 0.1, est::est_flags::kValid};
+  }
+  est::JawFlags skip(double) noexcept override { return {}; }
+  std::vector<int> cycles;  ///< per step: the genuine cycle estimated, −1 for a mixed input
+  int mixed = 0;
+};
+
+struct Delivery {
+  drv::MotorFeedback frame;
+  std::int64_t t_ns;
+};
+
+struct Sent {
+  CycleEvent event;
+  drv::ForceEstimate left;
+};
+
+// Runs deliveries through the engine as the daemon's loop does (a tick after every frame, then until idle).
+std::vector<Sent> run(CycleEngine& e, std::vector<Delivery> d) {
+  std::stable_sort(d.begin(), d.end(), [](const Delivery& a, const Delivery& b) { return a.t_ns < b.t_ns; });
+  std::vector<Sent> sent;
+  auto keep = [&](CycleEvent ev) {
+    if (ev != CycleEvent::kNone) sent.push_back({ev, decode(e.outbox().frames[0])});
+    return ev != CycleEvent::kNone;
+  };
+  std::int64_t now = 0;
+  for (const Delivery& x : d) {
+    now = x.t_ns;
+    drv::CanFrame f;
+    (void)drv::Codec{}.encodeMotor(x.frame, f);
+    (void)keep(e.onFrame(f, now));
+    while (keep(e.onTick(now))) {
+    }
+  }
+  for (int i = 0; i < 100 && e.nextDeadlineNs() != daemon::rt::kNoDeadline; ++i) {
+    now = std::max(now, e.nextDeadlineNs());
+    (void)keep(e.onTick(now));
+  }
+  return sent;
+}
+
+// Valid outputs: each the witness's genuine cycle, with its sequence and force, each cycle at most once and
+// in order. Returns the cycles answered valid.
+std::vector<int> checkValidOutputs(const std::vector<Sent>& sent, const WitnessEstimator& w) {
+  std::vector<int> valid;
+  std::size_t step = 0;
+  for (const Sent& s : sent) {
+    if (s.event != CycleEvent::kComplete) {
+      EXPECT_EQ(s.left.flags & drv::force_flags::kValid, 0) << "a cycle not estimated was sent valid";
+      continue;
+    }
+    const int k = w.cycles.at(step++);
+    if ((s.left.flags & drv::force_flags::kValid) == 0) continue;
+    EXPECT_GE(k, 0) << "a valid force from a mixed input";
+    EXPECT_EQ(s.left.sequence, static_cast<std::uint8_t>(k));
+    EXPECT_NEAR(s.left.force_n, WitnessEstimator::forceOf(k), 1e-3);
+    if (!valid.empty()) {
+      EXPECT_GT(k, valid.back()) << "answered twice or out of order";
+    }
+    valid.push_back(k);
+  }
+  return valid;
+}
+}  // namespace
+
+TEST(CycleEngine, everyValidForceIsOneGenuineCycleUnderRandomFaults) {
+  std::mt19937 rng(20261216);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int trial = 0; trial < 5; ++trial) {
+    constexpr int kCycles = 3000;  // wraps the sequence 11 times
+    // Each frame's fate first, so strays can spare the cycles that lose a frame: a stray standing in for a
+    // lost frame is indistinguishable from the drive's (CAN has no authentication; docs/reliability.md).
+    enum Fate : std::uint8_t { kOnTime, kLost, kLate, kRepeated };
+    std::vector<std::array<Fate, drv::kMotorCount>> fate(kCycles);
+    std::vector<bool> impaired(kCycles, false);
+    for (int k = 0; k < kCycles; ++k) {
+      const bool lossy = u(rng) < 0.05;
+      for (auto& f : fate[k]) {
+        const double r = u(rng);
+        f = lossy && r < 0.5 ? kLost : r < 0.03 ? kLate : r < 0.06 ? kRepeated : kOnTime;
+        impaired[k] = impaired[k] || f == kLost || f == kLate;
+      }
+    }
+    std::vector<Delivery> d;
+    std::vector<std::array<std::int64_t, drv::kMotorCount>> at(kCycles);  // genuine frames' arrival times
+    for (int k = 0; k < kCycles; ++k) {
+      for (std::uint8_t m = 0; m < drv::kMotorCount; ++m) {
+        const drv::MotorFeedback g = genuine(k, m);
+        const std::int64_t tf = kT0Ns + k * kMs + m * 50'000 + static_cast<std::int64_t>(u(rng) * 300'000);
+        at[k][m] =
+            fate[k][m] == kLate ? tf + 2 * kMs : tf;  // late: after its cycle's deadline; else reordered
+        if (fate[k][m] == kLost) continue;
+        d.push_back({g, at[k][m]});
+        if (fate[k][m] == kRepeated) d.push_back({g, tf + 100'000});
+      }
+    }
+    for (int k = 0; k < kCycles; ++k) {
+      const double r = u(rng);
+      auto stray = [&](int target, std::uint8_t m) {
+        drv::MotorFeedback s = genuine(target, m);
+        s.torque_nm = (2.0 * static_cast<double>(rng() % 1000) + 1.0 - 1000.0) * kTorqueStep;  // odd: stray
+        s.position_rad = static_cast<double>(rng() % 1000000) * kPositionStep;
+        return s;
+      };
+      const int target = k + static_cast<int>(rng() % 4);
+      const auto m = static_cast<std::uint8_t>(rng() % drv::kMotorCount);
+      if (r < 0.02 && target < kCycles && !impaired[target]) {
+        // Conflicting: before its motor's genuine frame, unless that is the cycle's last (then the stray
+        // would complete the cycle first and stand in for it, undetectably); or after it.
+        const auto& t = at[target];
+        const bool last = at[target][m] == *std::max_element(t.begin(), t.end());
+        d.push_back({stray(target, m), at[target][m] + (last || u(rng) < 0.5 ? 5'000 : -5'000)});
+      }
+      if (r > 0.98)
+        d.push_back({stray(k + 40 + static_cast<int>(rng() % 60), m), kT0Ns + k * kMs});  // far off
+    }
+    CycleEngine e(config());
+    WitnessEstimator w;
+    e.setEstimator(&w);
+    const std::vector<Sent> sent = run(e, d);
+    EXPECT_EQ(w.mixed, 0) << "trial " << trial;
+    const std::vector<int> valid = checkValidOutputs(sent, w);
+    // Most cycles still get through: lossy ones and those hit by a stray or late frame do not.
+    EXPECT_GT(valid.size(), static_cast<std::size_t>(kCycles * 0.8)) << "trial " << trial;
+    EXPECT_GT(e.assemblerCounters().conflicts, 0u);
+    EXPECT_GT(e.assemblerCounters().out_of_window, 0u);
+    EXPECT_GT(e.assemblerCounters().duplicates, 0u);
+    EXPECT_EQ(e.assemblerCounters().resyncs_evidence, 0u);
+  }
+}
+
+TEST(CycleEngine, oneBadFrameCostsAtMostOneCycle) {
+  enum Fault { kLost, kLate, kRepeated, kStrayInWindow, kStrayFarAhead, kStrayFarBehind, kReordered, kCount };
+  std::mt19937 rng(7);
+  for (int fault = 0; fault < kCount; ++fault) {
+    for (int trial = 0; trial < 40; ++trial) {
+      constexpr int kCycles = 60;
+      const int k0 = 250 + static_cast<int>(rng() % 20);  // around the wrap of the sequence
+      const int hit = k0 + 10 + static_cast<int>(rng() % 40);
+      const auto hit_motor = static_cast<std::uint8_t>(rng() % drv::kMotorCount);
+      std::vector<Delivery> d;
+      for (int k = k0; k < k0 + kCycles; ++k) {
+        const std::int64_t t = kT0Ns + (k - k0) * kMs;
+        for (std::uint8_t m = 0; m < drv::kMotorCount; ++m) {
+          const drv::MotorFeedback g = genuine(k, m);
+          const bool here = k == hit && m == hit_motor;
+          const std::int64_t tf = t + m * 50'000;
+          if (here && fault == kLost) continue;
+          if (here && fault == kLate) {
+            d.push_back({g, tf + 2 * kMs});
+            continue;
+          }
+          if (here && fault == kReordered) {
+            d.push_back({g, t + kMs + 120'000});  // after the next cycle's first frames
+            continue;
+          }
+          d.push_back({g, tf});
+          if (here && fault == kRepeated) d.push_back({g, tf + 10'000});
+          if (here && fault >= kStrayInWindow && fault <= kStrayFarBehind) {
+            const int target = fault == kStrayInWindow   ? k + static_cast<int>(rng() % 4)
+                               : fault == kStrayFarAhead ? k + 5 + static_cast<int>(rng() % 120)
+                                                         : k - 1 - static_cast<int>(rng() % 120);
+            const auto sm = static_cast<std::uint8_t>(rng() % drv::kMotorCount);
+            drv::MotorFeedback s = genuine(target, sm);
+            s.torque_nm += kTorqueStep;  // odd: a stray
+            // Just after its motor's genuine frame (just before it, and the cycle's last, it would stand in
+            // for it undetectably: the random test above covers the other orders).
+            d.push_back({s, kT0Ns + (target - k0) * kMs + sm * 50'000 + 5'000});
+          }
+        }
+      }
+      CycleEngine e(config());
+      WitnessEstimator w;
+      e.setEstimator(&w);
+      const std::vector<int> valid = checkValidOutputs(run(e, d), w);
+      EXPECT_EQ(w.mixed, 0);
+      EXPECT_GE(valid.size() + 1, static_cast<std::size_t>(kCycles))
+          << "fault " << fault << " at cycle " << hit << " motor " << int(hit_motor) << " cost "
+          << kCycles - static_cast<int>(valid.size()) << " cycles";
+    }
+  }
 }

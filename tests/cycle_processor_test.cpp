@@ -187,3 +187,47 @@ TEST_F(CycleProcessorTest, processDoesNotAllocate) {
     (void)p.process(i % 3 ? CycleEvent::kComplete : CycleEvent::kStale, c, false, 0.0, frames);
   EXPECT_EQ(scope.count(), 0u);
 }
+
+TEST_F(CycleProcessorTest, disabledJawDriveMakesOnlyThatJawInvalid) {
+  MotorCycle c = cycle(3, 0.1, 0.2);
+  c.motor[3].status = 0;  // right jaw's drive reports not enabled: its torque says nothing
+  (void)p.process(CycleEvent::kComplete, c, false, 0.0, frames);
+  EXPECT_EQ(decode(frames[0]).flags, drv::force_flags::kValid);
+  EXPECT_EQ(decode(frames[1]).flags & drv::force_flags::kValid, 0);
+  EXPECT_NE(decode(frames[1]).flags & drv::force_flags::kDegraded, 0);
+}
+
+TEST_F(CycleProcessorTest, disabledWristOrRollDriveLeavesBothJawsValid) {
+  MotorCycle c = cycle(3, 0.1, 0.2);
+  c.motor[0].status = 0;
+  c.motor[1].status = 0;  // encoders still give position
+  (void)p.process(CycleEvent::kComplete, c, false, 0.0, frames);
+  EXPECT_EQ(decode(frames[0]).flags, drv::force_flags::kValid);
+  EXPECT_EQ(decode(frames[1]).flags, drv::force_flags::kValid);
+}
+
+TEST_F(CycleProcessorTest, faultOnAnyDriveMakesBothJawsInvalid) {
+  for (std::size_t m = 0; m < drv::kMotorCount; ++m) {
+    MotorCycle c = cycle(4, 0.1, 0.2);
+    c.motor[m].status = drv::motor_status::kEnabled | drv::motor_status::kFault;
+    (void)p.process(CycleEvent::kComplete, c, false, 0.0, frames);
+    for (std::size_t j = 0; j < 2; ++j) {
+      EXPECT_EQ(decode(frames[j]).flags & drv::force_flags::kValid, 0) << "fault on motor " << m;
+      EXPECT_NE(decode(frames[j]).flags & drv::force_flags::kDegraded, 0);
+    }
+  }
+}
+
+TEST_F(CycleProcessorTest, inconsistentCycleIsNotEstimatedHoldsAndIsFlagged) {
+  (void)p.process(CycleEvent::kComplete, cycle(1, 0.1, 0.2), false, 0.0, frames);
+  MotorCycle c = cycle(2, 0.3, 0.3);
+  c.conflict_mask = 0b0100;
+  (void)p.process(CycleEvent::kInconsistent, c, false, 0.0, frames);
+  EXPECT_EQ(e.steps, 1);
+  EXPECT_EQ(e.skips, 1);
+  const auto l = decode(frames[0]);
+  EXPECT_NEAR(l.force_n, 1.0, 1e-3);  // held
+  EXPECT_EQ(l.flags & drv::force_flags::kValid, 0);
+  EXPECT_NE(l.flags & drv::force_flags::kInconsistent, 0);
+  EXPECT_NE(l.flags & drv::force_flags::kStale, 0);
+}

@@ -182,9 +182,9 @@ std::vector<cli::EstimateRow> offline(const std::vector<drv::CandumpRecord>& rec
   return cli::replayOffline(records, c, e.get());
 }
 
-/// Every valid captured output must equal the offline output of the same cycle in both frames, but for byte 7
-/// (the measured latency) and flag bit5 (overrun). Outputs are walked in order and matched by sequence
-/// number.
+/// Every valid captured jaw output must equal the offline output of the same cycle and jaw, but for byte 7
+/// (the measured latency) and flag bit5 (overrun); every invalid one must say why. Outputs are walked in
+/// order and matched by sequence number. Counts are of jaw outputs, two per cycle.
 struct Comparison {
   std::size_t valid = 0, invalid_flagged = 0, equal = 0, unmatched = 0, repeated = 0;
   std::map<std::size_t, const cli::EstimateRow*> live_of;  ///< reference cycle index -> its live output
@@ -216,22 +216,22 @@ Comparison compare(const std::vector<cli::EstimateRow>& live,
     }
     const auto m = static_cast<std::size_t>(placed[i]);
     r.live_of[m] = &row;
-    const bool valid = (row.jaw[0].flags & drv::force_flags::kValid) != 0;
-    if (!valid) {
-      const std::uint8_t why = drv::force_flags::kStale | drv::force_flags::kDegraded;
-      if ((row.jaw[0].flags & why) != 0 && (row.jaw[1].flags & why) != 0) ++r.invalid_flagged;
-      continue;
-    }
-    ++r.valid;
-    bool same = true;
     for (std::size_t j = 0; j < 2; ++j) {
+      if ((row.jaw[j].flags & drv::force_flags::kValid) == 0) {
+        const std::uint8_t why =
+            drv::force_flags::kStale | drv::force_flags::kDegraded | drv::force_flags::kInconsistent;
+        if ((row.jaw[j].flags & why) != 0) ++r.invalid_flagged;
+        continue;
+      }
+      ++r.valid;
       // Bytes 0-4 (force, σ, sequence) and 6 (estimator) exactly; flags except bit5 (an overrun is timing,
       // not estimation: offline replay has none).
+      bool same = true;
       for (int b : {0, 1, 2, 3, 4, 6}) same &= row.frames[j].data[b] == reference[m].frames[j].data[b];
       const std::uint8_t timing = drv::force_flags::kOverrun;
       same &= (row.frames[j].data[5] & ~timing) == (reference[m].frames[j].data[5] & ~timing);
+      if (same) ++r.equal;
     }
-    if (same) ++r.equal;
   }
   return r;
 }
@@ -251,19 +251,21 @@ TEST(Gripforced, replayGivesOnePairPerCycleEqualToTheOfflineEstimatorBitForBit) 
   EXPECT_EQ(c.repeated, 0u) << "a cycle was answered twice";
   EXPECT_EQ(c.unmatched, 0u) << "an output for a sequence that was never replayed";
   EXPECT_EQ(c.equal, c.valid) << "a valid force differs from the offline estimator";
-  EXPECT_EQ(c.valid + c.invalid_flagged, live.size()) << "an invalid output without a stale/degraded flag";
+  EXPECT_EQ(c.valid + c.invalid_flagged, 2 * live.size())
+      << "an invalid output without a stale/degraded flag";
   EXPECT_LE(live.size(), reference.size());
   // A guest drops some frames under load (DEVELOPERS.md); each such cycle is stale, never valid. Most must
   // get through.
-  EXPECT_GE(c.valid, reference.size() * 8 / 10);
+  EXPECT_GE(c.valid, 2 * reference.size() * 8 / 10);
 }
 
-TEST(Gripforced, droppedDuplicatedAndReorderedFramesGiveStaleNeverWrongForces) {
+TEST(Gripforced, faultyFramesNeverGiveAWrongValidForceAndCostOnlyTheirCycle) {
   const std::string clean = pacedLog();
   const auto records = drv::readCandumpLog(clean);
   const auto reference = offline(records, kData + "/gp2.gpm");
   // Faults by cycle index (4 motor frames each): drop one frame of cycle 100; a duplicate with different data
-  // inside cycle 200; cycle 301's first frame before cycle 300's last; cycle 400 repeated after cycle 401.
+  // inside cycle 200; cycle 301's first frame before cycle 300's last; cycle 400 repeated after cycle 401;
+  // the left jaw's drive reporting "not enabled" in cycle 500; one stray frame 100 cycles ahead in cycle 600.
   std::vector<drv::CandumpRecord> faulty;
   for (std::size_t i = 0; i < records.size(); ++i) {
     const std::size_t cycle = i / 4, pos = i % 4;
@@ -282,6 +284,12 @@ TEST(Gripforced, droppedDuplicatedAndReorderedFramesGiveStaleNeverWrongForces) {
     }
     if (cycle == 401 && pos == 3) {
       for (std::size_t k = 0; k < 4; ++k) faulty.push_back(records[400 * 4 + k]);
+    }
+    if (cycle == 500 && pos == 2) faulty.back().frame.data[7] = 0;  // motor 2, the left jaw: status 0x00
+    if (cycle == 600 && pos == 1) {
+      drv::CandumpRecord stray = records[i];
+      stray.frame.data[6] = static_cast<std::uint8_t>(stray.frame.data[6] + 100);
+      faulty.push_back(stray);
     }
   }
   // Keep the replay's timestamps increasing (canplayer -I sleeps between them).
@@ -302,17 +310,39 @@ TEST(Gripforced, droppedDuplicatedAndReorderedFramesGiveStaleNeverWrongForces) {
               c.valid, c.equal, c.invalid_flagged, err.c_str());
   EXPECT_EQ(c.equal, c.valid) << "a valid force differs from the clean offline estimate";
   EXPECT_EQ(c.repeated, 0u) << "the repeated cycle 400 was answered again";
-  EXPECT_EQ(c.valid + c.invalid_flagged, live.size());
-  auto outputOf = [&](std::size_t cycle) -> const cli::EstimateRow* {
-    const auto it = c.live_of.find(cycle);
-    return it == c.live_of.end() ? nullptr : it->second;
+  EXPECT_EQ(c.valid + c.invalid_flagged, 2 * live.size());
+  // Cycle by cycle on the offline replay of the same faulty log, which runs the daemon's engine (so it is
+  // deterministic where a busy guest's capture may miss a cycle), then the daemon's own outputs where
+  // captured.
+  const Comparison o = compare(offline(faulty, kData + "/gp2.gpm"), reference);
+  auto flagsOf = [](const Comparison& from, std::size_t cycle, std::size_t jaw) -> int {
+    const auto it = from.live_of.find(cycle);
+    return it == from.live_of.end() ? -1 : it->second->jaw[jaw].flags;
   };
-  for (std::size_t bad : {100u, 300u}) {
-    const cli::EstimateRow* row = outputOf(bad);
-    ASSERT_NE(row, nullptr) << "cycle " << bad << " got no output at all";
-    EXPECT_EQ(row->jaw[0].flags & drv::force_flags::kValid, 0) << "faulted cycle " << bad << " sent as valid";
-    EXPECT_NE(row->jaw[0].flags & drv::force_flags::kStale, 0)
-        << "faulted cycle " << bad << " not flagged stale";
+  const int lost = flagsOf(o, 100, 0), conflicting = flagsOf(o, 200, 0), reordered = flagsOf(o, 300, 0);
+  ASSERT_GE(lost, 0) << "cycle 100 got no output at all";
+  EXPECT_EQ(lost & drv::force_flags::kValid, 0) << "the incomplete cycle was sent valid";
+  EXPECT_NE(lost & drv::force_flags::kStale, 0);
+  ASSERT_GE(conflicting, 0) << "cycle 200 got no output at all";
+  EXPECT_EQ(conflicting & drv::force_flags::kValid, 0)
+      << "the cycle with two different frames was sent valid";
+  EXPECT_NE(conflicting & drv::force_flags::kInconsistent, 0);
+  EXPECT_NE(reordered & drv::force_flags::kValid, 0) << "a frame reordered across cycles cost its cycle";
+  const int disabled_left = flagsOf(o, 500, 0), right = flagsOf(o, 500, 1);
+  EXPECT_EQ(disabled_left & drv::force_flags::kValid, 0) << "a disabled jaw drive's force was sent valid";
+  EXPECT_NE(disabled_left & drv::force_flags::kDegraded, 0);
+  EXPECT_NE(right & drv::force_flags::kValid, 0) << "the right jaw's drive was enabled";
+  for (std::size_t k = 601; k < 611; ++k)
+    EXPECT_NE(flagsOf(o, k, 0) & drv::force_flags::kValid, 0) << "output stopped after one stray frame";
+  EXPECT_EQ(o.repeated, 0u);
+  EXPECT_EQ(o.valid + o.invalid_flagged,
+            2 * reference.size());  // every cycle answered once, each jaw explained
+  for (std::size_t k : {100u, 200u, 300u, 500u, 601u}) {
+    for (std::size_t j = 0; j < 2; ++j) {
+      const int l = flagsOf(c, k, j);
+      if (l < 0) continue;  // not captured
+      EXPECT_EQ(l & ~drv::force_flags::kOverrun, flagsOf(o, k, j)) << "cycle " << k << " jaw " << j;
+    }
   }
 }
 
@@ -329,7 +359,7 @@ TEST(Gripforced, badModelOnSighupKeepsTheOldModelRunning) {
   EXPECT_NE(err.find("the old model keeps running"), std::string::npos) << err;
   const auto reference = offline(drv::readCandumpLog(log), kData + "/gp2.gpm");
   const Comparison c = compare(live, reference);
-  EXPECT_GE(c.valid, reference.size() * 8 / 10);
+  EXPECT_GE(c.valid, 2 * reference.size() * 8 / 10);
   EXPECT_EQ(c.equal, c.valid);
 }
 
@@ -347,7 +377,7 @@ TEST(Gripforced, goodModelOnSighupIsSwappedBetweenCycles) {
   // Swapped before the replay: every valid output is the other model's.
   const auto reference = offline(drv::readCandumpLog(log), kData + "/gp2_other.gpm");
   const Comparison c = compare(live, reference);
-  EXPECT_GE(c.valid, reference.size() * 8 / 10);
+  EXPECT_GE(c.valid, 2 * reference.size() * 8 / 10);
   EXPECT_EQ(c.equal, c.valid);
 }
 
@@ -374,7 +404,8 @@ TEST(Gripforced, statisticsOnSigusr1DuringTheReplayAreOneConsistentSnapshot) {
   int blocks = 0;
   bool have_headline = false;
   while (std::getline(lines, line)) {
-    unsigned long long c = 0, s = 0, complete = 0, stale2 = 0, deadline = 0, overtaken = 0;
+    unsigned long long c = 0, s = 0, complete = 0, degraded = 0, stale2 = 0, deadline = 0, overtaken = 0,
+                       inconsistent = 0;
     const auto at = line.find("statistics: ");
     if (at == std::string::npos) continue;
     const char* text = line.c_str() + at;
@@ -382,11 +413,14 @@ TEST(Gripforced, statisticsOnSigusr1DuringTheReplayAreOneConsistentSnapshot) {
       cycles = c;
       stale = s;
       have_headline = true;
-    } else if (std::sscanf(text, "statistics: cycles complete=%llu stale=%llu (deadline=%llu overtaken=%llu)",
-                           &complete, &stale2, &deadline, &overtaken) == 4) {
+    } else if (std::sscanf(text,
+                           "statistics: cycles complete=%llu (degraded=%llu) stale=%llu (deadline=%llu "
+                           "overtaken=%llu) inconsistent=%llu",
+                           &complete, &degraded, &stale2, &deadline, &overtaken, &inconsistent) == 6) {
       ASSERT_TRUE(have_headline) << line;
       ++blocks;
-      EXPECT_EQ(complete + stale2, cycles) << "not one snapshot: " << line;
+      EXPECT_LE(degraded, complete) << line;
+      EXPECT_EQ(complete + stale2 + inconsistent, cycles) << "not one snapshot: " << line;
       EXPECT_EQ(stale2, stale) << line;
       EXPECT_EQ(deadline + overtaken, stale2) << line;
       EXPECT_GE(cycles, previous) << "counters went back";

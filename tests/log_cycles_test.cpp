@@ -30,13 +30,14 @@ class LogBuilder {
   }
   ~LogBuilder() { std::remove(path_.c_str()); }
 
-  void motor(std::int64_t t_us, std::uint8_t motor, std::uint8_t seq, double q_rad, double tau_nm) {
+  void motor(std::int64_t t_us, std::uint8_t motor, std::uint8_t seq, double q_rad, double tau_nm,
+             std::uint8_t status = drv::motor_status::kEnabled) {
     drv::MotorFeedback m;
     m.motor = motor;
     m.sequence = seq;
     m.position_rad = q_rad;
     m.torque_nm = tau_nm;
-    m.status = drv::motor_status::kEnabled;
+    m.status = status;
     drv::CanFrame f;
     (void)codec_.encodeMotor(m, f);
     f.time_us = t_us;
@@ -145,6 +146,31 @@ TEST(Recording, countsIncompleteDuplicateOrphanAndRejectedFrames) {
   EXPECT_EQ(rec.rejected_frames, 1u);
   EXPECT_EQ(rec.cyclesWithForce(), 1u);  // the incomplete cycle's force is not a training sample
   EXPECT_EQ(rec.frames, 13u);
+}
+
+TEST(Recording, conflictingFrameOrDriveFaultMakesACycleUnusableForTraining) {
+  LogBuilder log;
+  const std::int64_t t0 = 1700000000000000;
+  for (std::uint8_t seq = 0; seq < 4; ++seq) {
+    const std::int64_t t = t0 + seq * 1000;
+    for (std::uint8_t m = 0; m < 4; ++m) {
+      const std::uint8_t status = seq == 2 && m == 1 ? drv::motor_status::kEnabled | drv::motor_status::kFault
+                                  : seq == 3 && m == 0 ? 0  // a disabled drive is not checked here
+                                                       : drv::motor_status::kEnabled;
+      log.motor(t + m, m, seq, 0.1, 0.01, status);
+      if (seq == 1 && m == 2) log.motor(t + m, m, seq, 0.1, 0.02);  // a different second frame
+    }
+    log.sensor(t + 5, seq, 1.0, 2.0);
+  }
+  const Recording rec = loadRecording(log.close());
+  ASSERT_EQ(rec.cycles.size(), 4u);
+  EXPECT_TRUE(rec.cycles[0].usable());
+  EXPECT_TRUE(rec.cycles[1].complete());
+  EXPECT_EQ(rec.cycles[1].motors_conflicting, 0b0100);
+  EXPECT_FALSE(rec.cycles[1].usable());
+  EXPECT_FALSE(rec.cycles[2].usable());
+  EXPECT_TRUE(rec.cycles[3].usable());
+  EXPECT_EQ(rec.cyclesWithForce(), 2u);
 }
 
 TEST(Recording, malformedOrMissingLogThrowsNamingTheFile) {

@@ -78,8 +78,9 @@ TEST(LogReplay, candumpSeesEveryFrameCanplayerReplaysFromASimulatedLog) {
   if (dump == 0) {
     if (::chdir(capture_dir.c_str()) != 0) ::_exit(126);
     const std::string timeout = std::to_string(kIdleExitMs);
-    ::execlp("candump", "candump", "-l", "-d", "-T", timeout.c_str(), "vcan0,110:7FC,300:7FF,7FF:7FF",
-             static_cast<char*>(nullptr));
+    // -r: an 8 MiB receive queue, so candump descheduled for a while in a busy guest still loses nothing.
+    ::execlp("candump", "candump", "-l", "-d", "-r", "8388608", "-T", timeout.c_str(),
+             "vcan0,110:7FC,300:7FF,7FF:7FF", static_cast<char*>(nullptr));
     ::_exit(127);
   }
   // A guest schedules slowly: give candump time to bind, then mark the start; the marker proves it listened.

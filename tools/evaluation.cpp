@@ -37,14 +37,21 @@ std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& re
   daemon::rt::CycleEngine engine(config);
   engine.setEstimator(estimator);
   std::vector<EstimateRow> out;
+  std::int64_t now_ns = 0;
   for (const drv::CandumpRecord& r : records) {
-    if (engine.onFrame(r.frame, r.frame.time_us * 1000) != daemon::rt::CycleEvent::kNone)
+    now_ns = r.frame.time_us * 1000;
+    if (engine.onFrame(r.frame, now_ns) != daemon::rt::CycleEvent::kNone)
+      out.push_back(rowOf(engine.outbox().frames, engine.codec(), r.frame.time_us));
+    // More cycles done at once (one overtaking others): the daemon's loop emits them before it sleeps.
+    while (engine.nextDeadlineNs() <= now_ns && engine.onTick(now_ns) != daemon::rt::CycleEvent::kNone)
       out.push_back(rowOf(engine.outbox().frames, engine.codec(), r.frame.time_us));
   }
-  // The log ends: a cycle still pending goes stale at its deadline.
-  const std::int64_t end_ns = engine.nextDeadlineNs();
-  if (end_ns != daemon::rt::kNoDeadline && engine.onTick(end_ns) != daemon::rt::CycleEvent::kNone)
-    out.push_back(rowOf(engine.outbox().frames, engine.codec(), end_ns / 1000));
+  // The log ends: cycles still pending go stale at their deadlines.
+  for (std::int64_t t = engine.nextDeadlineNs(); t != daemon::rt::kNoDeadline; t = engine.nextDeadlineNs()) {
+    now_ns = std::max(now_ns, t);
+    if (engine.onTick(now_ns) != daemon::rt::CycleEvent::kNone)
+      out.push_back(rowOf(engine.outbox().frames, engine.codec(), now_ns / 1000));
+  }
   return out;
 }
 

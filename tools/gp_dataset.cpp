@@ -19,7 +19,7 @@ GpDataset buildGpDataset(const Recording& rec, const est::GpFeatureConfig& featu
   est::GpFeatureBuilder builder(features);
   std::int64_t last_us = -1;
   for (const RecordedCycle& c : rec.cycles) {
-    if (!c.complete()) {
+    if (!c.usable()) {
       ++ds.cycles_skipped;
       continue;
     }
@@ -70,7 +70,7 @@ std::array<double, est::kJaws> fitCouplingFromRecordings(std::span<const Recordi
     std::vector<double> jaw, wrist;
     for (const Recording& rec : recs) {
       for (const RecordedCycle& cy : rec.cycles) {
-        if (!cy.complete()) continue;
+        if (!cy.usable()) continue;
         jaw.push_back(cy.position_rad[features.instrument.jaw_motor[j] % est::kMotors]);
         wrist.push_back(cy.position_rad[features.instrument.wrist_motor % est::kMotors]);
       }

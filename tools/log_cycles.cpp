@@ -18,6 +18,12 @@ est::CycleInput RecordedCycle::input(double dt_s) const {
   return in;
 }
 
+bool RecordedCycle::usable() const {
+  if (!complete() || motors_conflicting != 0) return false;
+  return std::none_of(status.begin(), status.end(),
+                      [](std::uint8_t s) { return (s & drv::motor_status::kFault) != 0; });
+}
+
 std::size_t Recording::completeCycles() const {
   return static_cast<std::size_t>(
       std::count_if(cycles.begin(), cycles.end(), [](const auto& c) { return c.complete(); }));
@@ -25,7 +31,7 @@ std::size_t Recording::completeCycles() const {
 
 std::size_t Recording::cyclesWithForce() const {
   return static_cast<std::size_t>(
-      std::count_if(cycles.begin(), cycles.end(), [](const auto& c) { return c.complete() && c.has_force; }));
+      std::count_if(cycles.begin(), cycles.end(), [](const auto& c) { return c.usable() && c.has_force; }));
 }
 
 double Recording::medianCyclePeriod_s() const {
@@ -72,6 +78,9 @@ Recording pairCycles(const std::vector<drv::CandumpRecord>& records, const drv::
         // is complete (the counter went round), else a duplicate.
         if (!c->complete()) {
           ++rec.duplicate_frames;
+          if (c->position_rad[m.motor] != m.position_rad || c->torque_nm[m.motor] != m.torque_nm ||
+              c->status[m.motor] != m.status)
+            c->motors_conflicting |= bit;
           continue;
         }
         c = nullptr;

@@ -26,7 +26,12 @@ struct RecordedCycle {
   bool has_force = false;                                 ///< the sensor frame of this cycle arrived
   std::array<double, drv::kJawCount> measured_force_n{};  ///< measured grip force left, right [N]
 
+  std::uint8_t motors_conflicting = 0;  ///< bit i set: motor i sent two different frames for this cycle
+
   [[nodiscard]] bool complete() const { return motors_seen == 0x0F; }
+  /// A training sample: complete, consistent (no motor sent two different frames) and without a drive
+  /// fault. A disabled drive is not checked here: a bench may have one jaw's drive only (docs/import.md).
+  [[nodiscard]] bool usable() const;
   /// The estimator input of this cycle (dt_s from the previous cycle's time, if known).
   [[nodiscard]] est::CycleInput input(double dt_s) const;
 };
@@ -36,12 +41,13 @@ struct Recording {
   std::uint64_t frames = 0;            ///< frame lines read
   std::uint64_t dropped_frames = 0;    ///< candump DROPCOUNT total: frames the capture lost
   std::uint64_t rejected_frames = 0;   ///< frames the codec rejected (unknown ID, wrong DLC, ...)
-  std::uint64_t duplicate_frames = 0;  ///< a motor frame repeated within its cycle (the first one is kept)
+  std::uint64_t duplicate_frames = 0;  ///< a motor frame repeated within its cycle (the first one is kept;
+                                       ///< if they differ, the cycle is inconsistent and not usable)
   std::uint64_t orphan_sensor_frames = 0;  ///< sensor frames with no recent motor cycle of their sequence
   std::uint64_t force_frames = 0;          ///< estimated-force frames (ignored here)
 
   [[nodiscard]] std::size_t completeCycles() const;
-  [[nodiscard]] std::size_t cyclesWithForce() const;  ///< complete cycles with a measured force
+  [[nodiscard]] std::size_t cyclesWithForce() const;  ///< usable cycles with a measured force
   /// Median interval between consecutive complete cycles [s]; 0 if fewer than two.
   [[nodiscard]] double medianCyclePeriod_s() const;
 };
