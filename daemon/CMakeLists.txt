@@ -3,7 +3,7 @@
 #   gripforce_daemon_core  the cycle logic the offline replay (`gripforce eval`) shares with the daemon, and the
 #                          configuration and estimator factory: no sockets, no threads, no logging
 #   gripforce_daemon_rt    the real-time loop around it (epoll, timerfd, the CAN socket), the flight recorder,
-#                          the statistics and the real-time set-up
+#                          the statistics, the real-time set-up and the per-interface instance lock
 add_library(gripforce_daemon_core STATIC
   cycle_assembler.cpp
   cycle_engine.cpp
@@ -16,6 +16,7 @@ target_link_libraries(gripforce_daemon_core PUBLIC gripforce_drivers gripforce_e
 
 add_library(gripforce_daemon_rt STATIC
   flight_recorder.cpp
+  instance_lock.cpp
   loop_stats.cpp
   realtime.cpp
   rt_loop.cpp

@@ -3,6 +3,7 @@
 
 #include <net/if.h>
 
+#include <cstdio>
 #include <string_view>
 #include <vector>
 
@@ -105,12 +106,30 @@ DaemonConfig fromTable(drv::ConfigTable root) {
     t.read("directory", c.recorder.directory);
     t.read("dump_on_fault", c.recorder.dump_on_fault);
     t.read("overrun_burst", c.recorder.overrun_burst, 1, 1000000);
+    const double ring_mib =
+        static_cast<double>(recorderCapacityFrames(c.recorder, c.loop) * kRecorderSlotBytes) / (1 << 20);
+    if (ring_mib > static_cast<double>(kRecorderMaxRingMib)) {
+      char why[160];
+      std::snprintf(why, sizeof(why), ": the ring would take %.0f MiB at control_period_us = %lld (at most %lld)",
+                    ring_mib, static_cast<long long>(c.loop.control_period_us),
+                    static_cast<long long>(kRecorderMaxRingMib));
+      throw drv::ConfigError(t.where("duration_s") + why);
+    }
+    t.read("min_interval_s", c.recorder.min_interval_s, 0.0, 86400.0);
+    t.read("max_files", c.recorder.max_files, 1, 100000);
+    t.read("max_total_mib", c.recorder.max_total_mib, 1, 1000000);
   }
   root.finish();
   return c;
 }
 
 }  // namespace
+
+std::size_t recorderCapacityFrames(const RecorderConfig& recorder, const LoopConfig& loop) {
+  const double cycles_per_s = 1e6 / static_cast<double>(loop.control_period_us);
+  const auto frames_per_cycle = static_cast<double>(drv::kMotorCount + drv::kJawCount);
+  return static_cast<std::size_t>(recorder.duration_s * cycles_per_s * frames_per_cycle);
+}
 
 DaemonConfig loadDaemonConfig(const std::string& path) {
   return fromTable(drv::ConfigTable::parseFile(path));

@@ -2,6 +2,7 @@
 #pragma once
 // gripforced's configuration: one struct per subsystem, defaults here, unit-suffixed keys in
 // config/gripforced.toml (documented key by key there and in docs/daemon.md).
+#include <cstddef>
 #include <cstdint>
 #include <string>
 
@@ -42,11 +43,20 @@ struct StatisticsConfig {
 };
 
 struct RecorderConfig {
-  double duration_s = 10.0;                       ///< seconds of input and output frames kept in the ring
+  double duration_s = 10.0;                       ///< seconds of input and output frames kept in the ring [s]
   std::string directory = "/var/lib/gripforced";  ///< where incident logs are written
   bool dump_on_fault = true;                      ///< write the ring on bus-off and on repeated overruns
   std::int64_t overrun_burst = 10;                ///< this many overruns within one second count as a fault
+  double min_interval_s = 10.0;      ///< a dump sooner than this after the previous one is skipped [s]
+  std::int64_t max_files = 20;       ///< our dumps kept in `directory`; beyond it the oldest are deleted
+  std::int64_t max_total_mib = 200;  ///< our dumps' total size kept in `directory` [MiB]
 };
+
+/// Bytes of the flight-recorder ring per frame: a 64-bit stamp and the frame (daemon/flight_recorder.hpp
+/// asserts its slot is this size).
+inline constexpr std::size_t kRecorderSlotBytes = 8 + sizeof(drv::CanFrame);
+/// Largest ring `[recorder] duration_s` may ask for: it is allocated, touched and locked at start-up [MiB].
+inline constexpr std::int64_t kRecorderMaxRingMib = 64;
 
 struct DaemonConfig {
   CanConfig can;
@@ -59,6 +69,9 @@ struct DaemonConfig {
   StatisticsConfig statistics;
   RecorderConfig recorder;
 };
+
+/// Frames the flight-recorder ring holds: duration_s of every motor and force frame at the control rate.
+[[nodiscard]] std::size_t recorderCapacityFrames(const RecorderConfig& recorder, const LoopConfig& loop);
 
 /// Parse a TOML file strictly; throws drv::ConfigError ("file:line:col: key: message").
 [[nodiscard]] DaemonConfig loadDaemonConfig(const std::string& path);

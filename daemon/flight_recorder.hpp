@@ -9,6 +9,8 @@
 // overwritten during the snapshot is dropped rather than torn. The frame is held as atomic 64-bit words
 // (release stores, acquire loads), so a concurrent copy is no data race (ThreadSanitizer-clean) and costs the
 // loop plain moves on x86.
+#include <time.h>
+
 #include <array>
 #include <atomic>
 #include <cstddef>
@@ -18,6 +20,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "daemon/daemon_config.hpp"
 #include "drivers/can_frame.hpp"
 
 namespace gripforce::daemon {
@@ -36,9 +39,9 @@ class FlightRecorder {
   /// Not real-time: the frames currently held, oldest first (torn slots skipped).
   [[nodiscard]] std::vector<drv::CanFrame> snapshot() const;
 
-  /// Not real-time: write snapshot() to `path` as a candump -l log on `iface`. Returns frames written, or -1
-  /// with `error` set.
-  [[nodiscard]] long long dump(const std::string& path, const std::string& iface, std::string& error) const;
+  /// Not real-time: write snapshot() to the open file `fd` as a candump -l log on `iface`, then fsync it.
+  /// Returns frames written, or -1 with `error` set.
+  [[nodiscard]] long long dump(int fd, const std::string& iface, std::string& error) const;
 
  private:
   static_assert(std::is_trivially_copyable_v<drv::CanFrame> && sizeof(drv::CanFrame) % 8 == 0,
@@ -51,6 +54,45 @@ class FlightRecorder {
   std::size_t capacity_;
   std::unique_ptr<Slot[]> slots_;
   std::atomic<std::uint64_t> next_{0};  ///< frames pushed so far (single writer)
+  static_assert(sizeof(Slot) == kRecorderSlotBytes, "daemon_config sizes the ring with kRecorderSlotBytes");
+};
+
+/// Writes flight-recorder dumps into `[recorder] directory`, which a local process may be able to write to
+/// or to trigger dumps into (any raw-CAN process can fake a bus-off error frame). So: the directory is
+/// opened without following a symlink (created 0700 if missing); each file is created new (O_EXCL,
+/// O_NOFOLLOW, mode 0600) under a name unique to the nanosecond plus a counter, retried on EEXIST, so a
+/// planted file or symlink is never written through and two dumps never overwrite each other; a dump sooner
+/// than min_interval_s after the previous attempt is skipped (and counted); and after each dump the oldest of
+/// our own dumps (regular files of this user named gripforced-*.log) are deleted beyond max_files and
+/// max_total_mib, the newest always kept. Not real-time.
+class RecorderDumps {
+ public:
+  explicit RecorderDumps(const RecorderConfig& config) : config_(config) {}
+
+  struct Result {
+    enum class Kind : std::uint8_t { kWritten, kRateLimited, kFailed } kind = Kind::kFailed;
+    std::string path;          ///< the file written (kWritten), or the one that failed
+    long long frames = 0;      ///< frames written
+    std::string error;         ///< why it failed (kFailed)
+    std::uint64_t skipped = 0;  ///< dumps skipped by the rate limit (so far, or before this attempt)
+    std::uint64_t deleted = 0;  ///< old dumps deleted by retention after this one
+  };
+
+  /// Dumps `recorder` for `reason` (a word: "bus-off", "requested"). real: wall-clock time for the name;
+  /// monotonic_ns: for the rate limit.
+  Result write(const FlightRecorder& recorder, const std::string& iface, const char* reason,
+               const timespec& real, std::int64_t monotonic_ns);
+
+  /// Our dump file names: "gripforced-YYYYmmddTHHMMSS.nnnnnnnnnZ-CCC-reason.log" (UTC), which sort by time.
+  [[nodiscard]] static std::string fileName(const timespec& real, unsigned counter, const char* reason);
+
+ private:
+  std::uint64_t enforceRetention(int dir_fd, const std::string& newest);
+
+  RecorderConfig config_;
+  std::int64_t last_ns_ = 0;  ///< monotonic time of the last attempt [ns]
+  bool any_ = false;          ///< a dump was attempted (last_ns_ is meaningful)
+  std::uint64_t skipped_ = 0;
 };
 
 }  // namespace gripforce::daemon

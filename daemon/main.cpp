@@ -5,14 +5,14 @@
 #include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
-#include <sys/stat.h>
 #include <systemd/sd-daemon.h>
+#include <time.h>
 #include <CLI/CLI.hpp>
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
-#include <ctime>
 #include <memory>
 #include <string>
 #include <thread>
@@ -20,6 +20,7 @@
 #include "daemon/daemon_config.hpp"
 #include "daemon/estimator_factory.hpp"
 #include "daemon/flight_recorder.hpp"
+#include "daemon/instance_lock.hpp"
 #include "daemon/loop_stats.hpp"
 #include "daemon/realtime.hpp"
 #include "daemon/rt_loop.hpp"
@@ -34,11 +35,34 @@ namespace est = gripforce::est;
 
 namespace {
 
-constexpr int kExitConfig = 2;    // bad configuration (message names file, line, key)
-constexpr int kExitModel = 3;     // the model cannot be loaded
-constexpr int kExitCan = 4;       // the CAN interface cannot be opened
-constexpr int kExitRealtime = 5;  // a required real-time setting failed
-constexpr int kExitInternal = 6;  // an unexpected error at start-up or shut-down (out of memory, no thread)
+// Meanings in kExitCodes below.
+constexpr int kExitConfig = 2;
+constexpr int kExitModel = 3;
+constexpr int kExitCan = 4;
+constexpr int kExitRealtime = 5;
+constexpr int kExitInternal = 6;
+constexpr int kExitInstance = 7;
+
+struct ExitCode {
+  int code;
+  const char* meaning;
+};
+// The one table of exit codes: --help prints it, docs/daemon.md lists the same.
+constexpr std::array kExitCodes{
+    ExitCode{0, "clean stop (SIGTERM/SIGINT), or --check-config found nothing wrong"},
+    ExitCode{kExitConfig, "bad command line or configuration (file:line:col: key: problem)"},
+    ExitCode{kExitModel, "the model cannot be loaded"},
+    ExitCode{kExitCan, "the CAN interface cannot be opened"},
+    ExitCode{kExitRealtime, "a real-time setting failed and [realtime] required = true"},
+    ExitCode{kExitInternal, "unexpected error at start-up or shut-down (out of memory, no thread)"},
+    ExitCode{kExitInstance, "another gripforced already serves the interface"},
+};
+
+std::string exitCodesHelp() {
+  std::string text = "Exit codes:";
+  for (const ExitCode& e : kExitCodes) text += "\n  " + std::to_string(e.code) + "  " + e.meaning;
+  return text;
+}
 
 struct Shared {
   gd::LoopStatus status;  ///< the loop's counters, published by the loop as one snapshot
@@ -48,6 +72,7 @@ struct Shared {
   gd::EstimatorExchange estimators;
   std::unique_ptr<est::Estimator> slots[2];  ///< the one in use and the spare a reload fills
   std::atomic<bool> degraded{false};         ///< set by the main thread after housekeeping started
+  std::atomic<bool> quit{false};             ///< set by the main thread: housekeeping returns (start-up failed)
 };
 
 // Housekeeping reads the loop only through Shared: the snapshot, the histograms (relaxed atomics) and the
@@ -86,20 +111,26 @@ void logFullStatistics(const Shared& s) {
   }
 }
 
-void dumpRecorder(const Shared& s, const gd::DaemonConfig& config, const char* reason) {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  localtime_r(&now, &tm);
-  char stamp[32];
-  std::strftime(stamp, sizeof(stamp), "%Y%m%d-%H%M%S", &tm);
-  const std::string path = config.recorder.directory + "/gripforced-" + stamp + "-" + reason + ".log";
-  ::mkdir(config.recorder.directory.c_str(), 0755);
-  std::string error;
-  const long long n = s.recorder->dump(path, config.can.interface, error);
-  if (n < 0) {
-    spdlog::error("flight recorder: cannot write {}: {}", path, error);
+void dumpRecorder(const Shared& s, gd::RecorderDumps& dumps, const gd::DaemonConfig& config,
+                  const char* reason) {
+  timespec real{};
+  clock_gettime(CLOCK_REALTIME, &real);
+  const auto mono = std::chrono::steady_clock::now().time_since_epoch();
+  const gd::RecorderDumps::Result r =
+      dumps.write(*s.recorder, config.can.interface, reason, real,
+                  std::chrono::duration_cast<std::chrono::nanoseconds>(mono).count());
+  using Kind = gd::RecorderDumps::Result::Kind;
+  if (r.kind == Kind::kRateLimited) {
+    // Logged once per quiet period, not per request: a flood of fake bus-off frames must not flood the log.
+    if (r.skipped == 1)
+      spdlog::warn("flight recorder: {} dump skipped: less than min_interval_s = {} s since the last one",
+                   reason, config.recorder.min_interval_s);
+  } else if (r.kind == Kind::kFailed) {
+    spdlog::error("flight recorder: cannot write {}: {}", r.path.empty() ? config.recorder.directory : r.path,
+                  r.error);
   } else {
-    spdlog::warn("flight recorder: wrote {} frames to {} ({})", n, path, reason);
+    spdlog::warn("flight recorder: wrote {} frames to {} ({}; {} skipped before, {} old dumps deleted)", r.frames,
+                 r.path, reason, r.skipped, r.deleted);
   }
 }
 
@@ -150,6 +181,7 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
   const bool supervised = monitor.open(link);
   if (!supervised) spdlog::warn("link: supervision of {} unavailable (netlink)", config.can.interface);
   drv::CanBusState last_bus = drv::CanBusState::kUnknown;
+  gd::RecorderDumps dumps(config.recorder);
   using clock = std::chrono::steady_clock;
   const auto summary_period = config.statistics.summary_rate_hz > 0
                                   ? std::chrono::duration<double>(1.0 / config.statistics.summary_rate_hz)
@@ -162,6 +194,7 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
     timespec tick{0, 100'000'000};  // 100 ms: the loop's heartbeat period
     siginfo_t info{};
     const int sig = sigtimedwait(&signals, &info, &tick);
+    if (s.quit.load()) return;
     if (sig == SIGTERM || sig == SIGINT) {
       spdlog::info("signal {}: stopping", sig == SIGTERM ? "SIGTERM" : "SIGINT");
       sd_notify(0, "STOPPING=1");
@@ -170,16 +203,16 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
     }
     if (sig == SIGHUP) reloadModel(s, config, model_path, loop);
     if (sig == SIGUSR1) logFullStatistics(s);
-    if (sig == SIGUSR2) dumpRecorder(s, config, "requested");
+    if (sig == SIGUSR2) dumpRecorder(s, dumps, config, "requested");
     switch (loop.takeDumpRequest()) {
       case gd::DumpReason::kBusOff:
-        dumpRecorder(s, config, "bus-off");
+        dumpRecorder(s, dumps, config, "bus-off");
         break;
       case gd::DumpReason::kOverruns:
-        dumpRecorder(s, config, "overruns");
+        dumpRecorder(s, dumps, config, "overruns");
         break;
       case gd::DumpReason::kRequested:
-        dumpRecorder(s, config, "requested");
+        dumpRecorder(s, dumps, config, "requested");
         break;
       case gd::DumpReason::kNone:
         break;
@@ -194,6 +227,19 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
       spdlog::info("{}", line);
       sd_notify(0, ("STATUS=" + line).c_str());
     }
+  }
+}
+
+/// A down interface opens fine and then carries nothing: say so at start-up instead of running silently.
+void warnIfLinkDown(const std::string& interface) {
+  drv::LinkMonitor probe;
+  drv::LinkMonitorConfig link;
+  link.interface = interface;
+  if (!probe.open(link)) return;  // housekeeping reports that supervision is unavailable
+  const drv::LinkStatus& st = probe.poll(0);
+  if (st.presence != drv::LinkPresence::kUp) {
+    spdlog::warn("link: {} is {} at start-up: no frames until it is up (the loop re-opens it then)", interface,
+                 drv::toString(st.presence));
   }
 }
 
@@ -212,6 +258,7 @@ static int run(int argc, char** argv) {
   app.add_option("-m,--model", model_override, "frozen model file, overrides [estimator] model_path");
   app.add_flag("--check-config", check_only, "validate the configuration and the model, then exit");
   app.set_version_flag("--version", std::string("gripforced ") + gripforce::kVersion);
+  app.footer(exitCodesHelp());
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -219,12 +266,15 @@ static int run(int argc, char** argv) {
     return rc == 0 ? 0 : kExitConfig;
   }
 
-  // Signals go to the housekeeping thread only. Blocked from the very start, so one that arrives during
-  // start-up waits for it instead of killing the process (SIGHUP's default action).
+  // Signals go to the housekeeping thread only. SIGHUP, SIGUSR1 and SIGUSR2 are blocked from the very start,
+  // so one that arrives during start-up waits for it instead of killing the process (their default action).
+  // SIGTERM and SIGINT keep their default action (terminate) until housekeeping exists: start-up can block
+  // (a model path that is a FIFO, a slow file system), and stopping it must still work.
   sigset_t signals;
   sigemptyset(&signals);
-  for (int sig : {SIGTERM, SIGINT, SIGHUP, SIGUSR1, SIGUSR2}) sigaddset(&signals, sig);
+  for (int sig : {SIGHUP, SIGUSR1, SIGUSR2}) sigaddset(&signals, sig);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  for (int sig : {SIGTERM, SIGINT}) sigaddset(&signals, sig);
 
   auto logger = spdlog::stderr_color_mt("gripforced");
   spdlog::set_default_logger(logger);
@@ -238,6 +288,11 @@ static int run(int argc, char** argv) {
     return kExitConfig;
   }
   if (!interface_override.empty()) config.can.interface = interface_override;
+  if (const std::string problem = gd::stackPrefaultProblem(config.realtime.prefault_stack_kib);
+      !problem.empty()) {
+    spdlog::critical("configuration: {}: {}", config_path, problem);
+    return kExitConfig;
+  }
   const std::string model_path = model_override.empty() ? config.estimator.model_path : model_override;
 
   Shared s;
@@ -254,6 +309,12 @@ static int run(int argc, char** argv) {
   }
   s.estimators.setInitial(s.slots[0].get());
 
+  gd::InstanceLock instance;
+  if (!instance.acquire(config.can.interface, error)) {
+    spdlog::critical("{}", error);
+    return kExitInstance;
+  }
+
   drv::CanSocketConfig can;
   can.interface = config.can.interface;
   for (std::uint32_t i = 0; i < drv::kMotorCount; ++i)
@@ -266,12 +327,10 @@ static int run(int argc, char** argv) {
                      socket.describeLastError());
     return kExitCan;
   }
+  warnIfLinkDown(config.can.interface);
 
   // Everything the loop touches is allocated here, before it starts.
-  const double cycles_per_s = 1e6 / static_cast<double>(config.loop.control_period_us);
-  const auto frames_per_cycle = static_cast<double>(drv::kMotorCount + drv::kJawCount);
-  s.recorder = std::make_unique<gd::FlightRecorder>(
-      static_cast<std::size_t>(config.recorder.duration_s * cycles_per_s * frames_per_cycle));
+  s.recorder = std::make_unique<gd::FlightRecorder>(gd::recorderCapacityFrames(config.recorder, config.loop));
   s.latency =
       std::make_unique<gd::LatencyHistogram>(static_cast<std::size_t>(config.statistics.histogram_max_us));
   s.compute =
@@ -282,6 +341,8 @@ static int run(int argc, char** argv) {
     return kExitCan;
   }
 
+  // From here SIGTERM/SIGINT wait for housekeeping too (blocked before the thread starts: it inherits the mask).
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   std::thread keeper([&] { housekeeping(s, config, model_path, loop, socket, signals); });
 
   const gd::RealtimeReport rt = gd::applyRealtime(config.realtime);
@@ -289,8 +350,8 @@ static int run(int argc, char** argv) {
   s.degraded.store(rt.degraded());
   if (s.degraded.load() && config.realtime.required) {
     spdlog::critical("real-time settings are required ([realtime] required = true); exiting");
-    loop.requestStop();
-    keeper.join();
+    s.quit.store(true);
+    keeper.join();  // within one 100 ms housekeeping tick
     return kExitRealtime;
   }
 

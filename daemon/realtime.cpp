@@ -7,6 +7,7 @@
 #include <sys/prctl.h>
 
 #include <cerrno>
+#include <cstdint>
 #include <cstring>
 
 namespace gripforce::daemon {
@@ -25,6 +26,27 @@ std::string why(const char* what, int err, const char* fix) {
 }
 
 }  // namespace
+
+std::string stackPrefaultProblem(std::int64_t prefault_stack_kib) {
+  if (prefault_stack_kib <= 0) return {};
+  pthread_attr_t attr;
+  if (::pthread_getattr_np(::pthread_self(), &attr) != 0) return "cannot read this thread's stack size";
+  void* low = nullptr;
+  std::size_t size = 0;
+  const int err = ::pthread_attr_getstack(&attr, &low, &size);
+  ::pthread_attr_destroy(&attr);
+  if (err != 0) return "cannot read this thread's stack size";
+  // The stack grows down from low + size; what is left lies between `low` and this frame.
+  const char here = 0;
+  const auto free_kib = static_cast<std::int64_t>((reinterpret_cast<std::uintptr_t>(&here) -
+                                                   reinterpret_cast<std::uintptr_t>(low)) /
+                                                  1024);
+  if (prefault_stack_kib + kStackHeadroomKib <= free_kib) return {};
+  return "[realtime] prefault_stack_kib = " + std::to_string(prefault_stack_kib) + " does not fit the stack: " +
+         std::to_string(free_kib) + " KiB of " + std::to_string(size / 1024) + " KiB are free, " +
+         std::to_string(kStackHeadroomKib) +
+         " KiB must stay free for the loop (lower it, or raise the stack limit: ulimit -s, LimitSTACK=)";
+}
 
 RealtimeReport applyRealtime(const RealtimeConfig& config) {
   RealtimeReport r;
@@ -45,7 +67,9 @@ RealtimeReport applyRealtime(const RealtimeConfig& config) {
               "needs CAP_IPC_LOCK or LimitMEMLOCK=infinity; page faults may stall the loop"));
     }
   }
-  if (config.prefault_stack_kib > 0) {
+  if (const std::string problem = stackPrefaultProblem(config.prefault_stack_kib); !problem.empty()) {
+    r.failures.push_back(problem);
+  } else if (config.prefault_stack_kib > 0) {
     prefaultStack(static_cast<std::size_t>(config.prefault_stack_kib) * 1024);
     r.stack_prefaulted = true;
   }

@@ -146,7 +146,13 @@ void Loop::drainSocket(std::int64_t now_ns) noexcept {
     }
     if (s != drv::CanStatus::kOk || count < rx_.size()) break;  // empty, or the batch was not full
   }
-  if (went_down) linkDown();
+  if (went_down) {
+    linkDown();
+  } else if (reopen_unconfirmed_) {
+    // A drain without ENETDOWN on the re-opened socket: the interface really is back.
+    reopen_unconfirmed_ = false;
+    ++io_.reopens;
+  }
   const std::uint32_t events = parts_.socket.errors().takeEvents();
   if ((events & drv::can_event::kBusOff) != 0) {
     ++io_.bus_off;
@@ -189,7 +195,9 @@ void Loop::publish() noexcept {
 void Loop::linkDown() noexcept {
   if (link_down_) return;
   link_down_ = true;
-  ++io_.link_downs;
+  // bind() succeeds on an interface that is still down and the socket then reports ENETDOWN at once: the
+  // same outage, retried at every heartbeat, not a new one.
+  if (!reopen_unconfirmed_) ++io_.link_downs;
   // Stop polling the dead socket (it would report EPOLLERR at every wake-up); the heartbeat retries.
   ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, socket_fd_, nullptr);
 }
@@ -203,7 +211,7 @@ void Loop::tryReopen() noexcept {
   ev.data.fd = socket_fd_;
   if (::epoll_ctl(epoll_fd_, EPOLL_CTL_ADD, socket_fd_, &ev) != 0) return;
   link_down_ = false;
-  ++io_.reopens;
+  reopen_unconfirmed_ = true;  // counted once a drain shows the interface is up
   engine_.resetAssembly();
 }
 

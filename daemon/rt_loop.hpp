@@ -78,6 +78,7 @@ class Loop {
   std::int64_t heartbeat_ns_;
   int socket_fd_ = -1;
   bool link_down_ = false;
+  bool reopen_unconfirmed_ = false;  ///< re-opened after a down; no drain has shown the interface up yet
   int epoll_fd_ = -1;
   int timer_fd_ = -1;
   int event_fd_ = -1;

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 #include "drivers/config_toml.hpp"
 
+#include <sys/stat.h>
 #include <toml++/toml.h>
 #include <algorithm>
 #include <fstream>
@@ -36,6 +37,12 @@ ConfigTable ConfigTable::parseText(std::string_view text, const std::string& pat
 }
 
 ConfigTable ConfigTable::parseFile(const std::string& path) {
+  // A directory would read as an empty file (all defaults, "OK"), and a FIFO would block the caller.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode)) {
+    throw ConfigError(path + (S_ISDIR(st.st_mode) ? ": is a directory, not a configuration file"
+                                                  : ": not a regular file"));
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw ConfigError(path + ": cannot open configuration file");
   std::ostringstream text;

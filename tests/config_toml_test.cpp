@@ -2,6 +2,8 @@
 #include "drivers/config_toml.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "support/config_error.hpp"
 
@@ -109,6 +111,18 @@ TEST(ConfigTable, collidingIdsAreRejected) {
 TEST(ConfigTable, syntaxErrorNamesLine) {
   const std::string e = configErrorOf([] { protocolFrom("[protocol]\nmotor_base_id = = 3\n"); });
   EXPECT_NE(e.find("test.toml:2:"), std::string::npos) << e;
+}
+
+TEST(ConfigTable, directoryOrFifoIsRefusedNotReadAsEmpty) {
+  const std::string dir = testing::TempDir();
+  const std::string e = configErrorOf([&] { (void)ConfigTable::parseFile(dir); });
+  EXPECT_NE(e.find(dir + ": is a directory, not a configuration file"), std::string::npos) << e;
+  // A FIFO would block the reader: refused before it is opened.
+  const std::string fifo = dir + "/config_toml_fifo_" + std::to_string(::getpid());
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const std::string f = configErrorOf([&] { (void)ConfigTable::parseFile(fifo); });
+  ::unlink(fifo.c_str());
+  EXPECT_NE(f.find(fifo + ": not a regular file"), std::string::npos) << f;
 }
 
 TEST(ConfigTable, missingFileIsAClearError) {

@@ -28,6 +28,9 @@ TEST(DaemonConfig, shippedConfigParsesToTheDefaults) {
   EXPECT_EQ(c.statistics.summary_rate_hz, d.statistics.summary_rate_hz);
   EXPECT_EQ(c.recorder.directory, d.recorder.directory);
   EXPECT_EQ(c.recorder.duration_s, d.recorder.duration_s);
+  EXPECT_EQ(c.recorder.min_interval_s, d.recorder.min_interval_s);
+  EXPECT_EQ(c.recorder.max_files, d.recorder.max_files);
+  EXPECT_EQ(c.recorder.max_total_mib, d.recorder.max_total_mib);
   EXPECT_EQ(c.protocol.motor_base_id, d.protocol.motor_base_id);
   EXPECT_EQ(c.protocol.torque_scale_nm, d.protocol.torque_scale_nm);
 }
@@ -58,6 +61,9 @@ summary_rate_hz = 0
 [recorder]
 duration_s = 1.5
 directory = "/tmp/rec"
+min_interval_s = 2.5
+max_files = 7
+max_total_mib = 30
 )",
                                            "t.toml");
   EXPECT_EQ(c.can.interface, "vcan1");
@@ -68,6 +74,42 @@ directory = "/tmp/rec"
   EXPECT_TRUE(c.realtime.required);
   EXPECT_EQ(c.statistics.summary_rate_hz, 0.0);
   EXPECT_EQ(c.recorder.directory, "/tmp/rec");
+  EXPECT_EQ(c.recorder.min_interval_s, 2.5);
+  EXPECT_EQ(c.recorder.max_files, 7);
+  EXPECT_EQ(c.recorder.max_total_mib, 30);
+}
+
+TEST(DaemonConfig, recorderRingOverItsMemoryCapIsRefusedBeforeAllocation) {
+  // 600 s at 10 kHz: 36 M frames, gigabytes of locked memory. Refused when read, naming the key.
+  const std::string e = configErrorOf([] {
+    (void)parseDaemonConfig("[loop]\ncontrol_period_us = 100\n[recorder]\nduration_s = 600\n", "d.toml");
+  });
+  EXPECT_NE(e.find("d.toml:4:"), std::string::npos) << e;
+  EXPECT_NE(e.find("recorder.duration_s: the ring would take"), std::string::npos) << e;
+  EXPECT_NE(e.find("(at most " + std::to_string(kRecorderMaxRingMib) + ")"), std::string::npos) << e;
+  // The largest ring the cap allows at 1 kHz is accepted, and its size is what the cap says.
+  LoopConfig loop;
+  RecorderConfig rec;
+  rec.duration_s = static_cast<double>(kRecorderMaxRingMib << 20) / kRecorderSlotBytes / 6000.0;
+  EXPECT_LE(recorderCapacityFrames(rec, loop) * kRecorderSlotBytes, std::size_t{kRecorderMaxRingMib} << 20);
+  const DaemonConfig ok =
+      parseDaemonConfig("[recorder]\nduration_s = " + std::to_string(rec.duration_s) + "\n", "d.toml");
+  EXPECT_EQ(recorderCapacityFrames(ok.recorder, ok.loop), recorderCapacityFrames(rec, loop));
+}
+
+TEST(DaemonConfig, recorderRetentionKeysAreRangeChecked) {
+  EXPECT_NE(configErrorOf([] {
+              (void)parseDaemonConfig("[recorder]\nmax_files = 0\n", "d.toml");
+            }).find("recorder.max_files: must be in [1, 100000]"),
+            std::string::npos);
+  EXPECT_NE(configErrorOf([] {
+              (void)parseDaemonConfig("[recorder]\nmin_interval_s = -1\n", "d.toml");
+            }).find("recorder.min_interval_s: must be in"),
+            std::string::npos);
+  EXPECT_NE(configErrorOf([] {
+              (void)parseDaemonConfig("[recorder]\nmax_total_mib = 0\n", "d.toml");
+            }).find("recorder.max_total_mib: must be in [1, 1000000]"),
+            std::string::npos);
 }
 
 TEST(DaemonConfig, errorsNameFileLineAndKey) {

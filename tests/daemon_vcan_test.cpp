@@ -6,6 +6,7 @@
 // valid-but-wrong ones.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -13,13 +14,16 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "daemon/daemon_config.hpp"
 #include "daemon/estimator_factory.hpp"
@@ -94,13 +98,49 @@ void copyFile(const std::string& from, const std::string& to) {
   ASSERT_TRUE(in && out) << from << " -> " << to;
 }
 
-std::string writeConfig(const std::string& model) {
-  const std::string path = tempDir() + "/gripforced.toml";
+/// The test configuration; `realtime` and `recorder` are more keys for those sections (lines "key = value").
+std::string writeConfig(const std::string& model, const std::string& realtime = "",
+                        const std::string& recorder = "", const std::string& name = "gripforced.toml") {
+  const std::string path = tempDir() + "/" + name;
   std::ofstream out(path);
   out << "[can]\ninterface = \"vcan0\"\n[estimator]\nkind = \"gp2\"\nmodel_path = \"" << model << "\"\n"
       << "[loop]\ncontrol_period_us = " << kPeriodUs << "\n[realtime]\npriority = 0\n"
-      << "[statistics]\nsummary_rate_hz = 0\n[recorder]\ndirectory = \"" << tempDir() << "/recorder\"\n";
+      << realtime << "[statistics]\nsummary_rate_hz = 0\n[recorder]\ndirectory = \"" << tempDir()
+      << "/recorder\"\n"
+      << recorder;
   return path;
+}
+
+std::string readText(const std::string& path) {
+  std::ifstream in(path);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
+/// Starts gripforced with `config`, stderr to `err`, and waits (at most 10 s) for its start line.
+pid_t startDaemon(const std::string& config, const std::string& err) {
+  const pid_t d = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + err);
+  for (int i = 0; i < 200 && readText(err).find(" on vcan0: ") == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  return d;
+}
+
+/// The wait status of `pid` once it ended, or -1 (and it is SIGKILLed) if it did not within `timeout`.
+int waitExit(pid_t pid, std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  int status = 0;
+  while (std::chrono::steady_clock::now() < end) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) return status;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ::kill(pid, SIGKILL);
+  ::waitpid(pid, &status, 0);
+  return -1;
+}
+
+/// A counter from the final statistics line ("name=value"), or -1 if absent.
+long long statistic(const std::string& log, const std::string& name) {
+  const auto at = log.rfind(" " + name + "=");
+  return at == std::string::npos ? -1 : std::atoll(log.c_str() + at + name.size() + 2);
 }
 
 daemon::DaemonConfig testConfig() {
@@ -401,4 +441,180 @@ TEST(Gripforced, statisticsOnSigusr1DuringTheReplayAreOneConsistentSnapshot) {
   EXPECT_LE(blocks, 21) << err;
   std::printf("SIGUSR1: 20 sent, %d statistics blocks logged (the final one included)\n", blocks);
   EXPECT_GE(previous, live.size()) << "the final statistics count every cycle answered";
+}
+
+TEST(Gripforced, requiredRealtimeSettingThatFailsExitsFiveInsteadOfHanging) {
+  // CPU 1023 is online nowhere, so the affinity step fails even as root in the guest.
+  const std::string config = writeConfig(kData + "/gp2.gpm", "cpu = 1023\nrequired = true\n", "", "rt.toml");
+  const std::string err = tempDir() + "/required.stderr";
+  const pid_t d = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + err);
+  const int status = waitExit(d, std::chrono::seconds(20));
+  const std::string text = readText(err);
+  ASSERT_NE(status, -1) << "gripforced hung after the failed required setting\n" << text;
+  ASSERT_TRUE(WIFEXITED(status)) << text;
+  EXPECT_EQ(WEXITSTATUS(status), 5) << text;
+  EXPECT_NE(text.find("CPU affinity failed"), std::string::npos) << text;
+  EXPECT_EQ(text.find(" on vcan0: "), std::string::npos) << "started (and would send READY=1)\n" << text;
+}
+
+TEST(Gripforced, sigtermDuringStartUpStopsItWhileTheModelReadBlocks) {
+  const std::string fifo = tempDir() + "/model.fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const std::string config = writeConfig(fifo, "", "", "fifo.toml");
+  const pid_t d = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + tempDir() + "/fifo.stderr");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // blocked in open() of the FIFO by now
+  ::kill(d, SIGTERM);
+  const int status = waitExit(d, std::chrono::seconds(10));
+  ASSERT_NE(status, -1) << "SIGTERM during start-up was ignored (only SIGKILL stopped it)";
+  EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM);
+  ::unlink(fifo.c_str());
+}
+
+TEST(Gripforced, secondInstanceOnTheSameInterfaceExitsSevenAndTheFirstRunsOn) {
+  const std::string config = writeConfig(kData + "/gp2.gpm", "", "", "twice.toml");
+  const std::string err1 = tempDir() + "/first.stderr", err2 = tempDir() + "/second.stderr";
+  const pid_t first = startDaemon(config, err1);
+  ASSERT_NE(readText(err1).find(" on vcan0: "), std::string::npos) << readText(err1);
+  const pid_t second = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + err2);
+  const int status = waitExit(second, std::chrono::seconds(20));
+  const std::string text = readText(err2);
+  ASSERT_NE(status, -1) << text;
+  ASSERT_TRUE(WIFEXITED(status)) << text;
+  EXPECT_EQ(WEXITSTATUS(status), 7) << text;
+  EXPECT_NE(text.find("another gripforced already serves vcan0"), std::string::npos) << text;
+  EXPECT_EQ(::waitpid(first, nullptr, WNOHANG), 0) << "the first instance is gone";
+  const int first_status = stop(first, SIGTERM);
+  EXPECT_TRUE(WIFEXITED(first_status) && WEXITSTATUS(first_status) == 0) << readText(err1);
+}
+
+TEST(Gripforced, startOnADownInterfaceWarnsAndCountsOneLinkDownNotOnePerHeartbeat) {
+  ASSERT_EQ(std::system("ip link set vcan0 down"), 0);
+  const std::string config = writeConfig(kData + "/gp2.gpm", "", "", "down.toml");
+  const std::string err = tempDir() + "/down.stderr";
+  const pid_t d = startDaemon(config, err);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // 15 heartbeats while down
+  const int up = std::system("ip link set vcan0 up");
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // re-opened at the next heartbeat
+  const int status = stop(d, SIGTERM);
+  const std::string text = readText(err);
+  ASSERT_EQ(up, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << text;
+  EXPECT_NE(text.find("link: vcan0 is down at start-up"), std::string::npos) << text;
+  EXPECT_EQ(statistic(text, "link_downs"), 1) << text;
+  EXPECT_EQ(statistic(text, "reopens"), 1) << text;
+}
+
+TEST(Gripforced, floodOfFakeBusOffFramesWritesOneDumpMode0600) {
+  const std::string dir = tempDir() + "/flood";
+  std::filesystem::remove_all(dir);
+  const std::string config =
+      writeConfig(kData + "/gp2.gpm", "", "min_interval_s = 60.0\n", "flood.toml");
+  // The recorder directory of this test only (a second [recorder] directory key would be a duplicate).
+  {
+    std::string text = readText(config);
+    const std::string from = tempDir() + "/recorder";
+    text.replace(text.find(from), from.size(), dir);
+    std::ofstream(config, std::ios::trunc) << text;
+  }
+  const std::string err = tempDir() + "/flood.stderr";
+  const pid_t d = startDaemon(config, err);
+  // Any local raw-CAN process can send an error frame claiming bus-off.
+  for (int i = 0; i < 10; ++i) {
+    EXPECT_EQ(std::system("cansend vcan0 20000040#0000000000000000"), 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  ::kill(d, SIGUSR2);  // rate-limited as well
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const int status = stop(d, SIGTERM);
+  const std::string text = readText(err);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << text;
+  std::vector<std::filesystem::path> dumps;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) dumps.push_back(e.path());
+  ASSERT_EQ(dumps.size(), 1u) << text;
+  EXPECT_NE(dumps[0].filename().string().find("-bus-off.log"), std::string::npos);
+  EXPECT_EQ(std::filesystem::status(dumps[0]).permissions() & std::filesystem::perms::all,
+            std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
+  EXPECT_EQ(std::filesystem::status(dir).permissions() & std::filesystem::perms::all,
+            std::filesystem::perms::owner_all);
+  EXPECT_NE(text.find("dump skipped: less than min_interval_s"), std::string::npos) << text;
+  EXPECT_GE(statistic(text, "bus_off"), 2) << "the frames were not seen as bus-off\n" << text;
+}
+
+namespace {
+// The system calls a systemd SystemCallFilter= group allows, nested groups expanded.
+std::set<std::string> syscallGroup(const std::string& group) {
+  std::set<std::string> out;
+  FILE* p = ::popen(("systemd-analyze syscall-filter --no-pager " + group).c_str(), "r");
+  if (p == nullptr) return out;
+  std::string text;
+  char buf[4096];
+  for (std::size_t n; (n = std::fread(buf, 1, sizeof(buf), p)) > 0;) text.append(buf, n);
+  ::pclose(p);
+  std::istringstream lines(text);
+  std::string line;
+  std::getline(lines, line);  // the group's own name
+  while (std::getline(lines, line)) {
+    std::istringstream words(line);
+    std::string w;
+    if (!(words >> w) || w[0] == '#') continue;
+    if (w[0] == '@') {
+      out.merge(syscallGroup(w));
+    } else {
+      out.insert(w);
+    }
+  }
+  return out;
+}
+}  // namespace
+
+TEST(Gripforced, everySystemCallItMakesIsAllowedByTheUnitsSystemCallFilter) {
+  // The unit's filter: SystemCallFilter= lines, an allow list then ~deny lists (systemd/gripforced.service).
+  std::set<std::string> allowed;
+  std::ifstream unit(std::string(GRIPFORCE_SOURCE_DIR) + "/systemd/gripforced.service");
+  for (std::string line; std::getline(unit, line);) {
+    if (!line.starts_with("SystemCallFilter=")) continue;
+    std::istringstream groups(line.substr(std::strlen("SystemCallFilter=")));
+    for (std::string g; groups >> g;) {
+      if (g[0] == '~') {
+        for (const std::string& call : syscallGroup(g.substr(1))) allowed.erase(call);
+      } else {
+        allowed.merge(syscallGroup(g));
+      }
+    }
+  }
+  ASSERT_GT(allowed.size(), 100u) << "no SystemCallFilter= allow list in the unit";
+  const std::string trace = tempDir() + "/strace.txt";
+  const std::string err = tempDir() + "/strace.stderr";
+  const std::string config = writeConfig(kData + "/gp2.gpm", "", "", "strace.toml");
+  // Everything it does in service: start-up, the loop on a replay, reload, statistics, a dump, the stop.
+  const pid_t d = spawn("strace -f -qq -o " + trace + " " + kBin + "/daemon/gripforced --config " + config +
+                        " 2>" + err);
+  for (int i = 0; i < 400 && readText(err).find(" on vcan0: ") == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_NE(readText(err).find(" on vcan0: "), std::string::npos) << readText(err) << readText(trace);
+  EXPECT_EQ(std::system(("canplayer -I " + pacedLog() + " >/dev/null").c_str()), 0);
+  for (int sig : {SIGHUP, SIGUSR1, SIGUSR2}) {
+    ::kill(d, sig);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  }
+  const int status = stop(d, SIGTERM);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << readText(err);
+  std::set<std::string> used, denied;
+  std::istringstream lines(readText(trace));
+  for (std::string line; std::getline(lines, line);) {
+    // "PID name(args) = result"; resumed calls, signals and exits have no "name(".
+    const auto space = line.find(' ');
+    const auto paren = line.find('(', space);
+    if (space == std::string::npos || paren == std::string::npos) continue;
+    const std::string name = line.substr(space + 1, paren - space - 1);
+    if (name.empty() || name.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_") != std::string::npos)
+      continue;
+    used.insert(name);
+    if (allowed.count(name) == 0) denied.insert(name);
+  }
+  EXPECT_GT(used.count("mlockall") + used.count("epoll_wait"), 0u) << "the trace missed the daemon";
+  std::string list;
+  for (const std::string& n : denied) list += " " + n;
+  EXPECT_TRUE(denied.empty()) << "system calls the unit's filter would kill it for:" << list;
+  std::printf("system calls made: %zu, all allowed by the unit's filter\n", used.size());
 }
