@@ -110,8 +110,9 @@ DaemonConfig fromTable(drv::ConfigTable root) {
         static_cast<double>(recorderCapacityFrames(c.recorder, c.loop) * kRecorderSlotBytes) / (1 << 20);
     if (ring_mib > static_cast<double>(kRecorderMaxRingMib)) {
       char why[160];
-      std::snprintf(why, sizeof(why), ": the ring would take %.0f MiB at control_period_us = %lld (at most %lld)",
-                    ring_mib, static_cast<long long>(c.loop.control_period_us),
+      std::snprintf(why, sizeof(why),
+                    ": the ring would take %.0f MiB at control_period_us = %lld (at most %lld)", ring_mib,
+                    static_cast<long long>(c.loop.control_period_us),
                     static_cast<long long>(kRecorderMaxRingMib));
       throw drv::ConfigError(t.where("duration_s") + why);
     }

@@ -94,8 +94,8 @@ std::string RecorderDumps::fileName(const timespec& real, unsigned counter, cons
   char stamp[32];
   std::strftime(stamp, sizeof(stamp), "%Y%m%dT%H%M%S", &tm);
   char name[128];
-  std::snprintf(name, sizeof(name), "gripforced-%s.%09ldZ-%03u-%s.log", stamp, static_cast<long>(real.tv_nsec),
-                counter, reason);
+  std::snprintf(name, sizeof(name), "gripforced-%s.%09ldZ-%03u-%s.log", stamp,
+                static_cast<long>(real.tv_nsec), counter, reason);
   return name;
 }
 

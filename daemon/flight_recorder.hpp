@@ -71,9 +71,9 @@ class RecorderDumps {
 
   struct Result {
     enum class Kind : std::uint8_t { kWritten, kRateLimited, kFailed } kind = Kind::kFailed;
-    std::string path;          ///< the file written (kWritten), or the one that failed
-    long long frames = 0;      ///< frames written
-    std::string error;         ///< why it failed (kFailed)
+    std::string path;           ///< the file written (kWritten), or the one that failed
+    long long frames = 0;       ///< frames written
+    std::string error;          ///< why it failed (kFailed)
     std::uint64_t skipped = 0;  ///< dumps skipped by the rate limit (so far, or before this attempt)
     std::uint64_t deleted = 0;  ///< old dumps deleted by retention after this one
   };

@@ -38,9 +38,9 @@ bool InstanceLock::acquire(const std::string& interface, std::string& error) {
   if (::bind(fd, reinterpret_cast<const sockaddr*>(&addr), len) != 0) {
     const int err = errno;
     ::close(fd);
-    error = err == EADDRINUSE
-                ? "another gripforced already serves " + interface + " (abstract socket @" + name + " is bound)"
-                : "instance lock @" + name + ": bind: " + std::strerror(err);
+    error = err == EADDRINUSE ? "another gripforced already serves " + interface + " (abstract socket @" +
+                                    name + " is bound)"
+                              : "instance lock @" + name + ": bind: " + std::strerror(err);
     return false;
   }
   fd_ = fd;

@@ -72,7 +72,7 @@ struct Shared {
   gd::EstimatorExchange estimators;
   std::unique_ptr<est::Estimator> slots[2];  ///< the one in use and the spare a reload fills
   std::atomic<bool> degraded{false};         ///< set by the main thread after housekeeping started
-  std::atomic<bool> quit{false};             ///< set by the main thread: housekeeping returns (start-up failed)
+  std::atomic<bool> quit{false};  ///< set by the main thread: housekeeping returns (start-up failed)
 };
 
 // Housekeeping reads the loop only through Shared: the snapshot, the histograms (relaxed atomics) and the
@@ -129,8 +129,8 @@ void dumpRecorder(const Shared& s, gd::RecorderDumps& dumps, const gd::DaemonCon
     spdlog::error("flight recorder: cannot write {}: {}", r.path.empty() ? config.recorder.directory : r.path,
                   r.error);
   } else {
-    spdlog::warn("flight recorder: wrote {} frames to {} ({}; {} skipped before, {} old dumps deleted)", r.frames,
-                 r.path, reason, r.skipped, r.deleted);
+    spdlog::warn("flight recorder: wrote {} frames to {} ({}; {} skipped before, {} old dumps deleted)",
+                 r.frames, r.path, reason, r.skipped, r.deleted);
   }
 }
 
@@ -180,6 +180,8 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
   link.interface = config.can.interface;
   const bool supervised = monitor.open(link);
   if (!supervised) spdlog::warn("link: supervision of {} unavailable (netlink)", config.can.interface);
+  // The first poll only learns the state (main() already warned if it is down); later ones report changes.
+  if (supervised) (void)monitor.poll(0, &socket.errors());
   drv::CanBusState last_bus = drv::CanBusState::kUnknown;
   gd::RecorderDumps dumps(config.recorder);
   using clock = std::chrono::steady_clock;
@@ -238,8 +240,8 @@ void warnIfLinkDown(const std::string& interface) {
   if (!probe.open(link)) return;  // housekeeping reports that supervision is unavailable
   const drv::LinkStatus& st = probe.poll(0);
   if (st.presence != drv::LinkPresence::kUp) {
-    spdlog::warn("link: {} is {} at start-up: no frames until it is up (the loop re-opens it then)", interface,
-                 drv::toString(st.presence));
+    spdlog::warn("link: {} is {} at start-up: no frames until it is up (the loop re-opens it then)",
+                 interface, drv::toString(st.presence));
   }
 }
 
@@ -341,7 +343,8 @@ static int run(int argc, char** argv) {
     return kExitCan;
   }
 
-  // From here SIGTERM/SIGINT wait for housekeeping too (blocked before the thread starts: it inherits the mask).
+  // From here SIGTERM/SIGINT wait for housekeeping too (blocked before the thread starts: it inherits the
+  // mask).
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   std::thread keeper([&] { housekeeping(s, config, model_path, loop, socket, signals); });
 

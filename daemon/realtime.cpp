@@ -38,13 +38,12 @@ std::string stackPrefaultProblem(std::int64_t prefault_stack_kib) {
   if (err != 0) return "cannot read this thread's stack size";
   // The stack grows down from low + size; what is left lies between `low` and this frame.
   const char here = 0;
-  const auto free_kib = static_cast<std::int64_t>((reinterpret_cast<std::uintptr_t>(&here) -
-                                                   reinterpret_cast<std::uintptr_t>(low)) /
-                                                  1024);
+  const auto free_kib = static_cast<std::int64_t>(
+      (reinterpret_cast<std::uintptr_t>(&here) - reinterpret_cast<std::uintptr_t>(low)) / 1024);
   if (prefault_stack_kib + kStackHeadroomKib <= free_kib) return {};
-  return "[realtime] prefault_stack_kib = " + std::to_string(prefault_stack_kib) + " does not fit the stack: " +
-         std::to_string(free_kib) + " KiB of " + std::to_string(size / 1024) + " KiB are free, " +
-         std::to_string(kStackHeadroomKib) +
+  return "[realtime] prefault_stack_kib = " + std::to_string(prefault_stack_kib) +
+         " does not fit the stack: " + std::to_string(free_kib) + " KiB of " + std::to_string(size / 1024) +
+         " KiB are free, " + std::to_string(kStackHeadroomKib) +
          " KiB must stay free for the loop (lower it, or raise the stack limit: ulimit -s, LimitSTACK=)";
 }
 

@@ -40,8 +40,8 @@ ConfigTable ConfigTable::parseFile(const std::string& path) {
   // A directory would read as an empty file (all defaults, "OK"), and a FIFO would block the caller.
   struct stat st {};
   if (::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode)) {
-    throw ConfigError(path + (S_ISDIR(st.st_mode) ? ": is a directory, not a configuration file"
-                                                  : ": not a regular file"));
+    throw ConfigError(
+        path + (S_ISDIR(st.st_mode) ? ": is a directory, not a configuration file" : ": not a regular file"));
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw ConfigError(path + ": cannot open configuration file");

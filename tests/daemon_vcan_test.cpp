@@ -98,13 +98,13 @@ void copyFile(const std::string& from, const std::string& to) {
   ASSERT_TRUE(in && out) << from << " -> " << to;
 }
 
-/// The test configuration; `realtime` and `recorder` are more keys for those sections (lines "key = value").
-std::string writeConfig(const std::string& model, const std::string& realtime = "",
+/// The test configuration; `realtime` and `recorder` are the keys of those sections (lines "key = value").
+std::string writeConfig(const std::string& model, const std::string& realtime = "priority = 0\n",
                         const std::string& recorder = "", const std::string& name = "gripforced.toml") {
   const std::string path = tempDir() + "/" + name;
   std::ofstream out(path);
   out << "[can]\ninterface = \"vcan0\"\n[estimator]\nkind = \"gp2\"\nmodel_path = \"" << model << "\"\n"
-      << "[loop]\ncontrol_period_us = " << kPeriodUs << "\n[realtime]\npriority = 0\n"
+      << "[loop]\ncontrol_period_us = " << kPeriodUs << "\n[realtime]\n"
       << realtime << "[statistics]\nsummary_rate_hz = 0\n[recorder]\ndirectory = \"" << tempDir()
       << "/recorder\"\n"
       << recorder;
@@ -445,7 +445,8 @@ TEST(Gripforced, statisticsOnSigusr1DuringTheReplayAreOneConsistentSnapshot) {
 
 TEST(Gripforced, requiredRealtimeSettingThatFailsExitsFiveInsteadOfHanging) {
   // CPU 1023 is online nowhere, so the affinity step fails even as root in the guest.
-  const std::string config = writeConfig(kData + "/gp2.gpm", "cpu = 1023\nrequired = true\n", "", "rt.toml");
+  const std::string config =
+      writeConfig(kData + "/gp2.gpm", "priority = 0\ncpu = 1023\nrequired = true\n", "", "rt.toml");
   const std::string err = tempDir() + "/required.stderr";
   const pid_t d = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + err);
   const int status = waitExit(d, std::chrono::seconds(20));
@@ -460,7 +461,7 @@ TEST(Gripforced, requiredRealtimeSettingThatFailsExitsFiveInsteadOfHanging) {
 TEST(Gripforced, sigtermDuringStartUpStopsItWhileTheModelReadBlocks) {
   const std::string fifo = tempDir() + "/model.fifo";
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
-  const std::string config = writeConfig(fifo, "", "", "fifo.toml");
+  const std::string config = writeConfig(fifo, "priority = 0\n", "", "fifo.toml");
   const pid_t d = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + tempDir() + "/fifo.stderr");
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // blocked in open() of the FIFO by now
   ::kill(d, SIGTERM);
@@ -471,7 +472,7 @@ TEST(Gripforced, sigtermDuringStartUpStopsItWhileTheModelReadBlocks) {
 }
 
 TEST(Gripforced, secondInstanceOnTheSameInterfaceExitsSevenAndTheFirstRunsOn) {
-  const std::string config = writeConfig(kData + "/gp2.gpm", "", "", "twice.toml");
+  const std::string config = writeConfig(kData + "/gp2.gpm", "priority = 0\n", "", "twice.toml");
   const std::string err1 = tempDir() + "/first.stderr", err2 = tempDir() + "/second.stderr";
   const pid_t first = startDaemon(config, err1);
   ASSERT_NE(readText(err1).find(" on vcan0: "), std::string::npos) << readText(err1);
@@ -489,7 +490,7 @@ TEST(Gripforced, secondInstanceOnTheSameInterfaceExitsSevenAndTheFirstRunsOn) {
 
 TEST(Gripforced, startOnADownInterfaceWarnsAndCountsOneLinkDownNotOnePerHeartbeat) {
   ASSERT_EQ(std::system("ip link set vcan0 down"), 0);
-  const std::string config = writeConfig(kData + "/gp2.gpm", "", "", "down.toml");
+  const std::string config = writeConfig(kData + "/gp2.gpm", "priority = 0\n", "", "down.toml");
   const std::string err = tempDir() + "/down.stderr";
   const pid_t d = startDaemon(config, err);
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // 15 heartbeats while down
@@ -508,7 +509,7 @@ TEST(Gripforced, floodOfFakeBusOffFramesWritesOneDumpMode0600) {
   const std::string dir = tempDir() + "/flood";
   std::filesystem::remove_all(dir);
   const std::string config =
-      writeConfig(kData + "/gp2.gpm", "", "min_interval_s = 60.0\n", "flood.toml");
+      writeConfig(kData + "/gp2.gpm", "priority = 0\n", "min_interval_s = 60.0\n", "flood.toml");
   // The recorder directory of this test only (a second [recorder] directory key would be a duplicate).
   {
     std::string text = readText(config);
@@ -585,34 +586,43 @@ TEST(Gripforced, everySystemCallItMakesIsAllowedByTheUnitsSystemCallFilter) {
   ASSERT_GT(allowed.size(), 100u) << "no SystemCallFilter= allow list in the unit";
   const std::string trace = tempDir() + "/strace.txt";
   const std::string err = tempDir() + "/strace.stderr";
-  const std::string config = writeConfig(kData + "/gp2.gpm", "", "", "strace.toml");
+  // SCHED_FIFO and affinity too (root in the guest), so their calls are in the trace.
+  const std::string config = writeConfig(kData + "/gp2.gpm", "priority = 10\ncpu = 0\n", "", "strace.toml");
   // Everything it does in service: start-up, the loop on a replay, reload, statistics, a dump, the stop.
-  const pid_t d = spawn("strace -f -qq -o " + trace + " " + kBin + "/daemon/gripforced --config " + config +
-                        " 2>" + err);
+  const pid_t d =
+      spawn("strace -f -qq -o " + trace + " " + kBin + "/daemon/gripforced --config " + config + " 2>" + err);
   for (int i = 0; i < 400 && readText(err).find(" on vcan0: ") == std::string::npos; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   ASSERT_NE(readText(err).find(" on vcan0: "), std::string::npos) << readText(err) << readText(trace);
+  // Signals go to the daemon, strace's child; strace exits with its exit status.
+  pid_t daemon_pid = 0;
+  std::istringstream(readText("/proc/" + std::to_string(d) + "/task/" + std::to_string(d) + "/children")) >>
+      daemon_pid;
+  ASSERT_GT(daemon_pid, 0);
   EXPECT_EQ(std::system(("canplayer -I " + pacedLog() + " >/dev/null").c_str()), 0);
   for (int sig : {SIGHUP, SIGUSR1, SIGUSR2}) {
-    ::kill(d, sig);
+    ::kill(daemon_pid, sig);
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
   }
-  const int status = stop(d, SIGTERM);
+  ::kill(daemon_pid, SIGTERM);
+  const int status = waitExit(d, std::chrono::seconds(20));
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << readText(err);
   std::set<std::string> used, denied;
   std::istringstream lines(readText(trace));
   for (std::string line; std::getline(lines, line);) {
-    // "PID name(args) = result"; resumed calls, signals and exits have no "name(".
-    const auto space = line.find(' ');
-    const auto paren = line.find('(', space);
-    if (space == std::string::npos || paren == std::string::npos) continue;
-    const std::string name = line.substr(space + 1, paren - space - 1);
+    // "PID  name(args) = result"; resumed calls, signals and exits have no "name(".
+    const auto start = line.find_first_not_of(' ', line.find(' '));
+    const auto paren = line.find('(', start);
+    if (start == std::string::npos || paren == std::string::npos) continue;
+    const std::string name = line.substr(start, paren - start);
     if (name.empty() || name.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_") != std::string::npos)
       continue;
     used.insert(name);
     if (allowed.count(name) == 0) denied.insert(name);
   }
-  EXPECT_GT(used.count("mlockall") + used.count("epoll_wait"), 0u) << "the trace missed the daemon";
+  // The calls the real-time set-up and the loop make must be in the trace, or it missed the daemon.
+  for (const char* call : {"mlockall", "sched_setscheduler", "sched_setaffinity", "epoll_wait", "recvmmsg"})
+    EXPECT_EQ(used.count(call), 1u) << call << " not in the trace:\n" << readText(trace).substr(0, 2000);
   std::string list;
   for (const std::string& n : denied) list += " " + n;
   EXPECT_TRUE(denied.empty()) << "system calls the unit's filter would kill it for:" << list;
