@@ -623,6 +623,19 @@ TEST(Gripforced, everySystemCallItMakesIsAllowedByTheUnitsSystemCallFilter) {
   // The calls the real-time set-up and the loop make must be in the trace, or it missed the daemon.
   for (const char* call : {"mlockall", "sched_setscheduler", "sched_setaffinity", "epoll_wait", "recvmmsg"})
     EXPECT_EQ(used.count(call), 1u) << call << " not in the trace:\n" << readText(trace).substr(0, 2000);
+  // ProcSubset=pid and ProtectProc=invisible leave /proc/self and /proc/<own pid> only. glibc's malloc also
+  // reads /proc/sys/vm/overcommit_memory (arena.c, check_may_shrink_heap); hidden, it shrinks heaps with
+  // madvise instead of a remap, which is harmless.
+  std::istringstream opens(readText(trace));
+  for (std::string line; std::getline(opens, line);) {
+    const auto at = line.find("\"/proc/");
+    if (at == std::string::npos || line.find("open") == std::string::npos) continue;
+    const std::string path = line.substr(at + 1, line.find('"', at + 1) - at - 1);
+    const bool own = path == "/proc/sys/vm/overcommit_memory" || path.starts_with("/proc/self/") ||
+                     path.starts_with("/proc/thread-self/") ||
+                     path.starts_with("/proc/" + std::to_string(daemon_pid) + "/");
+    EXPECT_TRUE(own) << "reads " << path << ", which ProcSubset=pid/ProtectProc=invisible hide: " << line;
+  }
   std::string list;
   for (const std::string& n : denied) list += " " + n;
   EXPECT_TRUE(denied.empty()) << "system calls the unit's filter would kill it for:" << list;
