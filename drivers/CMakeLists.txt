@@ -8,6 +8,7 @@ add_library(gripforce_drivers STATIC
   protocol.cpp
   config_toml.cpp
   model_file.cpp
+  output_file.cpp
 )
 target_include_directories(gripforce_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
 # model_file reads est::GpModel (its header is in the public interface) with est::parseGpModel.

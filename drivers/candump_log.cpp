@@ -9,6 +9,8 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "drivers/output_file.hpp"
+
 namespace gripforce::drv {
 namespace {
 
@@ -257,6 +259,16 @@ bool parseCandumpLine(std::string_view line, CandumpRecord& out, const char** er
     out.direction = extra[0];
   }
   return true;
+}
+
+bool writeCandumpLine(OutputFile& out, const CanFrame& frame, std::string_view iface) {
+  char line[kCandumpLineMax];
+  const std::size_t n = formatCandumpLine(frame, iface, line, sizeof line);
+  if (n == 0) {
+    return out.fail("cannot format a frame (interface name '" + std::string(iface) + "', time " +
+                    std::to_string(frame.time_us) + " us)");
+  }
+  return out.write(std::string_view(line, n));
 }
 
 // --- CandumpWriter

@@ -39,6 +39,12 @@ static_assert(kCandumpLineMax >= 1 + 20 + 1 + 6 + 2 + (IFNAMSIZ - 1) + 1 + 8 + 3
 /// counted; one is written if there is room for it.
 std::size_t formatCandumpLine(const CanFrame& frame, std::string_view iface, char* buf, std::size_t cap);
 
+class OutputFile;  // drivers/output_file.hpp
+
+/// Appends one formatted line to an output file (the offline tools' logs). False, with out.error() saying
+/// why, if the frame cannot be formatted (see formatCandumpLine) or the write failed.
+[[nodiscard]] bool writeCandumpLine(OutputFile& out, const CanFrame& frame, std::string_view iface);
+
 /// One parsed log line.
 struct CandumpRecord {
   CanFrame frame;                      ///< the frame; frame.time_us is the log timestamp [µs since epoch]

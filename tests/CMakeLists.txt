@@ -68,6 +68,7 @@ gripforce_unit_test(model_writer LIBS gripforce_cli)
 gripforce_unit_test(sha256 LIBS gripforce_cli)
 gripforce_unit_test(train_model LIBS gripforce_cli gripforce_sim)
 gripforce_unit_test(candump_log LIBS gripforce_drivers)
+gripforce_unit_test(output_file LIBS gripforce_drivers)
 gripforce_unit_test(can_error LIBS gripforce_drivers)
 gripforce_unit_test(can_socket LIBS gripforce_drivers)
 gripforce_unit_test(link_monitor LIBS gripforce_drivers)
@@ -126,6 +127,10 @@ gripforce_vcan_test(daemon_vcan LIBS gripforce_daemon_rt gripforce_cli TIMEOUT 6
 set_tests_properties(daemon_vcan PROPERTIES FIXTURES_REQUIRED daemon_data)
 gripforce_vcan_test(rt_loop LIBS gripforce_daemon_rt TIMEOUT 900)
 set_tests_properties(rt_loop PROPERTIES FIXTURES_REQUIRED daemon_data LABELS "vcan;soak")
+
+# --- files the CLI writes: whole or not at all (drivers/output_file.hpp) ---------------------------------------
+add_test(NAME cli_output_files COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_output_files_test.sh $<TARGET_FILE:gripforce>)
+set_tests_properties(cli_output_files PROPERTIES LABELS unit TIMEOUT 120)
 
 # --- gripforce eval over every estimator -------------------------------------------------------------------------
 add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimators_test.sh $<TARGET_FILE:gripforce>

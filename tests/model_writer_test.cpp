@@ -49,6 +49,9 @@ TEST(ModelWriter, readThrowsTheReadersErrorAndWriteNamesItsFile) {
     cli::writeModelFile("/nonexistent/dir/m.gfgp", smallModel());
     ADD_FAILURE() << "no exception";
   } catch (const std::runtime_error& e) {
-    EXPECT_EQ(std::string(e.what()).rfind("/nonexistent/dir/m.gfgp.tmp: ", 0), 0u) << e.what();
+    EXPECT_EQ(std::string(e.what()).rfind(
+                  "/nonexistent/dir/m.gfgp: cannot create a temporary file in /nonexistent/dir", 0),
+              0u)
+        << e.what();
   }
 }

@@ -5,7 +5,8 @@
 
 namespace gripforce::cli {
 
-/// Exit code for a bad input file or argument (the message names the file, line or option).
+/// Exit code for a bad input file or argument, or an output that cannot be written (a full disk, a target
+/// that is not a regular file, standard output closed or full); the message names the file, line or option.
 inline constexpr int kExitBadInput = 2;
 
 void addVersionCommand(CLI::App& app);

@@ -11,6 +11,7 @@
 #include "daemon/estimator_factory.hpp"
 #include "drivers/candump_log.hpp"
 #include "drivers/config_toml.hpp"
+#include "drivers/output_file.hpp"
 #include "estimators/gp_model.hpp"
 #include "tools/cli.hpp"
 #include "tools/evaluation.hpp"
@@ -32,6 +33,11 @@ struct EvalOptions {
 };
 
 int runEval(const EvalOptions& o) {
+  for (const std::string& path : {o.write_forces, o.write_csv}) {  // refused before the replay, not after
+    if (path.empty()) continue;
+    if (const std::string problem = drv::outputTargetProblem(path); !problem.empty())
+      throw std::runtime_error(path + ": " + problem);
+  }
   daemon::DaemonConfig config;
   if (!o.config.empty()) config = daemon::loadDaemonConfig(o.config);
   const std::vector<drv::CandumpRecord> records = drv::readCandumpLog(o.log);
@@ -91,16 +97,16 @@ int runEval(const EvalOptions& o) {
   std::printf("%s", formatEvaluation(e).c_str());
 
   if (!o.write_forces.empty()) {
-    drv::CandumpWriter writer;
-    if (!writer.open(o.write_forces)) throw std::runtime_error(writer.error());
+    drv::OutputFile out;  // an old file stays as it was unless the whole log is written
+    if (!out.open(o.write_forces)) throw std::runtime_error(out.error());
     for (const EstimateRow& row : outputs) {
       for (const auto& f : row.frames) {
         drv::CanFrame stamped = f;
         stamped.time_us = row.time_us;
-        if (!writer.write(stamped, "vcan0")) throw std::runtime_error(writer.error());
+        if (!drv::writeCandumpLine(out, stamped, "vcan0")) throw std::runtime_error(out.error());
       }
     }
-    if (!writer.close()) throw std::runtime_error(writer.error());
+    if (!out.commit()) throw std::runtime_error(out.error());
   }
   if (!o.write_csv.empty()) {
     writeEstimateCsv(o.write_csv, outputs, truth, static_cast<double>(config.loop.control_period_us));

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "drivers/candump_log.hpp"
+#include "drivers/output_file.hpp"
 #include "drivers/protocol.hpp"
 #include "tools/cli.hpp"
 
@@ -31,9 +32,9 @@ int runRetime(const RetimeOptions& o) {
                  static_cast<long long>(o.frame_spacing_us), static_cast<long long>(o.period_us));
     return kExitBadInput;
   }
-  drv::CandumpWriter writer;
-  if (!writer.open(o.output)) {
-    std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+  drv::OutputFile out;  // the old output stays as it was unless the whole new log is written
+  if (!out.open(o.output)) {
+    std::fprintf(stderr, "retime: %s\n", out.error().c_str());
     return kExitBadInput;
   }
   const std::int64_t start_us = o.start_s >= 0 ? static_cast<std::int64_t>(o.start_s * 1e6)
@@ -56,14 +57,14 @@ int runRetime(const RetimeOptions& o) {
     drv::CanFrame f = r.frame;
     f.time_us = start_us + cycle * o.period_us + in_cycle * o.frame_spacing_us;
     ++in_cycle;
-    if (!writer.write(f, r.ifaceName())) {
-      std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+    if (!drv::writeCandumpLine(out, f, r.ifaceName())) {
+      std::fprintf(stderr, "retime: %s\n", out.error().c_str());
       return kExitBadInput;
     }
     ++written;
   }
-  if (!writer.close()) {
-    std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+  if (!out.commit()) {
+    std::fprintf(stderr, "retime: %s\n", out.error().c_str());
     return kExitBadInput;
   }
   std::printf("retime: %s -> %s: %lld cycles, %llu frames, period %lld us\n", o.input.c_str(),

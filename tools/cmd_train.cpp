@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "drivers/output_file.hpp"
 #include "estimators/gp_model.hpp"
 #include "gripforce/version.hpp"
 #include "tools/cli.hpp"
@@ -134,6 +135,11 @@ int runTrain(const TrainOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   TrainModelOptions to;
   if (!toModelOptions(o, to)) return kExitBadInput;
+  // A target that will be refused (a link, a device, a directory) is refused before minutes of training.
+  if (const std::string problem = drv::outputTargetProblem(o.output); !problem.empty()) {
+    std::fprintf(stderr, "train: %s: %s\n", o.output.c_str(), problem.c_str());
+    return kExitBadInput;
+  }
   TrainConsole console(o.restarts);
   TrainedModel trained;
   try {
@@ -149,7 +155,7 @@ int runTrain(const TrainOptions& o) {
     (void)readModelOrThrow(o.output);  // the file we wrote must load: it is what the daemon will read
   } catch (const std::exception& e) {
     std::fprintf(stderr, "train: %s\n", e.what());
-    return 1;
+    return kExitBadInput;
   }
   for (std::size_t i = trained.dataset_lines; i < trained.report.size(); ++i)
     std::printf("%s\n", trained.report[i].c_str());  // the model's summary, once it is written

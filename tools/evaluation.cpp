@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "daemon/cycle_engine.hpp"
+#include "drivers/output_file.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -256,12 +257,12 @@ std::string formatEvaluation(const Evaluation& e) {
 
 void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& outputs,
                       const std::vector<TruthRow>& truth, double period_us) {
-  std::FILE* f = std::fopen(path.c_str(), "w");
-  if (f == nullptr) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
+  drv::OutputFile f;  // an old file stays as it was unless the whole CSV is written
+  if (!f.open(path)) throw std::runtime_error(f.error());
   const std::vector<long> placed = matchTruth(outputs, truth, period_us);
-  bool ok = std::fprintf(f,
-                         "time_us,seq,force_l_n,sigma_l_n,flags_l,force_r_n,sigma_r_n,flags_r,truth_l_n,"
-                         "truth_r_n\n") > 0;
+  bool ok = f.write(
+      "time_us,seq,force_l_n,sigma_l_n,flags_l,force_r_n,sigma_r_n,flags_r,truth_l_n,"
+      "truth_r_n\n");
   for (std::size_t i = 0; i < outputs.size() && ok; ++i) {
     const EstimateRow& row = outputs[i];
     std::array<std::string, drv::kJawCount> truth_cell;
@@ -269,14 +270,11 @@ void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& o
       const double t = placed[i] < 0 ? std::nan("") : truth[static_cast<std::size_t>(placed[i])].force_n[j];
       if (std::isfinite(t)) truth_cell[j] = fmt::format("{:.9g}", t);
     }
-    ok = std::fprintf(f, "%lld,%u,%.3f,%.3f,%u,%.3f,%.3f,%u,%s,%s\n", static_cast<long long>(row.time_us),
-                      row.sequence, row.jaw[0].force_n, row.jaw[0].sigma_n, row.jaw[0].flags,
-                      row.jaw[1].force_n, row.jaw[1].sigma_n, row.jaw[1].flags, truth_cell[0].c_str(),
-                      truth_cell[1].c_str()) > 0;
+    ok = f.print("%lld,%u,%.3f,%.3f,%u,%.3f,%.3f,%u,%s,%s\n", static_cast<long long>(row.time_us),
+                 row.sequence, row.jaw[0].force_n, row.jaw[0].sigma_n, row.jaw[0].flags, row.jaw[1].force_n,
+                 row.jaw[1].sigma_n, row.jaw[1].flags, truth_cell[0].c_str(), truth_cell[1].c_str());
   }
-  // A full disk shows at the latest when the buffer is flushed: never report a short file as written.
-  const bool closed = std::fclose(f) == 0;
-  if (!ok || !closed) throw std::runtime_error(path + ": write failed");
+  if (!ok || !f.commit()) throw std::runtime_error(f.error());
 }
 
 }  // namespace gripforce::cli

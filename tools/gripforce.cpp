@@ -1,10 +1,28 @@
 // SPDX-License-Identifier: MIT
 // gripforce: the offline tool. Every sub-command registers in tools/cli.hpp.
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+
 #include <CLI/CLI.hpp>
 
 #include "tools/cli.hpp"
 
-int main(int argc, char** argv) {
+namespace {
+
+/// The exit code, unless standard output could not be written (`> /dev/full`, a closed pipe): a report that
+/// did not arrive is a failure, never exit 0.
+int withStdoutChecked(int rc) {
+  if (std::fflush(stdout) != 0 || std::ferror(stdout) != 0) {
+    const int err = errno;
+    std::fprintf(stderr, "gripforce: cannot write to standard output: %s\n",
+                 err != 0 ? std::strerror(err) : "write error");
+    return rc != 0 ? rc : gripforce::cli::kExitBadInput;
+  }
+  return rc;
+}
+
+int run(int argc, char** argv) {
   CLI::App app{
       "gripforce: offline tools for sensorless grip force estimation of cable-driven surgical instruments.\n"
       "Run 'gripforce <command> --help' for a command's options."};
@@ -29,3 +47,7 @@ int main(int argc, char** argv) {
   }
   return 0;
 }
+
+}  // namespace
+
+int main(int argc, char** argv) { return withStdoutChecked(run(argc, argv)); }

@@ -8,8 +8,8 @@
 
 namespace gripforce::cli {
 
-/// Writes atomically (a temporary file beside `path`, then rename), so a failed write never leaves a
-/// half-written model; throws std::runtime_error("path: reason").
+/// Writes atomically (drv::OutputFile: a unique temporary beside `path`, fsync, rename), so a failed write
+/// never leaves a half-written model or touches the old one; throws std::runtime_error("path: reason").
 void writeModelFile(const std::string& path, const est::GpModel& model);
 
 /// drv::readModelFile for the CLI: throws std::runtime_error("path: reason") instead of returning false.

@@ -2,14 +2,11 @@
 #include "tools/sim/recording_writer.hpp"
 
 #include <algorithm>
-#include <cerrno>
-#include <cstdio>
-#include <cstring>
-#include <memory>
 
 #include <fmt/format.h>
 
 #include "drivers/candump_log.hpp"
+#include "drivers/output_file.hpp"
 
 namespace gripforce::cli::sim {
 
@@ -21,12 +18,6 @@ constexpr const char* kTruthHeader =
     "tau_roll_nm,tau_wrist_nm,tau_jaw_l_nm,tau_jaw_r_nm,"
     "roll_rad,wrist_rad,jaw_l_rad,jaw_r_rad,"
     "force_true_l_n,force_true_r_n,force_meas_l_n,force_meas_r_n,contact_force_n\n";
-
-struct FileCloser {
-  void operator()(std::FILE* f) const {
-    if (f != nullptr) std::fclose(f);
-  }
-};
 
 }  // namespace
 
@@ -55,24 +46,8 @@ bool encodeCycle(const SimSample& sample, const drv::Codec& codec, std::int64_t 
   return !saturated;
 }
 
-namespace {
-bool writeFiles(const SimConfig& config, const RecordingOptions& options, RecordingStats& stats,
-                std::string& error, int& created);
-}  // namespace
-
 bool writeRecording(const SimConfig& config, const RecordingOptions& options, RecordingStats& stats,
                     std::string& error) {
-  int created = 0;  // 1: the log was created, 2: the truth CSV too
-  if (writeFiles(config, options, stats, error, created)) return true;
-  // Never leave half a recording that looks like a whole one (but only remove what this call created).
-  if (created >= 1) std::remove(options.log_path.c_str());
-  if (created >= 2) std::remove(truthPath(options.log_path).c_str());
-  return false;
-}
-
-namespace {
-bool writeFiles(const SimConfig& config, const RecordingOptions& options, RecordingStats& stats,
-                std::string& error, int& created) {
   stats = {};
   if (options.start_time_us < 0) {
     error = "start time must not be negative";
@@ -80,20 +55,16 @@ bool writeFiles(const SimConfig& config, const RecordingOptions& options, Record
   }
   Simulator sim(config);  // validated config: throws std::invalid_argument otherwise
   stats.substeps = sim.effectiveSubsteps();
-  drv::CandumpWriter log;
-  if (!log.open(options.log_path)) {
-    error = log.error();
+  // Both files appear together or not at all, and an old recording stays as it was until then.
+  drv::OutputFile log;
+  drv::OutputFile csv;
+  const auto failed = [&error](const drv::OutputFile& f) {
+    error = f.error();
     return false;
-  }
-  created = 1;
-  const std::string csv_path = truthPath(options.log_path);
-  std::unique_ptr<std::FILE, FileCloser> csv(std::fopen(csv_path.c_str(), "w"));
-  if (!csv) {
-    error = fmt::format("{}: {}", csv_path, std::strerror(errno));
-    return false;
-  }
-  created = 2;
-  std::fputs(kTruthHeader, csv.get());
+  };
+  if (!log.open(options.log_path)) return failed(log);
+  if (!csv.open(truthPath(options.log_path))) return failed(csv);
+  if (!csv.write(kTruthHeader)) return failed(csv);
   const drv::Codec codec;
   std::array<drv::CanFrame, kFramesPerCycle> frames{};
   SimSample s;
@@ -103,37 +74,27 @@ bool writeFiles(const SimConfig& config, const RecordingOptions& options, Record
       return false;
     }
     for (const drv::CanFrame& frame : frames) {
-      if (!log.write(frame, options.interface_name)) {
-        error = log.error().empty() ? fmt::format("{}: cannot write frame (interface name '{}')",
-                                                  options.log_path, options.interface_name)
-                                    : log.error();
-        return false;
-      }
+      if (!drv::writeCandumpLine(log, frame, options.interface_name)) return failed(log);
     }
-    std::fprintf(
-        csv.get(),
-        "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.6f,%.6f,%.6f,%.6f,%.6f\n",
-        s.time_s, static_cast<unsigned>(s.sequence), s.motor_position_rad[0], s.motor_position_rad[1],
-        s.motor_position_rad[2], s.motor_position_rad[3], s.applied_torque_nm[0], s.applied_torque_nm[1],
-        s.applied_torque_nm[2], s.applied_torque_nm[3], s.link_position_rad[0], s.link_position_rad[1],
-        s.link_position_rad[2], s.link_position_rad[3], s.true_force_n[0], s.true_force_n[1],
-        s.measured_force_n[0], s.measured_force_n[1], s.contact_force_n);
+    if (!csv.print(
+            "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.6f,%.6f,%.6f,%.6f,%.6f\n",
+            s.time_s, static_cast<unsigned>(s.sequence), s.motor_position_rad[0], s.motor_position_rad[1],
+            s.motor_position_rad[2], s.motor_position_rad[3], s.applied_torque_nm[0], s.applied_torque_nm[1],
+            s.applied_torque_nm[2], s.applied_torque_nm[3], s.link_position_rad[0], s.link_position_rad[1],
+            s.link_position_rad[2], s.link_position_rad[3], s.true_force_n[0], s.true_force_n[1],
+            s.measured_force_n[0], s.measured_force_n[1], s.contact_force_n)) {
+      return failed(csv);
+    }
     ++stats.cycles;
     stats.frames += frames.size();
     for (std::size_t j = 0; j < 2; ++j)
       stats.max_true_force_n[j] = std::max(stats.max_true_force_n[j], s.true_force_n[j]);
   }
-  if (!log.close()) {
-    error = log.error();
-    return false;
-  }
-  if (std::ferror(csv.get()) != 0 || std::fclose(csv.release()) != 0) {
-    error = fmt::format("{}: write failed: {}", csv_path, std::strerror(errno));
-    return false;
-  }
+  if (!log.sync()) return failed(log);
+  if (!csv.sync()) return failed(csv);
+  if (!log.commit()) return failed(log);
+  if (!csv.commit()) return failed(csv);
   return true;
 }
-
-}  // namespace
 
 }  // namespace gripforce::cli::sim

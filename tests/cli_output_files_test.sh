@@ -1,0 +1,97 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: MIT
+# Every file the CLI writes appears whole or not at all (issue 15 item 5, drivers/output_file.hpp): on a full
+# disk (the shell's file-size limit, SIGXFSZ ignored, so writes fail with EFBIG) `sim`, `retime`, `train`,
+# `eval --write-csv` and `eval --write-forces` fail with exit 2 and a message naming the file, and the old
+# file is left byte for byte, with no temporary beside it; a symbolic link or device at the output path is
+# refused and left as it was; `predict`, `inspect` and `eval` fail when standard output cannot be written.
+# (`import` is tested in tests/mrdlab_import_test.cpp.)
+#   tests/cli_output_files_test.sh GRIPFORCE_BINARY
+set -uo pipefail
+gripforce=$1
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail=0
+bad() { echo "FAIL: $*"; fail=1; }
+
+# Inputs, written without limits.
+"$gripforce" sim --duration-s 2 --seed 3 -o "$work/in.log" >/dev/null || { echo "FAIL: sim setup"; exit 1; }
+"$gripforce" train "$work/in.log" --estimator gp2 --hyper paper --max-points 100 -q -o "$work/m.gpm" \
+  >/dev/null || { echo "FAIL: train setup"; exit 1; }
+
+# full_disk KIB FILE... -- CMD...: CMD with a file-size limit of KIB KiB must exit 2, name the first FILE with
+# "write failed" or "fsync", and leave every FILE as it was (each holds "old <name>" first) with no temporary.
+full_disk() {
+  local kib=$1
+  shift
+  local files=()
+  while [ "$1" != "--" ]; do files+=("$1"); shift; done
+  shift
+  local f
+  for f in "${files[@]}"; do echo "old $(basename "$f")" >"$f"; done
+  local err rc
+  err=$(bash -c 'trap "" XFSZ; ulimit -f "$0"; exec "$@"' "$kib" "$@" 2>&1 >/dev/null)
+  rc=$?
+  [ "$rc" -eq 2 ] || bad "$*: exit $rc under a $kib KiB limit, want 2 ($err)"
+  case $err in *"${files[0]}: write failed"* | *"${files[0]}: fsync failed"*) ;;
+    *) bad "$*: message does not name ${files[0]}: $err" ;;
+  esac
+  for f in "${files[@]}"; do
+    [ "$(cat "$f")" = "old $(basename "$f")" ] || bad "$*: $f was changed"
+  done
+  if ls -A "$work" | grep -q '\.tmp-'; then bad "$*: temporary left: $(ls -A "$work" | grep '\.tmp-')"; fi
+}
+
+full_disk 64 "$work/s.log" "$work/s.log.truth.csv" -- "$gripforce" sim --duration-s 2 -o "$work/s.log"
+full_disk 64 "$work/r.log" -- "$gripforce" retime "$work/in.log" -o "$work/r.log"
+full_disk 1 "$work/t.gpm" -- "$gripforce" train "$work/in.log" --estimator gp2 --hyper paper \
+  --max-points 100 -q -o "$work/t.gpm"
+full_disk 64 "$work/e.csv" -- "$gripforce" eval "$work/in.log" -m "$work/m.gpm" --write-csv "$work/e.csv"
+full_disk 64 "$work/f.log" -- "$gripforce" eval "$work/in.log" -m "$work/m.gpm" --write-forces "$work/f.log"
+
+# The same commands without the limit succeed and replace the old files (the failures above were the limit's).
+"$gripforce" retime "$work/in.log" -o "$work/r.log" >/dev/null || bad "retime without a limit"
+[ "$(head -c 1 "$work/r.log")" = "(" ] || bad "retime did not replace r.log"
+"$gripforce" eval "$work/in.log" -m "$work/m.gpm" --write-csv "$work/e.csv" --write-forces "$work/f.log" \
+  >/dev/null || bad "eval without a limit"
+head -1 "$work/e.csv" | grep -q '^time_us,' || bad "eval did not replace e.csv"
+
+# A symbolic link at the output path: refused, the link and its target unchanged.
+echo precious >"$work/victim"
+for cmd in "sim --duration-s 0.1 -o" "retime $work/in.log -o" \
+  "train $work/in.log --estimator gp2 --hyper paper --max-points 50 -q -o" \
+  "eval $work/in.log -m $work/m.gpm --write-csv" "eval $work/in.log -m $work/m.gpm --write-forces"; do
+  ln -sfn "$work/victim" "$work/link"
+  # shellcheck disable=SC2086 # the command's words
+  err=$("$gripforce" $cmd "$work/link" 2>&1 >/dev/null)
+  rc=$?
+  [ "$rc" -eq 2 ] || bad "$cmd LINK: exit $rc, want 2"
+  case $err in *"$work/link: is a symbolic link"*) ;; *) bad "$cmd LINK: message: $err" ;; esac
+  [ -L "$work/link" ] && [ "$(cat "$work/victim")" = precious ] || bad "$cmd LINK: link or target changed"
+done
+
+# A device at the output path (as root, train once replaced /dev/full with a regular file).
+err=$("$gripforce" train "$work/in.log" --estimator gp2 --hyper paper --max-points 50 -q -o /dev/full 2>&1)
+rc=$?
+[ "$rc" -eq 2 ] || bad "train -o /dev/full: exit $rc, want 2"
+case $err in *"/dev/full: is not a regular file"*) ;; *) bad "train -o /dev/full: message: $err" ;; esac
+[ -c /dev/full ] || bad "/dev/full is no longer a character device"
+
+# Standard output that cannot be written.
+stdout_full() {
+  local err rc
+  err=$("$@" 2>&1 >/dev/full)
+  rc=$?
+  [ "$rc" -ne 0 ] || bad "$* >/dev/full exited 0"
+  case $err in *"cannot write to standard output"* | *"No space left on device"*) ;;
+    *) bad "$* >/dev/full: message: $err" ;;
+  esac
+}
+stdout_full "$gripforce" inspect "$work/m.gpm"
+stdout_full "$gripforce" inspect --json "$work/m.gpm"
+stdout_full "$gripforce" eval "$work/in.log" -m "$work/m.gpm"
+stdout_full "$gripforce" version
+stdout_full "$gripforce" predict "$work/m.gpm" --header </dev/null
+
+[ "$fail" -eq 0 ] && echo "PASS: cli output files"
+exit "$fail"
