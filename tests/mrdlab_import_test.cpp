@@ -291,3 +291,102 @@ TEST(MrdlabImport, cliConvertsAWholeArchive) {
   EXPECT_EQ(logs + csvs,
             static_cast<std::size_t>(std::distance(fs::directory_iterator(out), fs::directory_iterator{})));
 }
+
+namespace {
+
+const std::string kRows = "0.000,1,1,0.1,1,1,0.4,0.1,1,0\n0.001,1,1,0.1,1,1,0.4,0.1,1,0\n";
+
+/// Runs the CLI; returns its exit code and puts its stderr into *err.
+int runCapturingStderr(const std::string& args, const TempDir& dir, std::string* err) {
+  const std::string err_file = dir.file("stderr.txt");
+  const int rc = run(kGripforce + " import mrdlab " + args + " >/dev/null 2>'" + err_file + "'");
+  std::ifstream in(err_file);
+  err->assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  fs::remove(err_file);
+  return rc;
+}
+
+}  // namespace
+
+TEST(MrdlabImport, cliRefusesTwoRunsThatWouldWriteTheSameLogNamingBoth) {
+  TempDir dir;
+  fs::create_directory(dir.file("in"));
+  writeFile(dir.file("in/01.TXT"), kHeader + kRows);
+  writeFile(dir.file("in/01.txt"), kHeader + kRows);
+  std::string err;
+  EXPECT_EQ(runCapturingStderr("'" + dir.file("in") + "' -o '" + dir.file("out") + "'", dir, &err), 2);
+  EXPECT_NE(err.find("in/01.TXT and "), std::string::npos) << err;
+  EXPECT_NE(err.find("in/01.txt would both be written to"), std::string::npos) << err;
+  EXPECT_FALSE(fs::exists(dir.file("out")));  // refused before anything is written
+
+  // Two folders of one name in an archive (a/Tool and b/Tool both become Tool_01.log).
+  fs::create_directories(dir.file("tree/a/Tool"));
+  fs::create_directories(dir.file("tree/b/Tool"));
+  fs::create_directories(dir.file("tree/c/Other"));
+  writeFile(dir.file("tree/a/Tool/01.TXT"), kHeader + kRows);
+  writeFile(dir.file("tree/b/Tool/01.TXT"), kHeader + kRows);
+  writeFile(dir.file("tree/c/Other/01.TXT"), kHeader + kRows);
+  ASSERT_EQ(run("tar -cJf '" + dir.file("t.tar.xz") + "' -C '" + dir.file("tree") + "' a b c"), 0);
+  EXPECT_EQ(runCapturingStderr("'" + dir.file("t.tar.xz") + "' -o '" + dir.file("out") + "'", dir, &err), 2);
+  EXPECT_NE(err.find("t.tar.xz:a/Tool/01.TXT and " + dir.file("t.tar.xz") +
+                     ":b/Tool/01.TXT would both be "
+                     "written to " +
+                     dir.file("out") + "/Tool_01.log"),
+            std::string::npos)
+      << err;
+  EXPECT_FALSE(fs::exists(dir.file("out")));
+  // Without the duplicate the same archive converts: the refusal was for the collision only.
+  fs::remove_all(dir.file("tree/b"));
+  ASSERT_EQ(run("tar -cJf '" + dir.file("t.tar.xz") + "' -C '" + dir.file("tree") + "' a c"), 0);
+  EXPECT_EQ(runCapturingStderr("'" + dir.file("t.tar.xz") + "' -o '" + dir.file("out") + "'", dir, &err), 0)
+      << err;
+  EXPECT_TRUE(fs::exists(dir.file("out/Tool_01.log")));
+  EXPECT_TRUE(fs::exists(dir.file("out/Other_01.log")));
+}
+
+TEST(MrdlabImport, cliRefusesSymbolicLinksInAFolderOrArchiveWithoutFollowingThem) {
+  TempDir dir;
+  // The link's target looks like a run whose first line is a secret: it must never be read or printed.
+  writeFile(dir.file("secret.TXT"), "%SECRET-LINE\n" + kRows);
+  for (const std::string link_name : {"02.TXT", "notes.md"}) {
+    fs::remove_all(dir.file("tree"));
+    fs::create_directories(dir.file("tree/Tool"));
+    writeFile(dir.file("tree/Tool/01.TXT"), kHeader + kRows);
+    fs::create_symlink(dir.file("secret.TXT"), dir.file("tree/Tool/" + link_name));
+    std::string err;
+    EXPECT_EQ(runCapturingStderr("'" + dir.file("tree") + "' -o '" + dir.file("out") + "'", dir, &err), 2);
+    EXPECT_NE(err.find("tree/Tool/" + link_name + ": is a symbolic link"), std::string::npos) << err;
+    EXPECT_EQ(err.find("SECRET"), std::string::npos) << err;
+    EXPECT_FALSE(fs::exists(dir.file("out")));
+
+    ASSERT_EQ(run("tar -cJf '" + dir.file("t.tar.xz") + "' -C '" + dir.file("tree") + "' Tool"), 0);
+    EXPECT_EQ(runCapturingStderr("'" + dir.file("t.tar.xz") + "' -o '" + dir.file("out") + "'", dir, &err),
+              2);
+    EXPECT_NE(err.find("t.tar.xz:Tool/" + link_name + ": is a symbolic link"), std::string::npos) << err;
+    EXPECT_EQ(err.find("SECRET"), std::string::npos) << err;
+    EXPECT_FALSE(fs::exists(dir.file("out")));
+  }
+  // listRuns itself never takes a link for a run.
+  EXPECT_EQ(mrdlab::listRuns(dir.file("tree/Tool")), std::vector<std::string>{dir.file("tree/Tool/01.TXT")});
+}
+
+TEST(MrdlabImport, failedWriteKeepsTheOldLogAndCsv) {
+  TempDir dir;
+  std::string rows;  // 100 cycles: 500 log lines, ~20 KiB
+  for (int i = 0; i < 100; ++i)
+    rows += "0." + std::to_string(100 + i).substr(0, 3) + ",1,1,0.1,1,1,0.4,0.1,1,0\n";
+  writeFile(dir.file("01.TXT"), kHeader + rows);
+  writeFile(dir.file("o.log"), "old log\n");
+  writeFile(dir.file("o.log.truth.csv"), "old csv\n");
+  // A full disk: the shell's file-size limit (1 KiB) with SIGXFSZ ignored makes the writes fail (EFBIG).
+  EXPECT_EQ(run("bash -c \"trap '' XFSZ; ulimit -f 1; exec " + kGripforce + " import mrdlab '" +
+                dir.file("01.TXT") + "' -o '" + dir.file("o.log") + "'\" >/dev/null 2>&1"),
+            2);
+  std::ifstream log(dir.file("o.log")), csv(dir.file("o.log.truth.csv"));
+  std::string line;
+  std::getline(log, line);
+  EXPECT_EQ(line, "old log");
+  std::getline(csv, line);
+  EXPECT_EQ(line, "old csv");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator{}), 3);  // no temporary
+}

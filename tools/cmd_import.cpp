@@ -5,12 +5,14 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -88,26 +90,35 @@ void extractArchive(const std::string& archive, const std::string& dir) {
 void convertOne(const std::string& run_path, const std::string& display_name, const std::string& log_path,
                 const mrdlab::ImportOptions& options) {
   const mrdlab::Run run = mrdlab::readRun(run_path, display_name);  // a bad run touches no output
-  try {
-    const mrdlab::ImportStats stats = mrdlab::writeRunLog(run, options, log_path);
-    std::printf(
-        "%s -> %s: %llu cycles, %llu frames%s\n", run.path.c_str(), log_path.c_str(),
-        static_cast<unsigned long long>(stats.cycles), static_cast<unsigned long long>(stats.frames),
-        stats.gaps > 0 ? fmt::format(", {} time gaps kept as sequence gaps", stats.gaps).c_str() : "");
-    if (stats.out_of_range > 0) {
-      std::fprintf(
-          stderr,
-          "gripforce import mrdlab: warning: %s:%zu: %llu cycles left out of the log (a value beyond its "
-          "protocol field, e.g. torque beyond +-0.32767 N*m); --strict makes this an error\n",
-          run.path.c_str(), stats.first_out_of_range_line,
-          static_cast<unsigned long long>(stats.out_of_range));
-    }
-  } catch (...) {
-    std::error_code ec;  // never leave a half-written log that looks like a recording
-    fs::remove(log_path, ec);
-    fs::remove(log_path + ".truth.csv", ec);
-    throw;
+  // writeRunLog replaces the log and its CSV together or leaves the old ones untouched.
+  const mrdlab::ImportStats stats = mrdlab::writeRunLog(run, options, log_path);
+  std::printf("%s -> %s: %llu cycles, %llu frames%s\n", run.path.c_str(), log_path.c_str(),
+              static_cast<unsigned long long>(stats.cycles), static_cast<unsigned long long>(stats.frames),
+              stats.gaps > 0 ? fmt::format(", {} time gaps kept as sequence gaps", stats.gaps).c_str() : "");
+  if (stats.out_of_range > 0) {
+    std::fprintf(
+        stderr,
+        "gripforce import mrdlab: warning: %s:%zu: %llu cycles left out of the log (a value beyond its "
+        "protocol field, e.g. torque beyond +-0.32767 N*m); --strict makes this an error\n",
+        run.path.c_str(), stats.first_out_of_range_line, static_cast<unsigned long long>(stats.out_of_range));
   }
+}
+
+/// Refuses a symbolic link, device, FIFO or socket anywhere under root: an archive or folder is data, and a
+/// link inside it would make the import read (and print lines of) a file outside it. Nothing is followed.
+void refuseNonRegularEntries(const std::string& root, const std::string& shown_root) {
+  std::error_code ec;
+  for (auto it = fs::recursive_directory_iterator(root, ec); !ec && it != fs::recursive_directory_iterator();
+       it.increment(ec)) {
+    const fs::file_status st = it->symlink_status(ec);
+    if (ec) break;
+    if (fs::is_regular_file(st) || fs::is_directory(st)) continue;
+    const std::string shown = shown_root + it->path().lexically_relative(root).string();
+    throw std::runtime_error(fmt::format("{}: is {}; import reads regular files only and follows no links",
+                                         shown,
+                                         fs::is_symlink(st) ? "a symbolic link" : "not a regular file"));
+  }
+  if (ec) throw std::runtime_error(fmt::format("{}: {}", shown_root, ec.message()));
 }
 
 /// Every folder under root (root included) that holds runs, in name order.
@@ -123,25 +134,44 @@ std::vector<std::string> foldersWithRuns(const std::string& root) {
   return folders;
 }
 
-/// `root` is where the folders are on disk; messages name runs as `shown_root` + the path below root.
+struct PlannedRun {
+  std::string run;    ///< the run file on disk
+  std::string shown;  ///< its name in messages
+  std::string log;    ///< the log it becomes
+};
+
+/// `root` is where the folders are on disk; messages name runs as `shown_root` + the path below root. Every
+/// output name is planned before anything is written: two runs that would write the same log (`01.TXT` and
+/// `01.txt`, or two folders of one name; compared ignoring case, as some file systems do) are refused, naming
+/// both.
 void convertFolders(const std::vector<std::string>& folders, const std::string& out_dir,
                     const mrdlab::ImportOptions& options, const std::string& input, const std::string& root,
                     const std::string& shown_root) {
   if (folders.empty()) throw std::runtime_error(fmt::format("{}: no run files (digits.TXT) found", input));
+  std::vector<PlannedRun> plan;
+  std::map<std::string, std::size_t> by_log;  // lower-case log name -> index in plan
+  for (const std::string& folder : folders) {
+    const std::string prefix = folders.size() > 1 ? fs::path(folder).filename().string() + "_" : "";
+    for (const std::string& run : mrdlab::listRuns(folder)) {
+      PlannedRun p{run, shown_root + fs::path(run).lexically_relative(root).string(),
+                   (fs::path(out_dir) / (prefix + fs::path(run).stem().string() + ".log")).string()};
+      std::string key = fs::path(p.log).filename().string();
+      std::transform(key.begin(), key.end(), key.begin(), [](unsigned char c) { return std::tolower(c); });
+      const auto [it, fresh] = by_log.emplace(key, plan.size());
+      if (!fresh) {
+        throw std::runtime_error(fmt::format("{} and {} would both be written to {}; rename one of them",
+                                             plan[it->second].shown, p.shown, p.log));
+      }
+      plan.push_back(std::move(p));
+    }
+  }
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir)) {
     throw std::runtime_error(
         fmt::format("{}: cannot create the output directory: {}", out_dir, ec.message()));
   }
-  for (const std::string& folder : folders) {
-    const std::string prefix = folders.size() > 1 ? fs::path(folder).filename().string() + "_" : "";
-    for (const std::string& run : mrdlab::listRuns(folder)) {
-      const std::string shown = shown_root + fs::path(run).lexically_relative(root).string();
-      convertOne(run, shown, (fs::path(out_dir) / (prefix + fs::path(run).stem().string() + ".log")).string(),
-                 options);
-    }
-  }
+  for (const PlannedRun& p : plan) convertOne(p.run, p.shown, p.log, options);
 }
 
 void runImport(const ImportCliOptions& o) {
@@ -161,8 +191,10 @@ void runImport(const ImportCliOptions& o) {
         throw std::runtime_error(fmt::format("{}: no such archive", o.input));
       const TempDir tmp;
       extractArchive(o.input, tmp.path());
+      refuseNonRegularEntries(tmp.path(), o.input + ":");
       convertFolders(foldersWithRuns(tmp.path()), o.output, options, o.input, tmp.path(), o.input + ":");
     } else if (fs::is_directory(o.input)) {
+      refuseNonRegularEntries(o.input, (fs::path(o.input) / "").string());
       convertFolders(foldersWithRuns(o.input), o.output, options, o.input, o.input,
                      (fs::path(o.input) / "").string());
     } else {

@@ -15,6 +15,7 @@
 #include <fmt/format.h>
 
 #include "drivers/candump_log.hpp"
+#include "drivers/output_file.hpp"
 #include "drivers/protocol.hpp"
 
 namespace gripforce::cli::mrdlab {
@@ -30,12 +31,6 @@ std::string_view trim(std::string_view s) {
 [[noreturn]] void failAt(const std::string& path, std::size_t line, const std::string& message) {
   throw std::runtime_error(fmt::format("{}:{}: {}", path, line, message));
 }
-
-struct FileCloser {
-  void operator()(std::FILE* f) const {
-    if (f != nullptr) std::fclose(f);
-  }
-};
 
 }  // namespace
 
@@ -96,7 +91,8 @@ std::vector<std::string> listRuns(const std::string& folder) {
   std::vector<std::string> runs;
   std::error_code ec;
   for (const auto& entry : std::filesystem::directory_iterator(folder, ec)) {
-    if (!entry.is_regular_file()) continue;
+    std::error_code entry_ec;  // a link is never followed: its own status, not its target's
+    if (!std::filesystem::is_regular_file(entry.symlink_status(entry_ec))) continue;
     const std::string name = entry.path().filename().string();
     const std::size_t dot = name.rfind('.');
     if (dot == std::string::npos || dot == 0) continue;
@@ -126,15 +122,18 @@ Converted convert(const Row& row, const ImportOptions& o) {
 
 ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::string& log_path) {
   if (!(o.lever_arm_m > 0.0)) throw std::runtime_error("lever arm must be positive");
-  drv::CandumpWriter log;
-  if (!log.open(log_path)) throw std::runtime_error(log.error());
-  const std::string csv_path = log_path + ".truth.csv";
-  std::unique_ptr<std::FILE, FileCloser> csv(std::fopen(csv_path.c_str(), "w"));
-  if (!csv) throw std::runtime_error(fmt::format("{}: cannot create", csv_path));
-  std::fputs(
-      "time_s,seq,q_m_jaw_l_rad,tau_jaw_l_nm,tau_current_nm,tau_command_nm,tau_sensor_nm,jaw_l_rad,"
-      "jaw_torque_nm,force_true_l_n,force_true_r_n,load_command_a\n",
-      csv.get());
+  // Both files appear together or not at all; an old log and CSV stay as they were until then.
+  drv::OutputFile log;
+  drv::OutputFile csv;
+  const auto check = [](bool ok, const drv::OutputFile& f) {
+    if (!ok) throw std::runtime_error(f.error());
+  };
+  check(log.open(log_path), log);
+  check(csv.open(log_path + ".truth.csv"), csv);
+  check(
+      csv.write("time_s,seq,q_m_jaw_l_rad,tau_jaw_l_nm,tau_current_nm,tau_command_nm,tau_sensor_nm,jaw_l_rad,"
+                "jaw_torque_nm,force_true_l_n,force_true_r_n,load_command_a\n"),
+      csv);
   const drv::Codec codec;
   const std::size_t jaw_motor = codec.config().instrument.jaw_motor[0];
   ImportStats stats;
@@ -183,24 +182,20 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
       ++stats.out_of_range;
       continue;
     }
-    for (const drv::CanFrame& frame : frames) {
-      if (!log.write(frame, o.interface_name)) {
-        throw std::runtime_error(log.error().empty() ? fmt::format("{}: cannot write a frame", log_path)
-                                                     : log.error());
-      }
-    }
+    for (const drv::CanFrame& frame : frames) check(drv::writeCandumpLine(log, frame, o.interface_name), log);
     // force_true_r_n is NaN: the bench has no right jaw, and a 0 would read as a measured zero force.
-    std::fprintf(csv.get(), "%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,nan,%.9g\n", row.time_s,
-                 static_cast<unsigned>(sequence), c.motor_position_rad, c.motor_torque_nm, c.surrogates_nm[0],
-                 c.surrogates_nm[1], c.surrogates_nm[2], c.jaw_rad, c.jaw_torque_nm, c.force_n,
-                 row.load_command_a);
+    check(csv.print("%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,nan,%.9g\n", row.time_s,
+                    static_cast<unsigned>(sequence), c.motor_position_rad, c.motor_torque_nm,
+                    c.surrogates_nm[0], c.surrogates_nm[1], c.surrogates_nm[2], c.jaw_rad, c.jaw_torque_nm,
+                    c.force_n, row.load_command_a),
+          csv);
     ++stats.cycles;
     stats.frames += drv::kMotorCount + 1;
   }
-  if (!log.close()) throw std::runtime_error(log.error());
-  if (std::ferror(csv.get()) != 0 || std::fclose(csv.release()) != 0) {
-    throw std::runtime_error(fmt::format("{}: write failed", csv_path));
-  }
+  check(log.sync(), log);
+  check(csv.sync(), csv);
+  check(log.commit(), log);
+  check(csv.commit(), csv);
   return stats;
 }
 

@@ -43,7 +43,8 @@ struct Run {
 /// "archive.tar.xz:folder/23.TXT" for a run extracted to a temporary directory.
 [[nodiscard]] Run readRun(const std::string& path, const std::string& display_name = {});
 
-/// The runs of a folder: files named like the dataset's runs (digits + ".TXT", any case), sorted by name.
+/// The runs of a folder: regular files (never a symbolic link) named like the dataset's runs (digits +
+/// ".TXT", any case), sorted by name.
 [[nodiscard]] std::vector<std::string> listRuns(const std::string& folder);
 
 enum class TorqueSurrogate : std::uint8_t {
@@ -84,7 +85,9 @@ struct ImportStats {
 };
 
 /// Converts a run to a candump log (default protocol) at log_path and its truth CSV at log_path.truth.csv.
-/// Throws std::runtime_error naming the file (and line, for a value that does not fit its protocol field).
+/// Both replace older files together or not at all (drv::OutputFile): on any error the old ones are
+/// untouched. Throws std::runtime_error naming the file (and line, for a value that does not fit its protocol
+/// field).
 ImportStats writeRunLog(const Run& run, const ImportOptions& options, const std::string& log_path);
 
 }  // namespace gripforce::cli::mrdlab
