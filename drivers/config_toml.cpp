@@ -3,8 +3,10 @@
 
 #include <toml++/toml.h>
 #include <algorithm>
+#include <cstddef>
 #include <fstream>
 #include <sstream>
+#include <string>
 
 namespace gripforce::drv {
 
@@ -21,9 +23,81 @@ std::string position(const std::string& path, const toml::source_region& src) {
   if (src.begin.line > 0) out << ':' << src.begin.line << ':' << src.begin.column;
   return out.str();
 }
+/// toml++ 3.3.0 (Debian 12) reaches TOML_UNREACHABLE, undefined behaviour (an abort under UBSan), when it
+/// tests a non-ASCII character for whitespace: U+00A1..U+0499, U+2FEE..U+33E7 and U+FAE6..U+FEFE, less the
+/// real spaces, fall into the default of a switch in is_non_ascii_horizontal_whitespace (upstream issue 295,
+/// fixed after 3.3.0). It tests for whitespace outside strings and comments (`ki² = 1`, `a = 1²`) and, in
+/// a multi-line basic string, after a backslash (`"""\²"""`) and after a line-ending backslash. TOML 1.0
+/// allows non-ASCII characters only in strings and comments, so refusing them at those places first refuses
+/// no valid document. Throws ConfigError "path:line:column: ..." (column in characters, as toml++ counts).
+void refuseCharactersTomlppCannotTest(std::string_view text, const std::string& path) {
+  std::size_t line = 1;
+  std::size_t line_start = 0;
+  const auto refuse = [&](std::size_t at, const char* where) {
+    std::size_t column = 1;
+    for (std::size_t k = line_start; k < at; ++k)
+      column += (static_cast<unsigned char>(text[k]) & 0xC0) != 0x80;
+    throw ConfigError(path + ":" + std::to_string(line) + ":" + std::to_string(column) +
+                      ": a non-ASCII character " + where +
+                      " (TOML allows them only inside strings and comments)");
+  };
+  const auto at = [&](std::size_t k) { return k < text.size() ? text[k] : '\0'; };
+  const auto high = [&](std::size_t k) { return (static_cast<unsigned char>(at(k)) & 0x80) != 0; };
+  const auto newline = [&](std::size_t k) {
+    ++line;
+    line_start = k + 1;
+  };
+  std::size_t i = 0;
+  while (i < text.size()) {
+    const char c = text[i];
+    if (c == '\n') {
+      newline(i);
+      ++i;
+    } else if (c == '#') {  // a comment, to the end of the line
+      while (i < text.size() && text[i] != '\n') ++i;
+    } else if (c == '"' || c == '\'') {
+      const bool multi = at(i + 1) == c && at(i + 2) == c;
+      const bool basic = c == '"';
+      i += multi ? 3 : 1;
+      while (i < text.size()) {
+        const char d = text[i];
+        if (d == '\n') {
+          newline(i);
+          ++i;
+          if (!multi) break;  // an unterminated string: toml++ reports it
+        } else if (basic && d == '\\') {
+          ++i;
+          if (multi && high(i)) refuse(i, "right after a backslash");
+          if (multi && (at(i) == ' ' || at(i) == '\t' || at(i) == '\r' || at(i) == '\n')) {
+            while (at(i) == ' ' || at(i) == '\t' || at(i) == '\r' || at(i) == '\n') {
+              if (at(i) == '\n') newline(i);
+              ++i;
+            }
+            if (high(i)) refuse(i, "after a line-ending backslash");
+          } else if (i < text.size()) {
+            if (text[i] == '\n') newline(i);
+            ++i;
+          }
+        } else if (d == c && (!multi || (at(i + 1) == c && at(i + 2) == c))) {
+          i += multi ? 3 : 1;
+          for (int extra = 0; multi && extra < 2 && at(i) == c; ++extra) ++i;  // `""""` ends with a quote
+          break;
+        } else {
+          ++i;
+        }
+      }
+    } else if ((static_cast<unsigned char>(c) & 0x80) != 0) {
+      refuse(i, "outside a string or comment");
+    } else {
+      ++i;
+    }
+  }
+}
+
 }  // namespace
 
 ConfigTable ConfigTable::parseText(std::string_view text, const std::string& path) {
+  refuseCharactersTomlppCannotTest(text, path);
   auto doc = std::make_shared<Doc>();
   try {
     doc->root = toml::parse(text, path);

@@ -111,6 +111,36 @@ TEST(ConfigTable, syntaxErrorNamesLine) {
   EXPECT_NE(e.find("test.toml:2:"), std::string::npos) << e;
 }
 
+// toml++ 3.3.0 reaches TOML_UNREACHABLE (an abort under UBSan) testing these for whitespace (upstream issue
+// 295); each must be a clean error at the right place, and non-ASCII text where TOML allows it must parse.
+TEST(ConfigTable, nonAsciiCharacterWhereTomlppWouldReachUnreachableIsACleanError) {
+  const struct {
+    const char* text;
+    const char* where;
+  } cases[] = {
+      {"ki\u00b2 = 1\n", "test.toml:1:3: a non-ASCII character outside a string or comment"},
+      {"[t]\na = 1\u00b2\n", "test.toml:2:6: a non-ASCII character outside a string or comment"},
+      {"a = \"\"\"x\\\u00b2\"\"\"\n", "test.toml:1:10: a non-ASCII character right after a backslash"},
+      {"a = \"\"\"x\\\n  \u00e9\"\"\"\n",
+       "test.toml:2:3: a non-ASCII character after a line-ending backslash"},
+      {"\u3001 = 1\n", "test.toml:1:1: a non-ASCII character outside a string or comment"},
+  };
+  for (const auto& c : cases) {
+    const std::string e = configErrorOf([&] { (void)ConfigTable::parseText(c.text, "test.toml"); });
+    EXPECT_NE(e.find(c.where), std::string::npos) << c.text << " -> " << e;
+  }
+  // Where TOML allows them (strings of every kind, quoted keys, comments), and quotes inside strings that do
+  // not end them: parsed as before.
+  const std::string ok =
+      "# \u00b5s and N\u00b7m\n"
+      "a = \"\u00b2 \\\" \u00e9\"  # \u00b2\n"
+      "b = '\u00b2'\n"
+      "c = \"\"\"\u00b2\"\" \u00b2\"\"\"\"\n"
+      "d = '''\u00b2\\'''\n"
+      "\"k\u00b2\" = 1\n";
+  EXPECT_EQ(configErrorOf([&] { (void)ConfigTable::parseText(ok, "test.toml"); }), "");
+}
+
 TEST(ConfigTable, missingFileIsAClearError) {
   const std::string e = configErrorOf([] { (void)ConfigTable::parseFile("/nonexistent/gripforced.toml"); });
   EXPECT_NE(e.find("/nonexistent/gripforced.toml: cannot open"), std::string::npos) << e;
