@@ -131,6 +131,8 @@ set_tests_properties(rt_loop PROPERTIES FIXTURES_REQUIRED daemon_data LABELS "vc
 # --- files the CLI writes: whole or not at all (drivers/output_file.hpp) ---------------------------------------
 add_test(NAME cli_output_files COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_output_files_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(cli_output_files PROPERTIES LABELS unit TIMEOUT 120)
+add_test(NAME predict_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/predict_cli_test.sh $<TARGET_FILE:gripforce>)
+set_tests_properties(predict_cli PROPERTIES LABELS unit TIMEOUT 120)
 
 # --- gripforce eval over every estimator -------------------------------------------------------------------------
 add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimators_test.sh $<TARGET_FILE:gripforce>

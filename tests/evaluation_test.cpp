@@ -152,6 +152,25 @@ TEST(ReplayOffline, runsTheDaemonCycleCodeOverALog) {
   EXPECT_NEAR(rows[4].jaw[1].force_n, 0.4, 1e-9);
 }
 
+TEST(ReplayOffline, logTimeBeyondTheNanosecondClockIsAnErrorNotAnOverflow) {
+  drv::Codec codec;
+  drv::CanFrame f;
+  (void)codec.encodeMotor({0, 0.1, 0.0, 1, 1}, f);
+  f.time_us = 9'300'000'000'000'000;  // 9.3e9 s: time_us * 1000 would overflow int64 (UBSan: signed overflow)
+  PositionEstimator e;
+  try {
+    (void)cli::replayOffline({record(f)}, daemon::DaemonConfig{}, &e);
+    ADD_FAILURE() << "no exception";
+  } catch (const std::runtime_error& err) {
+    EXPECT_NE(
+        std::string(err.what()).find("a frame at log time 9.3e+09 s: beyond the offline replay's clock"),
+        std::string::npos)
+        << err.what();
+  }
+  f.time_us = cli::kMaxReplayTimeUs;  // the last accepted time replays
+  EXPECT_EQ(cli::replayOffline({record(f)}, daemon::DaemonConfig{}, &e).size(), 1u);
+}
+
 TEST(ReadTruthCsv, readsTheSimulatorColumnsAndNamesBadLines) {
   const std::string path = testing::TempDir() + "/truth_" + std::to_string(::getpid()) + ".csv";
   {

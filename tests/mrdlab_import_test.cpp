@@ -390,3 +390,17 @@ TEST(MrdlabImport, failedWriteKeepsTheOldLogAndCsv) {
   EXPECT_EQ(line, "old csv");
   EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator{}), 3);  // no temporary
 }
+
+TEST(MrdlabImport, timeBeyondTheLogClockIsAnErrorNamingTheLineNotAnOverflow) {
+  TempDir dir;
+  // 1e13 s: start + time in µs would overflow int64 (UBSan: signed overflow in writeRunLog).
+  writeFile(dir.file("01.TXT"), kHeader + "0.000,1,1,0.1,1,1,0.4,0.1,1,0\n1e13,1,1,0.1,1,1,0.4,0.1,1,0\n");
+  try {
+    (void)mrdlab::writeRunLog(mrdlab::readRun(dir.file("01.TXT")), {}, dir.file("o.log"));
+    ADD_FAILURE() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("01.TXT:5: time 1e+13 s is outside 0 .. "), std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir.file("o.log")));
+}

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <array>
 #include <cctype>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -38,9 +37,9 @@ bool parseRow(const std::string& line, std::vector<double>& out) {
     field.erase(0, lead);
     if (field.empty()) return false;
     char* end = nullptr;
-    errno = 0;
     const double v = std::strtod(field.c_str(), &end);
-    if (end != field.c_str() + field.size() || errno == ERANGE || !std::isfinite(v)) return false;
+    // ERANGE alone is an underflow to a subnormal or zero: a valid, tiny input. Overflow gives inf.
+    if (end != field.c_str() + field.size() || !std::isfinite(v)) return false;
     out.push_back(v);
     if (comma == std::string::npos) return true;
     pos = comma + 1;

@@ -39,6 +39,13 @@ std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& re
   engine.setEstimator(estimator);
   std::vector<EstimateRow> out;
   for (const drv::CandumpRecord& r : records) {
+    if (r.frame.time_us < 0 || r.frame.time_us > kMaxReplayTimeUs) {
+      throw std::runtime_error(fmt::format(
+          "a frame at log time {:.6g} s: beyond the offline replay's clock (64-bit nanoseconds, at most "
+          "{:.6g} s); "
+          "move the log with 'gripforce retime --start-s'",
+          static_cast<double>(r.frame.time_us) * 1e-6, static_cast<double>(kMaxReplayTimeUs) * 1e-6));
+    }
     if (engine.onFrame(r.frame, r.frame.time_us * 1000) != daemon::rt::CycleEvent::kNone)
       out.push_back(rowOf(engine.outbox().frames, engine.codec(), r.frame.time_us));
   }

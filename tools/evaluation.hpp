@@ -24,9 +24,13 @@ struct EstimateRow {
   std::array<drv::CanFrame, drv::kJawCount> frames{};    ///< as sent (0x210, 0x211)
 };
 
+/// Latest log time replayOffline accepts: the engine's clock is int64 nanoseconds, and its deadlines lie up
+/// to an hour beyond the last frame (≈ 9.2e9 s since the epoch, the year 2262) [µs].
+inline constexpr std::int64_t kMaxReplayTimeUs = INT64_MAX / 1000 - std::int64_t{3'600'000'000};
+
 /// Runs `estimator` (nullptr = none: degraded outputs) over the frames of `records` with the daemon's
 /// CycleEngine, the log's timestamps standing in for the clock. Byte 7 (latency) and flag bit5 (overrun) are
-/// 0.
+/// 0. Throws std::runtime_error for a frame after kMaxReplayTimeUs.
 [[nodiscard]] std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& records,
                                                      const daemon::DaemonConfig& config,
                                                      est::Estimator* estimator);

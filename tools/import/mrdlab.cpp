@@ -17,6 +17,7 @@
 #include "drivers/candump_log.hpp"
 #include "drivers/output_file.hpp"
 #include "drivers/protocol.hpp"
+#include "tools/evaluation.hpp"
 
 namespace gripforce::cli::mrdlab {
 
@@ -122,6 +123,9 @@ Converted convert(const Row& row, const ImportOptions& o) {
 
 ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::string& log_path) {
   if (!(o.lever_arm_m > 0.0)) throw std::runtime_error("lever arm must be positive");
+  if (o.start_time_us < 0 || o.start_time_us > kMaxReplayTimeUs)
+    throw std::runtime_error(
+        fmt::format("start time {} us is outside 0 .. {} us", o.start_time_us, kMaxReplayTimeUs));
   // Both files appear together or not at all; an old log and CSV stay as they were until then.
   drv::OutputFile log;
   drv::OutputFile csv;
@@ -141,6 +145,14 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
   for (std::size_t i = 0; i < run.rows.size(); ++i) {
     const Row& row = run.rows[i];
     const Converted c = convert(row, o);
+    // A log time the offline tools can hold (int64 µs in the log, ns in the replay), checked in double
+    // before any integer arithmetic so that no time overflows.
+    const double t0_exact_us = static_cast<double>(o.start_time_us) + row.time_s * 1e6;
+    if (!(row.time_s >= 0.0) || !(t0_exact_us <= static_cast<double>(kMaxReplayTimeUs))) {
+      failAt(run.path, run.line_of_row[i],
+             fmt::format("time {:.6g} s is outside 0 .. {:.6g} s after the log start (--start-time-s)",
+                         row.time_s, static_cast<double>(kMaxReplayTimeUs - o.start_time_us) * 1e-6));
+    }
     // The bench's own clock gives the cycle: a lost sample shows as a sequence gap, never as shifted time.
     const std::int64_t cycle = std::llround(row.time_s * 1000.0);
     if (cycle <= previous_cycle) {
