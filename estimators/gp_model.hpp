@@ -25,6 +25,10 @@ inline constexpr std::size_t kGpMaxDims = 4;
 /// Probe inputs stored per jaw and recomputed at load.
 inline constexpr std::size_t kGpMaxProbes = 16;
 static_assert(kGpMaxPoints >= 1024, "docs promise at least 1024 training points per jaw");
+/// Largest |cable coupling| a model may store (training refuses more, the loader rejects more) [rad/rad].
+inline constexpr double kGpMaxCouplingRadRad = 10.0;
+/// Largest OOD range margin, as a fraction of the training range (training and loader alike).
+inline constexpr double kGpMaxRangeMargin = 10.0;
 
 using GpVector = std::array<double, kGpMaxDims>;  ///< one input vector; entries past dims() are unused
 

@@ -273,13 +273,19 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
   if (f.instrument.jaw_motor[0] >= kMotors || f.instrument.jaw_motor[1] >= kMotors ||
       f.instrument.wrist_motor >= kMotors || f.instrument.jaw_motor[0] == f.instrument.jaw_motor[1])
     return fail(error, "motor indices out of range or both jaws on one motor");
+  if (f.instrument.wrist_motor == f.instrument.jaw_motor[0] ||
+      f.instrument.wrist_motor == f.instrument.jaw_motor[1])
+    return fail(error, "the wrist motor is also a jaw motor");  // as [protocol] refuses it
   f.coupling_rad_rad[0] = r.f64();
   f.coupling_rad_rad[1] = r.f64();
   f.velocity.sample_period_s = r.f64();
   f.velocity.accel_noise_rad_s2 = r.f64();
   f.velocity.position_noise_rad = r.f64();
-  if (!finite(f.coupling_rad_rad[0]) || !finite(f.coupling_rad_rad[1]))
-    return fail(error, "coupling coefficient not finite");
+  for (const double c : f.coupling_rad_rad) {
+    if (!(std::fabs(c) <= kGpMaxCouplingRadRad))  // NaN fails too
+      return fail(error, "coupling coefficient " + std::to_string(c) + " outside ±" +
+                             std::to_string(kGpMaxCouplingRadRad) + " rad/rad (or not finite)");
+  }
   if (!(f.velocity.sample_period_s > 0.0 && finite(f.velocity.sample_period_s)) ||
       !(f.velocity.accel_noise_rad_s2 > 0.0 && finite(f.velocity.accel_noise_rad_s2)) ||
       !(f.velocity.position_noise_rad > 0.0 && finite(f.velocity.position_noise_rad)))
@@ -319,6 +325,9 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
       return fail(error, jaw + "truncated training arrays");
     if (!finite(jm.log_marginal_likelihood) || !finite(jm.train_rmse_n))
       return fail(error, jaw + "non-finite likelihood or RMSE");
+    if (!(jm.range_margin >= 0.0 && jm.range_margin <= kGpMaxRangeMargin))
+      return fail(error, jaw + "range margin " + std::to_string(jm.range_margin) + " outside 0.." +
+                             std::to_string(kGpMaxRangeMargin) + " (fraction of the training range)");
     jm.probes.resize(probes);
     for (GpProbe& q : jm.probes) {
       for (std::size_t k = 0; k < d; ++k) q.input[k] = r.f64();

@@ -217,6 +217,41 @@ TEST(GpModelFormat, nonFiniteOrInconsistentNumbersAreRejected) {
   EXPECT_FALSE(parses(c));
 }
 
+// Fields the checksum does not make plausible: every one in the range the config and the trainer allow.
+TEST(GpModelFormat, fieldsBeyondTheirRangeAreRejectedEvenWithAValidChecksum) {
+  const est::GpModel m = makeModel();
+  const auto b = est::serialiseGpModel(m);
+  const std::size_t d = m.features.dims();
+  const std::size_t margin = jawOffset(m) + 8 + 8 * (5 * d + 4);  // left jaw's range_margin
+  struct Case {
+    std::size_t at;
+    double value;
+    const char* why;
+  };
+  for (const Case& k : {Case{24, 1e300, "coupling coefficient"}, Case{32, -10.5, "coupling coefficient"},
+                        Case{margin, 1e300, "range margin"}, Case{margin, 10.5, "range margin"},
+                        Case{margin, -0.1, "range margin"}}) {
+    auto c = b;
+    putF64(c, k.at, k.value);
+    resealCrc(c);
+    std::string why;
+    EXPECT_FALSE(parses(c, &why)) << k.why << " " << k.value;
+    EXPECT_NE(why.find(k.why), std::string::npos) << why;
+  }
+  for (const double ok : {10.0, -10.0}) {  // the limits themselves are allowed
+    auto c = b;
+    putF64(c, 24, ok);
+    resealCrc(c);
+    EXPECT_TRUE(parses(c)) << ok;
+  }
+  auto c = b;
+  c[20] = c[18];  // wrist motor = left jaw motor
+  resealCrc(c);
+  std::string why;
+  EXPECT_FALSE(parses(c, &why));
+  EXPECT_NE(why.find("the wrist motor is also a jaw motor"), std::string::npos) << why;
+}
+
 TEST(GpModelFormat, randomGarbageNeverParses) {
   std::mt19937_64 rng(7);
   const auto good = est::serialiseGpModel(makeModel(est::EstimatorKind::kGp2, 6));

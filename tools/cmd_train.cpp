@@ -108,9 +108,9 @@ class TrainConsole {
     } catch (const std::exception&) {
       used = 0;
     }
-    if (used != o.coupling.size() || !std::isfinite(to.coupling_rad_rad)) {
-      std::fprintf(stderr, "train: --coupling must be none, fit or a number [rad/rad], not '%s'\n",
-                   o.coupling.c_str());
+    if (used != o.coupling.size() || !(std::fabs(to.coupling_rad_rad) <= est::kGpMaxCouplingRadRad)) {
+      std::fprintf(stderr, "train: --coupling must be none, fit or a number in [-%g, %g] rad/rad, not '%s'\n",
+                   est::kGpMaxCouplingRadRad, est::kGpMaxCouplingRadRad, o.coupling.c_str());
       return false;
     }
     to.coupling = CouplingMode::kFixed;
@@ -211,7 +211,7 @@ void addTrainCommand(CLI::App& app) {
   cmd->add_option("--seed", opts->seed, "seed of the random restarts")->capture_default_str();
   cmd->add_option("--range-margin", opts->range_margin,
                   "out-of-distribution margin beyond the training range, fraction of the range")
-      ->check(CLI::Range(0.0, 10.0))
+      ->check(CLI::Range(0.0, est::kGpMaxRangeMargin))
       ->capture_default_str();
   cmd->add_option("--ood-sigma-fraction", opts->ood_sigma_fraction,
                   "out-of-distribution if the latent sigma exceeds this fraction of the prior sigma")
