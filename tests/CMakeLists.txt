@@ -133,6 +133,8 @@ add_test(NAME cli_output_files COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_output_fi
 set_tests_properties(cli_output_files PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME predict_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/predict_cli_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(predict_cli PROPERTIES LABELS unit TIMEOUT 120)
+add_test(NAME inspect_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inspect_cli_test.sh $<TARGET_FILE:gripforce>)
+set_tests_properties(inspect_cli PROPERTIES LABELS unit TIMEOUT 120)
 
 # --- gripforce eval over every estimator -------------------------------------------------------------------------
 add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimators_test.sh $<TARGET_FILE:gripforce>

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: MIT
 // gripforce inspect: every stored field of a frozen GP model, as text or JSON.
+#include <algorithm>
 #include <cstdio>
 #include <ctime>
 #include <string>
@@ -26,18 +27,73 @@ std::string inputName(const est::GpFeatureConfig& f, std::size_t k) {
   return "q_wrist_rad";
 }
 
+/// Length of the well-formed UTF-8 sequence at s[i] (1..4), or 0 if the bytes there are not one (a stray
+/// continuation, an overlong form, a surrogate, beyond U+10FFFF, truncated).
+std::size_t utf8Length(const std::string& s, std::size_t i) {
+  const auto b = [&](std::size_t k) { return k < s.size() ? static_cast<unsigned char>(s[k]) : 0u; };
+  const unsigned c = b(i);
+  const auto cont = [&](std::size_t k) { return (b(k) & 0xC0u) == 0x80u; };
+  if (c < 0x80) return 1;
+  if (c >= 0xC2 && c <= 0xDF) return cont(i + 1) ? 2 : 0;
+  if (c >= 0xE0 && c <= 0xEF) {
+    const unsigned c1 = b(i + 1);
+    if ((c == 0xE0 && c1 < 0xA0) || (c == 0xED && c1 > 0x9F)) return 0;  // overlong, surrogate
+    return cont(i + 1) && cont(i + 2) ? 3 : 0;
+  }
+  if (c >= 0xF0 && c <= 0xF4) {
+    const unsigned c1 = b(i + 1);
+    if ((c == 0xF0 && c1 < 0x90) || (c == 0xF4 && c1 > 0x8F)) return 0;  // overlong, beyond U+10FFFF
+    return cont(i + 1) && cont(i + 2) && cont(i + 3) ? 4 : 0;
+  }
+  return 0;
+}
+
+/// A C0/C1 control character or DEL: a terminal may act on it (escape sequences in a crafted model).
+bool isControl(const std::string& s, std::size_t i, std::size_t len) {
+  const auto c = static_cast<unsigned char>(s[i]);
+  if (len == 1) return c < 0x20 || c == 0x7F;
+  return len == 2 && c == 0xC2 && static_cast<unsigned char>(s[i + 1]) <= 0x9F;  // U+0080..U+009F
+}
+
+/// A provenance string for the terminal: controls and invalid bytes as \xNN, a backslash doubled.
+std::string printable(const std::string& s) {
+  std::string o;
+  for (std::size_t i = 0; i < s.size();) {
+    const std::size_t len = utf8Length(s, i);
+    if (len == 0 || isControl(s, i, len)) {
+      for (std::size_t k = 0; k < std::max<std::size_t>(len, 1); ++k) {
+        char buf[8];
+        std::snprintf(buf, sizeof buf, "\\x%02X", static_cast<unsigned char>(s[i + k]));
+        o += buf;
+      }
+      i += std::max<std::size_t>(len, 1);
+      continue;
+    }
+    if (s[i] == '\\') o += '\\';
+    o.append(s, i, len);
+    i += len;
+  }
+  return o;
+}
+
+/// A JSON string: valid UTF-8 whatever the bytes (an invalid byte becomes U+FFFD), controls escaped.
 std::string jsonString(const std::string& s) {
   std::string o = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') {
-      o += '\\';
-      o += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
+  for (std::size_t i = 0; i < s.size();) {
+    const std::size_t len = utf8Length(s, i);
+    if (len == 0) {
+      o += "\\ufffd";
+      ++i;
+    } else if (isControl(s, i, len)) {
       char buf[8];
-      std::snprintf(buf, sizeof buf, "\\u%04x", c);
+      const unsigned cp = len == 1 ? static_cast<unsigned char>(s[i]) : static_cast<unsigned char>(s[i + 1]);
+      std::snprintf(buf, sizeof buf, "\\u%04x", cp);
       o += buf;
+      i += len;
     } else {
-      o += c;
+      if (s[i] == '"' || s[i] == '\\') o += '\\';
+      o.append(s, i, len);
+      i += len;
     }
   }
   return o + "\"";
@@ -78,8 +134,8 @@ void printText(const est::GpModel& model, const std::string& path, std::size_t b
   if (gmtime_r(&t, &tm)) std::strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", &tm);
   std::printf("created:          %s (%lld)\n", when, static_cast<long long>(p.created_unix_s));
   std::printf("tool version:     %s\ninstrument:       %s\nsource:           %s\nsource sha256:    %s\n",
-              p.tool_version.c_str(), p.instrument.c_str(), p.source_name.c_str(),
-              toHex(p.source_sha256).c_str());
+              printable(p.tool_version).c_str(), printable(p.instrument).c_str(),
+              printable(p.source_name).c_str(), toHex(p.source_sha256).c_str());
   const char* names[] = {"left", "right"};
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     const auto& m = model.jaws[j];

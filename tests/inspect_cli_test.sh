@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: MIT
+# `gripforce inspect` on a model whose provenance holds terminal escapes and bytes that are not UTF-8 (the
+# trainer stores --instrument as given; a crafted file can hold anything): the text output carries no control
+# byte (shown as \xNN), and --json is valid UTF-8 JSON (an invalid byte becomes U+FFFD, controls \u00NN).
+#   tests/inspect_cli_test.sh GRIPFORCE_BINARY
+set -uo pipefail
+gripforce=$1
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail=0
+bad() { echo "FAIL: $*"; fail=1; }
+"$gripforce" sim --duration-s 2 --seed 3 -o "$work/in.log" >/dev/null || { echo "FAIL: sim setup"; exit 1; }
+instrument=$'grip\e[2J\e]0;owned\a\xff\xc2\x9b\\é'
+"$gripforce" train "$work/in.log" --estimator gp2 --hyper paper --max-points 50 -q --instrument "$instrument" \
+  -o "$work/m.gpm" >/dev/null || { echo "FAIL: train setup"; exit 1; }
+
+"$gripforce" inspect "$work/m.gpm" >"$work/text" || bad "inspect exited non-zero"
+if LC_ALL=C grep -q $'[\x01-\x08\x0b-\x1f\x7f]' "$work/text"; then bad "inspect printed a control byte"; fi
+LC_ALL=C grep -qF 'instrument:       grip\x1B[2J\x1B]0;owned\x07\xFF\xC2\x9B\\é' "$work/text" ||
+  bad "instrument not shown escaped: $(grep instrument: "$work/text" | od -c | head -3)"
+
+"$gripforce" inspect --json "$work/m.gpm" >"$work/json" || bad "inspect --json exited non-zero"
+/usr/bin/python3 - "$work/json" <<'PY' || bad "inspect --json: not valid UTF-8 JSON with the instrument kept"
+import json, sys
+raw = open(sys.argv[1], "rb").read()
+doc = json.loads(raw.decode("utf-8"))  # strict: an invalid byte raises
+want = "grip\x1b[2J\x1b]0;owned\x07\ufffd\u009b\\\u00e9"
+got = doc["provenance"]["instrument"]
+if got != want:
+    sys.exit(f"instrument {got!r}, want {want!r}")
+if any(b < 0x20 and b not in (0x0a,) for b in raw):
+    sys.exit("a raw control byte in the JSON")
+PY
+[ "$fail" -eq 0 ] && echo "PASS: inspect escapes provenance"
+exit "$fail"
