@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-# The only code that touches sockets, netlink, files of frames, and the reading of frozen model files.
+# The only code that touches sockets, netlink, files of frames, the reading of frozen model files, and the
+# writing of output files whole or not at all (output_file).
 add_library(gripforce_drivers STATIC
   can_error.cpp
   can_socket.cpp

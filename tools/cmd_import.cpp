@@ -221,7 +221,7 @@ void addImportCommand(CLI::App& app) {
   cmd->add_option(
          "input", opts->input,
          "A run file (XY.TXT), a folder of runs, or a .tar.xz archive of folders (extracted to a temporary "
-         "directory)")
+         "directory; a symbolic link or other non-regular file inside is refused)")
       ->required();
   cmd->add_option(
          "-o,--output", opts->output,
