@@ -8,16 +8,9 @@
 # (`import` is tested in tests/mrdlab_import_test.cpp.)
 #   tests/cli_output_files_test.sh GRIPFORCE_BINARY
 set -uo pipefail
-gripforce=$1
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-bad() { echo "FAIL: $*"; fail=1; }
-
-# Inputs, written without limits.
-"$gripforce" sim --duration-s 2 --seed 3 -o "$work/in.log" >/dev/null || { echo "FAIL: sim setup"; exit 1; }
-"$gripforce" train "$work/in.log" --estimator gp2 --hyper paper --max-points 100 -q -o "$work/m.gpm" \
-  >/dev/null || { echo "FAIL: train setup"; exit 1; }
+# shellcheck source=tests/support/cli_test.sh
+. "$(dirname "$0")/support/cli_test.sh"
+trainModel "$work/m.gpm" --max-points 100
 
 # full_disk KIB FILE... -- CMD...: CMD with a file-size limit of KIB KiB must exit 2, name the first FILE with
 # "write failed" or "fsync", and leave every FILE as it was (each holds "old <name>" first) with no temporary.
@@ -93,5 +86,4 @@ stdout_full "$gripforce" eval "$work/in.log" -m "$work/m.gpm"
 stdout_full "$gripforce" version
 stdout_full "$gripforce" predict "$work/m.gpm" --header </dev/null
 
-[ "$fail" -eq 0 ] && echo "PASS: cli output files"
-exit "$fail"
+finish "cli output files"

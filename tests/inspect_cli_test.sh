@@ -5,15 +5,10 @@
 # byte (shown as \xNN), and --json is valid UTF-8 JSON (an invalid byte becomes U+FFFD, controls \u00NN).
 #   tests/inspect_cli_test.sh GRIPFORCE_BINARY
 set -uo pipefail
-gripforce=$1
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-bad() { echo "FAIL: $*"; fail=1; }
-"$gripforce" sim --duration-s 2 --seed 3 -o "$work/in.log" >/dev/null || { echo "FAIL: sim setup"; exit 1; }
+# shellcheck source=tests/support/cli_test.sh
+. "$(dirname "$0")/support/cli_test.sh"
 instrument=$'grip\e[2J\e]0;owned\a\xff\xc2\x9b\\é'
-"$gripforce" train "$work/in.log" --estimator gp2 --hyper paper --max-points 50 -q --instrument "$instrument" \
-  -o "$work/m.gpm" >/dev/null || { echo "FAIL: train setup"; exit 1; }
+trainModel "$work/m.gpm" --max-points 50 --instrument "$instrument"
 
 "$gripforce" inspect "$work/m.gpm" >"$work/text" || bad "inspect exited non-zero"
 if LC_ALL=C grep -q $'[\x01-\x08\x0b-\x1f\x7f]' "$work/text"; then bad "inspect printed a control byte"; fi
@@ -32,5 +27,4 @@ if got != want:
 if any(b < 0x20 and b not in (0x0a,) for b in raw):
     sys.exit("a raw control byte in the JSON")
 PY
-[ "$fail" -eq 0 ] && echo "PASS: inspect escapes provenance"
-exit "$fail"
+finish "inspect escapes provenance"

@@ -4,15 +4,10 @@
 # and is predicted; an overflowing or non-numeric one is refused with exit 2 and the line named.
 #   tests/predict_cli_test.sh GRIPFORCE_BINARY
 set -uo pipefail
-gripforce=$1
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-bad() { echo "FAIL: $*"; fail=1; }
-"$gripforce" sim --duration-s 2 --seed 3 -o "$work/in.log" >/dev/null || { echo "FAIL: sim setup"; exit 1; }
+# shellcheck source=tests/support/cli_test.sh
+. "$(dirname "$0")/support/cli_test.sh"
 # No coupling compensation, no wrist input: four columns, q_m and tau per jaw.
-"$gripforce" train "$work/in.log" --estimator gp2 --hyper paper --coupling none --max-points 50 -q \
-  -o "$work/m.gpm" >/dev/null || { echo "FAIL: train setup"; exit 1; }
+trainModel "$work/m.gpm" --coupling none --max-points 50
 
 out=$(printf '4.9e-324,1e-310,-2.2e-308,0.01\n0.1,0.01,0.1,0.01\n' | "$gripforce" predict "$work/m.gpm" 2>&1)
 rc=$?
@@ -27,5 +22,4 @@ for row in '1e400,0,0,0' 'abc,0,0,0' '0,0,0'; do
   [ "$rc" -eq 2 ] || bad "'$row': exit $rc, want 2"
   case $err in *"stdin:2: expected 4 comma-separated finite numbers"*) ;; *) bad "'$row': message: $err" ;; esac
 done
-[ "$fail" -eq 0 ] && echo "PASS: predict inputs"
-exit "$fail"
+finish "predict inputs"
