@@ -5,7 +5,7 @@
 # `eval --write-csv` and `eval --write-forces` fail with exit 2 and a message naming the file, and the old
 # file is left byte for byte, with no temporary beside it; a symbolic link or device at the output path is
 # refused and left as it was; `predict`, `inspect` and `eval` fail when standard output cannot be written.
-# (`import` is tested in tests/mrdlab_import_test.cpp.)
+# `retime` refuses times beyond the offline clock. (`import` is tested in tests/mrdlab_import_test.cpp.)
 #   tests/cli_output_files_test.sh GRIPFORCE_BINARY
 set -uo pipefail
 # shellcheck source=tests/support/cli_test.sh
@@ -48,6 +48,15 @@ full_disk 64 "$work/f.log" -- "$gripforce" eval "$work/in.log" -m "$work/m.gpm" 
 "$gripforce" eval "$work/in.log" -m "$work/m.gpm" --write-csv "$work/e.csv" --write-forces "$work/f.log" \
   >/dev/null || bad "eval without a limit"
 head -1 "$work/e.csv" | grep -q '^time_us,' || bad "eval did not replace e.csv"
+
+# Far times are an error, never a signed overflow (UBSan): a start beyond the clock, a log pushed past it.
+"$gripforce" retime "$work/in.log" -o "$work/r2.log" --start-s 1e300 >/dev/null 2>&1
+[ $? -eq 2 ] || bad "retime --start-s 1e300: want exit 2"
+err=$("$gripforce" retime "$work/in.log" -o "$work/r2.log" --start-s 9223368436 --period-us 1000000 2>&1)
+rc=$?
+[ "$rc" -eq 2 ] || bad "retime past the clock: exit $rc, want 2"
+case $err in *"beyond the offline tools' clock"*) ;; *) bad "retime past the clock: message: $err" ;; esac
+[ ! -e "$work/r2.log" ] || bad "retime past the clock left r2.log"
 
 # A symbolic link at the output path: refused, the link and its target unchanged.
 echo precious >"$work/victim"

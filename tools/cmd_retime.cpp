@@ -11,6 +11,7 @@
 #include "drivers/output_file.hpp"
 #include "drivers/protocol.hpp"
 #include "tools/cli.hpp"
+#include "tools/evaluation.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -55,6 +56,15 @@ int runRetime(const RetimeOptions& o) {
     if (!is_motor && o.motor_only) continue;
     if (cycle < 0) continue;  // frames before the first cycle have no place
     drv::CanFrame f = r.frame;
+    // Checked in double first: a long log from a late start must be an error, not a signed overflow.
+    const double t_exact_us = static_cast<double>(start_us) + static_cast<double>(cycle) * o.period_us +
+                              static_cast<double>(in_cycle) * o.frame_spacing_us;
+    if (!(t_exact_us <= static_cast<double>(kMaxReplayTimeUs))) {
+      std::fprintf(
+          stderr, "retime: cycle %lld would be at %.6g s, beyond the offline tools' clock (%.6g s)\n",
+          static_cast<long long>(cycle), t_exact_us * 1e-6, static_cast<double>(kMaxReplayTimeUs) * 1e-6);
+      return kExitBadInput;
+    }
     f.time_us = start_us + cycle * o.period_us + in_cycle * o.frame_spacing_us;
     ++in_cycle;
     if (!drv::writeCandumpLine(out, f, r.ifaceName())) {
@@ -89,7 +99,8 @@ void addRetimeCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--motor-only", o->motor_only, "Keep only the motor frames (drop sensor and other frames)");
   cmd->add_option("--start-s", o->start_s,
-                  "Timestamp of the first cycle [s since the epoch]; default: as input");
+                  "Timestamp of the first cycle [s since the epoch]; default: as input")
+      ->check(CLI::Range(0.0, static_cast<double>(kMaxReplayTimeUs) * 1e-6));
   cmd->callback([o] {
     int rc = 0;
     try {
