@@ -61,7 +61,7 @@ int runRetime(const RetimeOptions& o) {
                               static_cast<double>(in_cycle) * o.frame_spacing_us;
     if (!(t_exact_us <= static_cast<double>(kMaxReplayTimeUs))) {
       std::fprintf(
-          stderr, "retime: cycle %lld would be at %.6g s, beyond the offline tools' clock (%.6g s)\n",
+          stderr, "retime: cycle %lld would be at %.3f s, beyond the offline tools' clock (%.3f s)\n",
           static_cast<long long>(cycle), t_exact_us * 1e-6, static_cast<double>(kMaxReplayTimeUs) * 1e-6);
       return kExitBadInput;
     }
