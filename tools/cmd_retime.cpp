@@ -8,8 +8,10 @@
 #include <string>
 
 #include "drivers/candump_log.hpp"
+#include "drivers/output_file.hpp"
 #include "drivers/protocol.hpp"
 #include "tools/cli.hpp"
+#include "tools/evaluation.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -31,9 +33,9 @@ int runRetime(const RetimeOptions& o) {
                  static_cast<long long>(o.frame_spacing_us), static_cast<long long>(o.period_us));
     return kExitBadInput;
   }
-  drv::CandumpWriter writer;
-  if (!writer.open(o.output)) {
-    std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+  drv::OutputFile out;  // the old output stays as it was unless the whole new log is written
+  if (!out.open(o.output)) {
+    std::fprintf(stderr, "retime: %s\n", out.error().c_str());
     return kExitBadInput;
   }
   const std::int64_t start_us = o.start_s >= 0 ? static_cast<std::int64_t>(o.start_s * 1e6)
@@ -54,16 +56,25 @@ int runRetime(const RetimeOptions& o) {
     if (!is_motor && o.motor_only) continue;
     if (cycle < 0) continue;  // frames before the first cycle have no place
     drv::CanFrame f = r.frame;
+    // Checked in double first: a long log from a late start must be an error, not a signed overflow.
+    const double t_exact_us = static_cast<double>(start_us) + static_cast<double>(cycle) * o.period_us +
+                              static_cast<double>(in_cycle) * o.frame_spacing_us;
+    if (!(t_exact_us <= static_cast<double>(kMaxReplayTimeUs))) {
+      std::fprintf(
+          stderr, "retime: cycle %lld would be at %.3f s, beyond the offline tools' clock (%.3f s)\n",
+          static_cast<long long>(cycle), t_exact_us * 1e-6, static_cast<double>(kMaxReplayTimeUs) * 1e-6);
+      return kExitBadInput;
+    }
     f.time_us = start_us + cycle * o.period_us + in_cycle * o.frame_spacing_us;
     ++in_cycle;
-    if (!writer.write(f, r.ifaceName())) {
-      std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+    if (!drv::writeCandumpLine(out, f, r.ifaceName())) {
+      std::fprintf(stderr, "retime: %s\n", out.error().c_str());
       return kExitBadInput;
     }
     ++written;
   }
-  if (!writer.close()) {
-    std::fprintf(stderr, "retime: %s\n", writer.error().c_str());
+  if (!out.commit()) {
+    std::fprintf(stderr, "retime: %s\n", out.error().c_str());
     return kExitBadInput;
   }
   std::printf("retime: %s -> %s: %lld cycles, %llu frames, period %lld us\n", o.input.c_str(),
@@ -88,7 +99,8 @@ void addRetimeCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--motor-only", o->motor_only, "Keep only the motor frames (drop sensor and other frames)");
   cmd->add_option("--start-s", o->start_s,
-                  "Timestamp of the first cycle [s since the epoch]; default: as input");
+                  "Timestamp of the first cycle [s since the epoch]; default: as input")
+      ->check(CLI::Range(0.0, static_cast<double>(kMaxReplayTimeUs) * 1e-6));
   cmd->callback([o] {
     int rc = 0;
     try {

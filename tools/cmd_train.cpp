@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "drivers/output_file.hpp"
 #include "estimators/gp_model.hpp"
 #include "gripforce/version.hpp"
 #include "tools/cli.hpp"
@@ -107,9 +108,9 @@ class TrainConsole {
     } catch (const std::exception&) {
       used = 0;
     }
-    if (used != o.coupling.size() || !std::isfinite(to.coupling_rad_rad)) {
-      std::fprintf(stderr, "train: --coupling must be none, fit or a number [rad/rad], not '%s'\n",
-                   o.coupling.c_str());
+    if (used != o.coupling.size() || !(std::fabs(to.coupling_rad_rad) <= est::kGpMaxCouplingRadRad)) {
+      std::fprintf(stderr, "train: --coupling must be none, fit or a number in [-%g, %g] rad/rad, not '%s'\n",
+                   est::kGpMaxCouplingRadRad, est::kGpMaxCouplingRadRad, o.coupling.c_str());
       return false;
     }
     to.coupling = CouplingMode::kFixed;
@@ -134,6 +135,11 @@ int runTrain(const TrainOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   TrainModelOptions to;
   if (!toModelOptions(o, to)) return kExitBadInput;
+  // A target that will be refused (a link, a device, a directory) is refused before minutes of training.
+  if (const std::string problem = drv::outputTargetProblem(o.output); !problem.empty()) {
+    std::fprintf(stderr, "train: %s: %s\n", o.output.c_str(), problem.c_str());
+    return kExitBadInput;
+  }
   TrainConsole console(o.restarts);
   TrainedModel trained;
   try {
@@ -149,7 +155,7 @@ int runTrain(const TrainOptions& o) {
     (void)readModelOrThrow(o.output);  // the file we wrote must load: it is what the daemon will read
   } catch (const std::exception& e) {
     std::fprintf(stderr, "train: %s\n", e.what());
-    return 1;
+    return kExitBadInput;
   }
   for (std::size_t i = trained.dataset_lines; i < trained.report.size(); ++i)
     std::printf("%s\n", trained.report[i].c_str());  // the model's summary, once it is written
@@ -205,7 +211,7 @@ void addTrainCommand(CLI::App& app) {
   cmd->add_option("--seed", opts->seed, "seed of the random restarts")->capture_default_str();
   cmd->add_option("--range-margin", opts->range_margin,
                   "out-of-distribution margin beyond the training range, fraction of the range")
-      ->check(CLI::Range(0.0, 10.0))
+      ->check(CLI::Range(0.0, est::kGpMaxRangeMargin))
       ->capture_default_str();
   cmd->add_option("--ood-sigma-fraction", opts->ood_sigma_fraction,
                   "out-of-distribution if the latent sigma exceeds this fraction of the prior sigma")
