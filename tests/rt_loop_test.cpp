@@ -1,14 +1,18 @@
 // SPDX-License-Identifier: MIT
-// The real-time loop itself, in this process, over a real vcan interface (inside tools/with-vcan): after
-// start-up it allocates nothing and takes no page fault over 10⁵ cycles, counted with the allocation hook and
-// getrusage(RUSAGE_THREAD) minor faults rather than timed.
+// The real-time loop itself, in this process, over a real vcan interface (inside tools/with-vcan), as a soak:
+// 10⁵ cycles (GRIPFORCE_RT_LOOP_CYCLES for more) with mixed faults injected on a schedule. After start-up it
+// allocates nothing, takes no page fault and does not grow, answers every cycle exactly once, and counts
+// exactly the faults injected: counted with the allocation hook, getrusage(RUSAGE_THREAD) minor faults,
+// /proc/self/statm and the loop's own counters, never timed.
 #include "daemon/rt_loop.hpp"
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <atomic>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <thread>
 
 #include "daemon/estimator_factory.hpp"
@@ -30,9 +34,30 @@ std::uint64_t cyclesToRun() {
   const unsigned long long n = std::strtoull(v, &end, 10);
   return *end == '\0' && n >= 2000 ? n : 0;
 }
+
+// Resident set size [pages] of this process.
+long residentPages() {
+  std::ifstream statm("/proc/self/statm");
+  long size = 0, resident = -1;
+  statm >> size >> resident;
+  return resident;
+}
+
+// The fault injected into cycle k (at most one per cycle; none in warm-up or the last cycles). Distinct
+// primes so that every kind recurs throughout the run.
+enum class Fault { kNone, kLostFrame, kRepeat, kConflict, kStrayFarAhead, kJawDriveDisabled };
+Fault faultOf(std::uint64_t k, std::uint64_t cycles) {
+  if (k < 1000 || k + 10 >= cycles) return Fault::kNone;
+  if (k % 97 == 5) return Fault::kLostFrame;
+  if (k % 89 == 7) return Fault::kRepeat;
+  if (k % 83 == 11) return Fault::kConflict;
+  if (k % 79 == 13) return Fault::kStrayFarAhead;
+  if (k % 73 == 17) return Fault::kJawDriveDisabled;
+  return Fault::kNone;
+}
 }  // namespace
 
-TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
+TEST(Loop, soakWithMixedFaultsCountsEachExactlyAllocatesNothingAndStaysFlat) {
   const std::uint64_t kCycles = cyclesToRun();
   ASSERT_GT(kCycles, 0u) << "GRIPFORCE_RT_LOOP_CYCLES must be a whole number >= 2000";
   if (kCycles != 100'000)
@@ -40,7 +65,10 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
   daemon::DaemonConfig config;
   config.can.interface = "vcan0";
   config.realtime.priority = 0;  // no RT kernel here; the counts do not depend on it
-  config.loop.resync_s = 10.0;
+  // Deadlines far beyond any stall of a guest, so that a cycle goes stale only by a fault injected (then the
+  // next cycle overtakes it) and the counts are exact.
+  config.loop.deadline_periods = 5000.0;
+  config.loop.resync_s = 30.0;
   std::string error;
   auto estimator = daemon::buildEstimator(config, kData + "/gp2.gpm", error);
   ASSERT_TRUE(estimator) << error;
@@ -69,6 +97,7 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
   }
   ASSERT_GE(motors.size(), 400u);
 
+  long rss_warm = -1;
   std::thread sender([&] {
     drv::CanSocket tx;
     if (tx.open("vcan0") != drv::CanStatus::kOk) {
@@ -82,12 +111,28 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
       while (status.read().cycles + 16 < k) {
         std::this_thread::sleep_for(std::chrono::microseconds(200));
       }
-      for (std::size_t i = 0; i < 4; ++i) {
-        drv::MotorFeedback m = motors[(k * 4 + i) % (motors.size() / 4 * 4)];
-        m.sequence = static_cast<std::uint8_t>(k);
+      if (k == 2000) rss_warm = residentPages();
+      const Fault fault = faultOf(k, kCycles);
+      auto send = [&](drv::MotorFeedback m) {
         drv::CanFrame f;
         (void)codec.encodeMotor(m, f);
         while (drv::rt::send(tx, f) == drv::CanStatus::kWouldBlock) std::this_thread::yield();
+      };
+      for (std::size_t i = 0; i < 4; ++i) {
+        drv::MotorFeedback m = motors[(k * 4 + i) % (motors.size() / 4 * 4)];
+        m.sequence = static_cast<std::uint8_t>(k);
+        if (fault == Fault::kLostFrame && i == 3) continue;
+        if (fault == Fault::kJawDriveDisabled && i == 2) m.status = 0;
+        send(m);
+        if (fault == Fault::kRepeat && i == 1) send(m);
+        if (fault == Fault::kConflict && i == 2) {
+          m.torque_nm += 0.01;
+          send(m);
+        }
+        if (fault == Fault::kStrayFarAhead && i == 0) {
+          m.sequence = static_cast<std::uint8_t>(k + 100);
+          send(m);
+        }
       }
     }
     for (daemon::LoopSnapshot c = status.read(); c.cycles < kCycles && c.wakeups < 50 * kCycles;
@@ -104,13 +149,25 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
   const std::size_t allocations = scope.count();
   sender.join();
 
+  const long rss_end = residentPages();
+
+  std::array<std::uint64_t, 6> injected{};
+  for (std::uint64_t k = 0; k < kCycles; ++k) ++injected[static_cast<std::size_t>(faultOf(k, kCycles))];
+  auto n = [&](Fault f) { return injected[static_cast<std::size_t>(f)]; };
   const daemon::LoopSnapshot c = status.read();
   std::printf(
-      "cycles %llu (complete %llu, stale %llu), kernel drops %llu, allocations in the loop %zu, "
-      "minor faults after warm-up %lld, compute p50 %lld us\n",
+      "cycles %llu (complete %llu, degraded %llu, stale %llu, inconsistent %llu), frames duplicated %llu, "
+      "conflicting %llu, out of window %llu, late %llu; kernel drops %llu, force frames sent %llu; "
+      "allocations "
+      "in the loop %zu, minor faults after warm-up %lld, resident pages after warm-up %ld, at the end %ld, "
+      "compute p50 %lld us\n",
       static_cast<unsigned long long>(cycles), static_cast<unsigned long long>(c.complete),
-      static_cast<unsigned long long>(c.stale), static_cast<unsigned long long>(c.rx_dropped_kernel),
-      allocations, loop.minorFaultsAfterWarmup(), static_cast<long long>(compute.summary().p50_us));
+      static_cast<unsigned long long>(c.degraded), static_cast<unsigned long long>(c.stale),
+      static_cast<unsigned long long>(c.inconsistent), static_cast<unsigned long long>(c.duplicates),
+      static_cast<unsigned long long>(c.conflicts), static_cast<unsigned long long>(c.out_of_window),
+      static_cast<unsigned long long>(c.late), static_cast<unsigned long long>(c.rx_dropped_kernel),
+      static_cast<unsigned long long>(c.frames_tx), allocations, loop.minorFaultsAfterWarmup(), rss_warm,
+      rss_end, static_cast<long long>(compute.summary().p50_us));
   EXPECT_GE(cycles, kCycles);
   EXPECT_EQ(allocations, 0u) << "the loop allocated";
 #if defined(__SANITIZE_THREAD__)
@@ -122,9 +179,21 @@ TEST(Loop, allocatesNothingAndTakesNoPageFaultOver100kCycles) {
 #else
   EXPECT_EQ(loop.minorFaultsAfterWarmup(), 0) << "the loop page-faulted after warm-up";
 #endif
-  // Stale cycles are allowed (a guest may preempt the sender inside a cycle for longer than the deadline);
-  // they are counted, and most cycles must be complete for the counts above to mean anything.
+  EXPECT_LE(rss_end, rss_warm) << "resident memory grew after warm-up";
+  // Every cycle answered exactly once, and each fault counted as what it is (a dropped frame in the kernel
+  // would make the counts unequal, so it is asserted first).
+  ASSERT_EQ(c.rx_dropped_kernel, 0u) << "the sender is paced to stay inside the socket's queue";
   EXPECT_EQ(c.cycles, cycles) << "the last snapshot is the loop's final count";
-  EXPECT_EQ(c.complete + c.stale, cycles);
-  EXPECT_GE(c.complete, kCycles * 9 / 10);
+  EXPECT_EQ(c.cycles, kCycles);
+  EXPECT_EQ(c.frames_tx + c.tx_dropped, 2 * kCycles);
+  EXPECT_EQ(c.stale, n(Fault::kLostFrame));
+  EXPECT_EQ(c.stale_overtaken, n(Fault::kLostFrame));
+  EXPECT_EQ(c.inconsistent, n(Fault::kConflict));
+  EXPECT_EQ(c.conflicts, n(Fault::kConflict));
+  EXPECT_EQ(c.duplicates, n(Fault::kRepeat));
+  EXPECT_EQ(c.out_of_window, n(Fault::kStrayFarAhead));
+  EXPECT_EQ(c.degraded, n(Fault::kJawDriveDisabled));
+  EXPECT_EQ(c.complete, kCycles - n(Fault::kLostFrame) - n(Fault::kConflict));
+  EXPECT_EQ(c.late + c.missed + c.resyncs + c.resyncs_evidence + c.abandoned, 0u);
+  EXPECT_GT(n(Fault::kJawDriveDisabled), 0u);
 }
