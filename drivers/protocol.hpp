@@ -30,16 +30,22 @@ inline constexpr std::uint8_t kEnabled = 1u << 0;
 inline constexpr std::uint8_t kFault = 1u << 1;
 }  // namespace motor_status
 
+/// Whether any drive of a cycle reports bit1 fault (its readings are suspect).
+[[nodiscard]] constexpr bool anyDriveFault(const std::array<std::uint8_t, est::kMotors>& status) {
+  for (const std::uint8_t s : status) {
+    if ((s & motor_status::kFault) != 0) return true;
+  }
+  return false;
+}
+
 /// Whether jaw `jaw`'s estimate may be sent as valid, given the drive status bytes of its cycle
 /// (docs/protocol.md): no drive reports a fault (its readings are suspect), and the jaw's own drive is
 /// enabled (a disabled drive makes no torque, so its torque says nothing about the grip). Other drives may be
 /// disabled: their encoders still give position.
 [[nodiscard]] constexpr bool jawInputsReady(const std::array<std::uint8_t, est::kMotors>& status,
                                             const est::InstrumentMap& instrument, std::size_t jaw) {
-  for (const std::uint8_t s : status) {
-    if ((s & motor_status::kFault) != 0) return false;
-  }
-  return (status[instrument.jaw_motor[jaw] % est::kMotors] & motor_status::kEnabled) != 0;
+  return !anyDriveFault(status) &&
+         (status[instrument.jaw_motor[jaw] % est::kMotors] & motor_status::kEnabled) != 0;
 }
 
 /// The protocol map. Defaults are the default protocol of docs/protocol.md; config/gripforced.toml overrides.

@@ -19,9 +19,7 @@ est::CycleInput RecordedCycle::input(double dt_s) const {
 }
 
 bool RecordedCycle::usable() const {
-  if (!complete() || motors_conflicting != 0) return false;
-  return std::none_of(status.begin(), status.end(),
-                      [](std::uint8_t s) { return (s & drv::motor_status::kFault) != 0; });
+  return complete() && motors_conflicting == 0 && !drv::anyDriveFault(status);
 }
 
 std::size_t Recording::completeCycles() const {
