@@ -303,30 +303,34 @@ TEST(Gripforced, faultyFramesNeverGiveAWrongValidForceAndCostOnlyTheirCycle) {
   const std::string clean = pacedLog();
   const auto records = drv::readCandumpLog(clean);
   const auto reference = offline(records, kData + "/gp2.gpm");
-  // Faults by cycle index (4 motor frames each): drop one frame of cycle 100; a duplicate with different data
-  // inside cycle 200; cycle 301's first frame before cycle 300's last; cycle 400 repeated after cycle 401;
-  // the left jaw's drive reporting "not enabled" in cycle 500; one stray frame 100 cycles ahead in cycle 600.
+  // Faults by cycle index (4 motor frames each), spread over the log whatever its length (at least 400
+  // cycles): drop one frame of cycle `lost`; a duplicate with different data inside `conflict`; cycle
+  // `reorder` + 1's first frame before its last; cycle `repeat` again after the next; the left jaw's drive
+  // reporting "not enabled" in `disabled`; one stray frame 100 cycles ahead in `stray`.
+  const std::size_t n = records.size() / 4, lost = n / 8, conflict = 2 * n / 8, reorder = 3 * n / 8,
+                    repeat = 4 * n / 8, disabled = 5 * n / 8, stray_at = 6 * n / 8;
+  ASSERT_GE(n, 400u) << "the replay log is too short for the faults";
   std::vector<drv::CandumpRecord> faulty;
   for (std::size_t i = 0; i < records.size(); ++i) {
     const std::size_t cycle = i / 4, pos = i % 4;
-    if (cycle == 100 && pos == 3) continue;
-    if (cycle == 300 && pos == 3) {
+    if (cycle == lost && pos == 3) continue;
+    if (cycle == reorder && pos == 3) {
       faulty.push_back(records[i + 1]);  // 301's first frame overtakes
       faulty.push_back(records[i]);
       continue;
     }
-    if (cycle == 301 && pos == 0) continue;  // already sent
+    if (cycle == reorder + 1 && pos == 0) continue;  // already sent
     faulty.push_back(records[i]);
-    if (cycle == 200 && pos == 1) {
+    if (cycle == conflict && pos == 1) {
       drv::CandumpRecord dup = records[i - 1];
       dup.frame.data[0] ^= 0x55;  // different position, same motor and sequence
       faulty.push_back(dup);
     }
-    if (cycle == 401 && pos == 3) {
-      for (std::size_t k = 0; k < 4; ++k) faulty.push_back(records[400 * 4 + k]);
+    if (cycle == repeat + 1 && pos == 3) {
+      for (std::size_t k = 0; k < 4; ++k) faulty.push_back(records[repeat * 4 + k]);
     }
-    if (cycle == 500 && pos == 2) faulty.back().frame.data[7] = 0;  // motor 2, the left jaw: status 0x00
-    if (cycle == 600 && pos == 1) {
+    if (cycle == disabled && pos == 2) faulty.back().frame.data[7] = 0;  // motor 2, the left jaw: status 0x00
+    if (cycle == stray_at && pos == 1) {
       drv::CandumpRecord stray = records[i];
       stray.frame.data[6] = static_cast<std::uint8_t>(stray.frame.data[6] + 100);
       faulty.push_back(stray);
@@ -349,7 +353,7 @@ TEST(Gripforced, faultyFramesNeverGiveAWrongValidForceAndCostOnlyTheirCycle) {
   std::printf("faulty replay: outputs %zu, valid %zu (equal %zu), stale/degraded %zu\n%s\n", live.size(),
               c.valid, c.equal, c.invalid_flagged, err.c_str());
   EXPECT_EQ(c.equal, c.valid) << "a valid force differs from the clean offline estimate";
-  EXPECT_EQ(c.repeated, 0u) << "the repeated cycle 400 was answered again";
+  EXPECT_EQ(c.repeated, 0u) << "the repeated cycle was answered again";
   EXPECT_EQ(c.valid + c.invalid_flagged, 2 * live.size());
   // Cycle by cycle on the offline replay of the same faulty log, which runs the daemon's engine (so it is
   // deterministic where a busy guest's capture may miss a cycle), then the daemon's own outputs where
@@ -359,25 +363,26 @@ TEST(Gripforced, faultyFramesNeverGiveAWrongValidForceAndCostOnlyTheirCycle) {
     const auto it = from.live_of.find(cycle);
     return it == from.live_of.end() ? -1 : it->second->jaw[jaw].flags;
   };
-  const int lost = flagsOf(o, 100, 0), conflicting = flagsOf(o, 200, 0), reordered = flagsOf(o, 300, 0);
-  ASSERT_GE(lost, 0) << "cycle 100 got no output at all";
-  EXPECT_EQ(lost & drv::force_flags::kValid, 0) << "the incomplete cycle was sent valid";
-  EXPECT_NE(lost & drv::force_flags::kStale, 0);
-  ASSERT_GE(conflicting, 0) << "cycle 200 got no output at all";
+  const int incomplete = flagsOf(o, lost, 0), conflicting = flagsOf(o, conflict, 0),
+            reordered = flagsOf(o, reorder, 0);
+  ASSERT_GE(incomplete, 0) << "the cycle with a lost frame got no output at all";
+  EXPECT_EQ(incomplete & drv::force_flags::kValid, 0) << "the incomplete cycle was sent valid";
+  EXPECT_NE(incomplete & drv::force_flags::kStale, 0);
+  ASSERT_GE(conflicting, 0) << "the cycle with a conflicting frame got no output at all";
   EXPECT_EQ(conflicting & drv::force_flags::kValid, 0)
       << "the cycle with two different frames was sent valid";
   EXPECT_NE(conflicting & drv::force_flags::kInconsistent, 0);
   EXPECT_NE(reordered & drv::force_flags::kValid, 0) << "a frame reordered across cycles cost its cycle";
-  const int disabled_left = flagsOf(o, 500, 0), right = flagsOf(o, 500, 1);
+  const int disabled_left = flagsOf(o, disabled, 0), right = flagsOf(o, disabled, 1);
   EXPECT_EQ(disabled_left & drv::force_flags::kValid, 0) << "a disabled jaw drive's force was sent valid";
   EXPECT_NE(disabled_left & drv::force_flags::kDegraded, 0);
   EXPECT_NE(right & drv::force_flags::kValid, 0) << "the right jaw's drive was enabled";
-  for (std::size_t k = 601; k < 611; ++k)
+  for (std::size_t k = stray_at + 1; k < stray_at + 11; ++k)
     EXPECT_NE(flagsOf(o, k, 0) & drv::force_flags::kValid, 0) << "output stopped after one stray frame";
   EXPECT_EQ(o.repeated, 0u);
-  EXPECT_EQ(o.valid + o.invalid_flagged,
-            2 * reference.size());  // every cycle answered once, each jaw explained
-  for (std::size_t k : {100u, 200u, 300u, 500u, 601u}) {
+  // Every cycle answered once, each jaw valid or saying why not.
+  EXPECT_EQ(o.valid + o.invalid_flagged, 2 * reference.size());
+  for (std::size_t k : {lost, conflict, reorder, disabled, stray_at + 1}) {
     for (std::size_t j = 0; j < 2; ++j) {
       const int l = flagsOf(c, k, j);
       if (l < 0) continue;  // not captured
