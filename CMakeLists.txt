@@ -6,6 +6,7 @@ option(GRIPFORCE_WERROR "Treat compiler warnings as errors (CI)" OFF)
 option(GRIPFORCE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GRIPFORCE_TSAN "Build with ThreadSanitizer (docs/testing.md)" OFF)
 option(GRIPFORCE_BUILD_TESTS "Build the test suite" ON)
+option(GRIPFORCE_FUZZ "Build the libFuzzer targets of tests/fuzz (clang++ only; docs/testing.md)" OFF)
 
 # Every dependency is a Debian 12 package installed by tools/install-deps (docs/dependencies.md).
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -35,6 +36,19 @@ if(GRIPFORCE_TSAN)
   target_compile_options(gripforce_options INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
   target_link_options(gripforce_options INTERFACE -fsanitize=thread)
 endif()
+if(GRIPFORCE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GRIPFORCE_FUZZ needs CMAKE_CXX_COMPILER=clang++ (libFuzzer), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  if(GRIPFORCE_SANITIZE OR GRIPFORCE_TSAN)
+    message(FATAL_ERROR "GRIPFORCE_FUZZ brings its own sanitizers: leave GRIPFORCE_SANITIZE and GRIPFORCE_TSAN off")
+  endif()
+  # Every library too, so the fuzzer sees their coverage and the sanitizers check their code; only the
+  # fuzz targets link libFuzzer's main (tests/fuzz/CMakeLists.txt).
+  target_compile_options(gripforce_options INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+                                                     -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  target_link_options(gripforce_options INTERFACE -fsanitize=address,undefined)
+endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 # The project version, generated into the build tree (never the source tree) under a neutral name:
@@ -58,4 +72,7 @@ add_subdirectory(tools)
 if(GRIPFORCE_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(GRIPFORCE_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
