@@ -167,8 +167,12 @@ void LinkMonitor::drainNetlink(std::uint32_t query_seq, QueryAnswer& answer) {
       return;
     }
     int len = static_cast<int>(n);
+    // NLMSG_OK compares the header's unsigned length with the int the netlink API prescribes for `len`.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wsign-compare"
     for (auto* h = reinterpret_cast<const nlmsghdr*>(buf_.data()); NLMSG_OK(h, len); h = NLMSG_NEXT(h, len))
       handleMessage(h, query_seq, answer);
+#pragma GCC diagnostic pop
   }
 }
 
