@@ -127,6 +127,10 @@ add_test(NAME daemon_test_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_daemon_t
 set_tests_properties(daemon_test_data PROPERTIES FIXTURES_SETUP daemon_data LABELS "vcan;unit")
 gripforce_vcan_test(daemon_vcan LIBS gripforce_daemon_rt gripforce_cli TIMEOUT 600)
 set_tests_properties(daemon_vcan PROPERTIES FIXTURES_REQUIRED daemon_data)
+if(GRIPFORCE_TSAN)
+  # Eleven daemon runs under ThreadSanitizer in an emulated (QEMU/TCG) guest: minutes each on a busy machine.
+  set_tests_properties(daemon_vcan PROPERTIES TIMEOUT 2400)
+endif()
 gripforce_vcan_test(rt_loop LIBS gripforce_daemon_rt TIMEOUT 900)
 set_tests_properties(rt_loop PROPERTIES FIXTURES_REQUIRED daemon_data LABELS "vcan;soak")
 
