@@ -10,6 +10,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -18,6 +19,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <initializer_list>
 #include <map>
 #include <set>
 #include <sstream>
@@ -498,8 +500,13 @@ TEST(Gripforced, requiredRealtimeSettingThatFailsExitsFiveInsteadOfHanging) {
 }
 
 TEST(Gripforced, sigtermDuringStartUpStopsItWhileTheModelReadBlocks) {
-  const std::string fifo = tempDir() + "/model.fifo";
-  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  // On /dev/shm where there is one: the QEMU guest's root (and so /tmp) is the host's over 9p, which makes no
+  // FIFOs; User-Mode Linux's hostfs does, and has no /dev/shm.
+  struct stat shm {};
+  const bool have_shm = ::stat("/dev/shm", &shm) == 0 && S_ISDIR(shm.st_mode);
+  const std::string fifo = (have_shm ? std::string("/dev/shm") : tempDir()) + "/gripforced_model_" +
+                           std::to_string(::getpid()) + ".fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0) << fifo << ": " << std::strerror(errno);
   const std::string config = writeConfig(fifo, "priority = 0\n", "", "fifo.toml");
   const pid_t d = spawn(kBin + "/daemon/gripforced --config " + config + " 2>" + tempDir() + "/fifo.stderr");
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // blocked in open() of the FIFO by now
@@ -660,7 +667,15 @@ TEST(Gripforced, everySystemCallItMakesIsAllowedByTheUnitsSystemCallFilter) {
     if (allowed.count(name) == 0) denied.insert(name);
   }
   // The calls the real-time set-up and the loop make must be in the trace, or it missed the daemon.
-  for (const char* call : {"mlockall", "sched_setscheduler", "sched_setaffinity", "epoll_wait", "recvmmsg"})
+  // (ThreadSanitizer's runtime intercepts mlockall and never makes the call.)
+#if defined(__SANITIZE_THREAD__)
+  const std::initializer_list<const char*> expected = {"sched_setscheduler", "sched_setaffinity",
+                                                       "epoll_wait", "recvmmsg"};
+#else
+  const std::initializer_list<const char*> expected = {"mlockall", "sched_setscheduler", "sched_setaffinity",
+                                                       "epoll_wait", "recvmmsg"};
+#endif
+  for (const char* call : expected)
     EXPECT_EQ(used.count(call), 1u) << call << " not in the trace:\n" << readText(trace).substr(0, 2000);
   // ProcSubset=pid and ProtectProc=invisible leave /proc/self and /proc/<own pid> only. glibc's malloc also
   // reads /proc/sys/vm/overcommit_memory (arena.c, check_may_shrink_heap); hidden, it shrinks heaps with

@@ -175,11 +175,12 @@ TEST(Loop, soakWithMixedFaultsCountsEachExactlyAllocatesNothingAndStaysFlat) {
   // models on file descriptors (two threads ping-ponging over a socketpair take ~240 minor faults per 19,000
   // messages under -fsanitize=thread, 0 without): the count measures the instrumentation, not the loop. It is
   // asserted in every other build (docs/testing.md).
-  std::printf("ThreadSanitizer build: the page-fault count above is not checked\n");
+  // Its shadow memory grows the resident set likewise.
+  std::printf("ThreadSanitizer build: the page-fault count and resident pages above are not checked\n");
 #else
   EXPECT_EQ(loop.minorFaultsAfterWarmup(), 0) << "the loop page-faulted after warm-up";
-#endif
   EXPECT_LE(rss_end, rss_warm) << "resident memory grew after warm-up";
+#endif
   // Every cycle answered exactly once, and each fault counted as what it is (a dropped frame in the kernel
   // would make the counts unequal, so it is asserted first).
   ASSERT_EQ(c.rx_dropped_kernel, 0u) << "the sender is paced to stay inside the socket's queue";
