@@ -3,17 +3,13 @@
 
 namespace gripforce::daemon::rt {
 namespace {
-// Two frames of one motor and cycle that say the same: a repeat (e.g. a retransmission), not a conflict.
-bool sameReading(const drv::MotorFeedback& a, const drv::MotorFeedback& b) {
-  return a.position_rad == b.position_rad && a.torque_nm == b.torque_nm && a.status == b.status;
-}
-
-// Adds a frame to a cycle being gathered; returns false if it conflicts with the motor's earlier frame.
+// Adds a frame to a cycle being gathered, unless the motor's frame is there already: then it is a repeat or,
+// saying something else, a conflict (the mask records it).
 enum class Gathered : std::uint8_t { kAdded, kRepeat, kConflict };
 Gathered gather(MotorCycle& c, const drv::MotorFeedback& frame, std::int64_t now_ns, std::int64_t kernel_us) {
   const auto bit = static_cast<std::uint8_t>(1u << frame.motor);
   if ((c.received_mask & bit) != 0) {
-    if (sameReading(c.motor[frame.motor], frame)) return Gathered::kRepeat;
+    if (drv::sameReading(c.motor[frame.motor], frame)) return Gathered::kRepeat;
     c.conflict_mask |= bit;
     return Gathered::kConflict;
   }

@@ -95,21 +95,13 @@ void CycleEngine::emit(CycleEvent event) noexcept {
   outbox_.last_frame_kernel_us = cycle_.last_frame_kernel_us;
   outbox_.deadline_ns = cycle_.first_frame_ns + timing_.deadline_ns;
   awaiting_send_ = true;
-  for (const auto& j : out) {
-    if ((j.flags & est::est_flags::kOutOfDistribution) != 0) {
-      ++counters_.out_of_distribution;
-      break;
-    }
-  }
+  std::uint8_t either = 0;  // the flags of either jaw
+  for (const auto& j : out) either |= j.flags;
+  if ((either & est::est_flags::kOutOfDistribution) != 0) ++counters_.out_of_distribution;
   ++counters_.cycles;
   if (event == CycleEvent::kComplete) {
     ++counters_.complete;
-    for (const auto& j : out) {
-      if ((j.flags & est::est_flags::kDegraded) != 0) {
-        ++counters_.degraded;
-        break;
-      }
-    }
+    if ((either & est::est_flags::kDegraded) != 0) ++counters_.degraded;
   } else if (event == CycleEvent::kInconsistent) {
     ++counters_.inconsistent;
   } else {

@@ -71,6 +71,11 @@ struct MotorFeedback {
   std::uint8_t status = 0;    ///< motor_status bits
 };
 
+/// Two frames of one motor and cycle that say the same: a repeat (e.g. a retransmission), not a conflict.
+[[nodiscard]] constexpr bool sameReading(const MotorFeedback& a, const MotorFeedback& b) {
+  return a.position_rad == b.position_rad && a.torque_nm == b.torque_nm && a.status == b.status;
+}
+
 /// The instrumented gripper's measured grip forces (ID 0x300).
 struct SensorForce {
   std::array<double, kJawCount> force_n{};  ///< measured grip force left, right [N]

@@ -8,11 +8,12 @@ target_include_directories(gripforce_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_
 target_link_libraries(gripforce_test_support PUBLIC gripforce_options GTest::gtest)
 
 set(GRIPFORCE_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
-# The shared folder (datasets/, papers/) beside the checkout; a clone elsewhere (e.g. a clean clone in /tmp)
-# falls back to this workplace's /work/shared. Without either, the real-data tests skip, saying so.
-set(_gripforce_shared ${CMAKE_SOURCE_DIR}/../shared)
-if(NOT EXISTS ${_gripforce_shared}/datasets AND EXISTS /work/shared/datasets)
-  set(_gripforce_shared /work/shared)
+# The shared folder (datasets/, papers/): the environment's GRIPFORCE_SHARED_DIR if set (a clone elsewhere, e.g. a
+# clean clone in /tmp), else ../shared beside the checkout. Without it, the real-data tests skip, saying so.
+if(DEFINED ENV{GRIPFORCE_SHARED_DIR})
+  set(_gripforce_shared $ENV{GRIPFORCE_SHARED_DIR})
+else()
+  set(_gripforce_shared ${CMAKE_SOURCE_DIR}/../shared)
 endif()
 set(GRIPFORCE_SHARED_DIR ${_gripforce_shared} CACHE PATH "folder with datasets/ for the real-data tests")
 

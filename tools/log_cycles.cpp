@@ -76,9 +76,9 @@ Recording pairCycles(const std::vector<drv::CandumpRecord>& records, const drv::
         // is complete (the counter went round), else a duplicate.
         if (!c->complete()) {
           ++rec.duplicate_frames;
-          if (c->position_rad[m.motor] != m.position_rad || c->torque_nm[m.motor] != m.torque_nm ||
-              c->status[m.motor] != m.status)
-            c->motors_conflicting |= bit;
+          const drv::MotorFeedback first{m.motor, c->position_rad[m.motor], c->torque_nm[m.motor], m.sequence,
+                                         c->status[m.motor]};
+          if (!drv::sameReading(first, m)) c->motors_conflicting |= bit;
           continue;
         }
         c = nullptr;
