@@ -16,6 +16,7 @@
 #include <utility>
 
 #include "drivers/candump_log.hpp"
+#include "drivers/output_file.hpp"
 
 namespace gripforce::daemon {
 
@@ -72,14 +73,9 @@ long long FlightRecorder::dump(int fd, const std::string& iface, std::string& er
     }
     text.append(line.data(), n);
   }
-  for (std::size_t done = 0; done < text.size();) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      error = std::string("write: ") + std::strerror(errno);
-      return -1;
-    }
-    done += static_cast<std::size_t>(n);
+  if (const int err = drv::writeAll(fd, text.data(), text.size()); err != 0) {
+    error = std::string("write: ") + std::strerror(err);
+    return -1;
   }
   if (::fsync(fd) != 0) {
     error = std::string("fsync: ") + std::strerror(errno);

@@ -74,18 +74,22 @@ bool OutputFile::open(const std::string& path, mode_t mode) {
   return true;
 }
 
-bool OutputFile::flushBuffer() {
-  std::size_t done = 0;
-  while (done < used_) {
-    const ssize_t n = ::write(fd_, buffer_.get() + done, used_ - done);
+int writeAll(int fd, const char* data, std::size_t size) {
+  for (std::size_t done = 0; done < size;) {
+    const ssize_t n = ::write(fd, data + done, size - done);
     if (n < 0) {
       if (errno == EINTR) continue;
-      used_ = 0;
-      return fail("write failed: " + errnoText());
+      return errno;
     }
     done += static_cast<std::size_t>(n);
   }
+  return 0;
+}
+
+bool OutputFile::flushBuffer() {
+  const int err = writeAll(fd_, buffer_.get(), used_);
   used_ = 0;
+  if (err != 0) return fail(std::string("write failed: ") + std::strerror(err));
   return true;
 }
 

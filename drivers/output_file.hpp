@@ -60,6 +60,9 @@ class OutputFile {
   std::string error_;
 };
 
+/// Writes all `size` bytes to `fd`, retrying short writes and EINTR. Returns 0, or the errno that stopped it.
+[[nodiscard]] int writeAll(int fd, const char* data, std::size_t size);
+
 /// Why `path` may not be replaced by an output file (a symbolic link, a directory, not a regular file), or ""
 /// if it is absent or a regular file.
 [[nodiscard]] std::string outputTargetProblem(const std::string& path);
