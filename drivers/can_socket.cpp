@@ -228,6 +228,7 @@ bool CanSocket::syncKernelDrops() noexcept {
   if (fd_ < 0) return false;
   std::array<std::uint32_t, SK_MEMINFO_VARS> info{};
   socklen_t len = sizeof(info);
+  ++stats_.syscalls;
   if (::getsockopt(fd_, SOL_SOCKET, SO_MEMINFO, info.data(), &len) != 0 ||
       len < sizeof(std::uint32_t) * (SK_MEMINFO_DROPS + 1))
     return false;
@@ -246,6 +247,41 @@ void CanSocket::noteSocketDrops(std::uint32_t drops) noexcept {
 CanStatus CanSocket::read(CanFrame& frame) noexcept {
   std::size_t count = 0;
   return rt::receive(*this, std::span<CanFrame>(&frame, 1), count);
+}
+
+std::size_t CanSocket::prepareTx(const CanFrame& frame, canfd_frame& buf) noexcept {
+  buf = canfd_frame{};
+  std::size_t mtu = CAN_MTU;
+  if (frame.is_fd) {
+    if (!config_.fd_frames || !isFdLength(frame.len) || frame.isRemote() || frame.isError()) {
+      ++stats_.tx_invalid;
+      return 0;
+    }
+    mtu = CANFD_MTU;
+    buf.flags = frame.fd_flags;
+  } else if (frame.len > CAN_MAX_DLEN) {
+    ++stats_.tx_invalid;
+    return 0;
+  }
+  buf.can_id = frame.id;
+  buf.len = frame.len;
+  if (!frame.isRemote()) std::memcpy(buf.data, frame.data.data(), frame.len);
+  return mtu;
+}
+
+CanStatus CanSocket::noteTxError(int err) noexcept {
+  last_errno_ = err;
+  last_call_ = "sendmmsg";
+  if (err == EAGAIN || err == EWOULDBLOCK) {
+    ++stats_.tx_dropped_again;
+    return CanStatus::kWouldBlock;
+  }
+  if (err == ENOBUFS) {
+    ++stats_.tx_dropped_nobufs;
+    return CanStatus::kWouldBlock;
+  }
+  ++stats_.tx_failures;
+  return isLinkGone(err) ? CanStatus::kNetDown : CanStatus::kIoError;
 }
 
 namespace rt {
@@ -269,6 +305,7 @@ CanStatus receive(CanSocket& s, std::span<CanFrame> out, std::size_t& count) noe
       h.msg_flags = 0;
       s.msgs_[i].msg_len = 0;
     }
+    ++s.stats_.syscalls;
     const int got = ::recvmmsg(s.fd_, s.msgs_.data(), static_cast<unsigned>(want), MSG_DONTWAIT, nullptr);
     if (got < 0) {
       const int err = errno;
@@ -330,44 +367,62 @@ CanStatus receive(CanSocket& s, std::span<CanFrame> out, std::size_t& count) noe
 }
 
 CanStatus send(CanSocket& s, const CanFrame& frame) noexcept {
+  std::size_t sent = 0;
+  return sendBatch(s, std::span<const CanFrame>(&frame, 1), sent);
+}
+
+CanStatus sendBatch(CanSocket& s, std::span<const CanFrame> frames, std::size_t& sent) noexcept {
+  sent = 0;
   if (s.fd_ < 0) return CanStatus::kClosed;
-  canfd_frame buf{};
-  std::size_t mtu = CAN_MTU;
-  if (frame.is_fd) {
-    if (!s.config_.fd_frames || !isFdLength(frame.len) || frame.isRemote() || frame.isError()) {
-      ++s.stats_.tx_invalid;
-      return CanStatus::kInvalidArgument;
+  CanStatus status = CanStatus::kOk;
+  std::size_t next = 0;  // frames[0, next) are handled: sent, or refused and counted
+  while (next < frames.size()) {
+    // Build up to kTxBatch kernel frames; a frame this socket cannot send is refused without a system call.
+    std::size_t want = 0;
+    while (next < frames.size() && want < CanSocket::kTxBatch) {
+      const std::size_t mtu = s.prepareTx(frames[next], s.tx_[want]);
+      if (mtu == 0) {
+        status = CanStatus::kInvalidArgument;
+        ++next;
+        continue;
+      }
+      s.tx_iov_[want].iov_base = &s.tx_[want];
+      s.tx_iov_[want].iov_len = mtu;
+      msghdr& h = s.tx_msgs_[want].msg_hdr;
+      h = msghdr{};
+      h.msg_iov = &s.tx_iov_[want];
+      h.msg_iovlen = 1;
+      s.tx_msgs_[want].msg_len = 0;
+      ++want;
+      ++next;
     }
-    mtu = CANFD_MTU;
-    buf.flags = frame.fd_flags;
-  } else if (frame.len > CAN_MAX_DLEN) {
-    ++s.stats_.tx_invalid;
-    return CanStatus::kInvalidArgument;
+    std::size_t done = 0;  // of the want built
+    while (done < want) {
+      ++s.stats_.syscalls;
+      const int n = ::sendmmsg(s.fd_, &s.tx_msgs_[done], static_cast<unsigned>(want - done), MSG_DONTWAIT);
+      if (n > 0) {
+        for (int i = 0; i < n; ++i) {
+          // A CAN frame is sent whole or not at all; a short count would be a kernel bug, counted as a failure.
+          if (s.tx_msgs_[done].msg_len == s.tx_iov_[done].iov_len) {
+            ++s.stats_.tx_frames;
+            ++sent;
+          } else {
+            ++s.stats_.tx_failures;
+            status = CanStatus::kIoError;
+          }
+          ++done;
+        }
+        continue;
+      }
+      const int err = n < 0 ? errno : EIO;
+      if (err == EINTR) continue;
+      // The frame at `done` failed: count it as send() always did, and go on with the rest (each frame is
+      // tried, as one send() per frame would).
+      status = s.noteTxError(err);
+      ++done;
+    }
   }
-  buf.can_id = frame.id;
-  buf.len = frame.len;
-  if (!frame.isRemote()) std::memcpy(buf.data, frame.data.data(), frame.len);
-  for (;;) {
-    const ssize_t n = ::send(s.fd_, &buf, mtu, MSG_DONTWAIT);
-    if (n == static_cast<ssize_t>(mtu)) {
-      ++s.stats_.tx_frames;
-      return CanStatus::kOk;
-    }
-    const int err = n < 0 ? errno : EIO;
-    if (err == EINTR) continue;
-    s.last_errno_ = err;
-    s.last_call_ = "send";
-    if (err == EAGAIN || err == EWOULDBLOCK) {
-      ++s.stats_.tx_dropped_again;
-      return CanStatus::kWouldBlock;
-    }
-    if (err == ENOBUFS) {
-      ++s.stats_.tx_dropped_nobufs;
-      return CanStatus::kWouldBlock;
-    }
-    ++s.stats_.tx_failures;
-    return isLinkGone(err) ? CanStatus::kNetDown : CanStatus::kIoError;
-  }
+  return status;
 }
 
 }  // namespace rt

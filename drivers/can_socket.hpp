@@ -11,7 +11,7 @@
 // handed to the caller. Every frame carries its kernel receive timestamp (SO_TIMESTAMPNS, CLOCK_REALTIME) in
 // time_us, and the kernel's count of frames dropped on this socket's queue (SO_RXQ_OVFL) is kept in stats().
 // One rt::receive() drains the queue with recvmmsg(MSG_DONTWAIT) in batches of kBatch into the caller's
-// array. Send: send(MSG_DONTWAIT); a full queue (EAGAIN, ENOBUFS) drops the frame and counts it; the loop
+// array. Send: sendmmsg(MSG_DONTWAIT), one call for a cycle's frames; a full queue (EAGAIN, ENOBUFS) drops the frame and counts it; the loop
 // goes on. CAN FD (CAN_RAW_FD_FRAMES) is optional; with it on, classic frames are still received and sent as
 // classic.
 #include <linux/can.h>
@@ -78,6 +78,8 @@ struct CanSocketStats {
   std::uint64_t tx_dropped_nobufs = 0;  ///< sends dropped on ENOBUFS (device TX queue full)
   std::uint64_t tx_invalid = 0;         ///< frames refused before the system call (bad length, FD off)
   std::uint64_t tx_failures = 0;        ///< sends failed otherwise (interface down, …)
+  std::uint64_t syscalls = 0;           ///< system calls made by rt::receive/send/sendBatch and
+                                        ///< syncKernelDrops() (the loop's share: docs/performance.md)
   std::uint64_t reopens = 0;            ///< successful reopen() calls
 };
 
@@ -91,12 +93,19 @@ namespace rt {
 [[nodiscard]] CanStatus receive(CanSocket& socket, std::span<CanFrame> out, std::size_t& count) noexcept;
 /// Sends one frame without blocking. kWouldBlock = queue full, frame dropped and counted.
 [[nodiscard]] CanStatus send(CanSocket& socket, const CanFrame& frame) noexcept;
+/// Sends frames without blocking in one sendmmsg() per kTxBatch frames (a cycle's force frames: one system
+/// call). Each frame is tried: one the kernel refuses (queue full, ...) is counted as send() counts it and
+/// the rest still go. sent = frames accepted; kOk if all were, else the status of the last refusal.
+[[nodiscard]] CanStatus sendBatch(CanSocket& socket, std::span<const CanFrame> frames,
+                                  std::size_t& sent) noexcept;
 }  // namespace rt
 
 class CanSocket {
  public:
   static constexpr std::size_t kBatch = 32;  ///< frames per recvmmsg() call
   static_assert(kBatch >= 1 && kBatch <= 1024, "recvmmsg batch (UIO_MAXIOV bounds vlen)");
+  static constexpr std::size_t kTxBatch = 8;  ///< frames per sendmmsg() call
+  static_assert(kTxBatch >= 2 && kTxBatch <= 1024, "a cycle's two force frames fit one sendmmsg (UIO_MAXIOV)");
 
   CanSocket() = default;
   ~CanSocket();
@@ -141,9 +150,13 @@ class CanSocket {
 
  private:
   friend CanStatus rt::receive(CanSocket&, std::span<CanFrame>, std::size_t&) noexcept;
-  friend CanStatus rt::send(CanSocket&, const CanFrame&) noexcept;
+  friend CanStatus rt::sendBatch(CanSocket&, std::span<const CanFrame>, std::size_t&) noexcept;
 
   CanStatus openConfigured();
+  /// The kernel frame for `frame` in buf: its MTU, or 0 if this socket cannot send it (counted tx_invalid).
+  std::size_t prepareTx(const CanFrame& frame, canfd_frame& buf) noexcept;
+  /// Counts a refused send as its errno says and returns the status.
+  CanStatus noteTxError(int err) noexcept;
   void noteSocketDrops(std::uint32_t drops) noexcept;
   CanStatus failOpen(int fd, const char* call, CanStatus status);
 
@@ -168,6 +181,9 @@ class CanSocket {
   std::array<RxSlot, kBatch> rx_{};
   std::array<iovec, kBatch> iov_{};
   std::array<mmsghdr, kBatch> msgs_{};
+  std::array<canfd_frame, kTxBatch> tx_{};
+  std::array<iovec, kTxBatch> tx_iov_{};
+  std::array<mmsghdr, kTxBatch> tx_msgs_{};
 };
 
 /// Builds the exact-match filter for one configured ID (also used by tests): standard IDs match only standard

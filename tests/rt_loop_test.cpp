@@ -8,11 +8,20 @@
 
 #include <gtest/gtest.h>
 
+#include <pthread.h>
+#include <sched.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <array>
 #include <atomic>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <map>
+#include <sstream>
 #include <thread>
 
 #include "daemon/estimator_factory.hpp"
@@ -54,6 +63,38 @@ Fault faultOf(std::uint64_t k, std::uint64_t cycles) {
   if (k % 79 == 13) return Fault::kStrayFarAhead;
   if (k % 73 == 17) return Fault::kJawDriveDisabled;
   return Fault::kNone;
+}
+
+// `strace -c`'s table: calls per system call name (columns: % time, seconds, usecs/call, calls, [errors],
+// syscall).
+std::map<std::string, std::uint64_t> straceCalls(const std::string& path) {
+  std::map<std::string, std::uint64_t> calls;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);) {
+    std::istringstream words(line);
+    std::vector<std::string> w;
+    for (std::string x; words >> x;) w.push_back(x);
+    if (w.size() < 5 || w[0].find_first_not_of("0123456789.") != std::string::npos || w.back() == "total")
+      continue;
+    calls[w.back()] = std::stoull(w[3]);
+  }
+  return calls;
+}
+
+// The tracer of thread tid of this process (0: none).
+int tracerOf(pid_t tid) {
+  std::ifstream status("/proc/self/task/" + std::to_string(tid) + "/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("TracerPid:", 0) == 0) return std::atoi(line.c_str() + 10);
+  }
+  return -1;
+}
+
+bool pinToCpu0() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(0, &set);
+  return pthread_setaffinity_np(pthread_self(), sizeof(set), &set) == 0;
 }
 }  // namespace
 
@@ -197,4 +238,142 @@ TEST(Loop, soakWithMixedFaultsCountsEachExactlyAllocatesNothingAndStaysFlat) {
   EXPECT_EQ(c.complete, kCycles - n(Fault::kLostFrame) - n(Fault::kConflict));
   EXPECT_EQ(c.late + c.missed + c.resyncs + c.resyncs_evidence + c.abandoned, 0u);
   EXPECT_GT(n(Fault::kJawDriveDisabled), 0u);
+}
+
+// A steady cycle's cost, counted by the loop (LoopSnapshot::syscalls, clock_reads) and by strace attached to the
+// loop thread alone, so a system call the loop forgot to count shows up. Each cycle's four motor frames are
+// queued before the loop can run (the sender is SCHED_FIFO on the loop's CPU and sends them in one sendmmsg),
+// as a bus adapter that hands over a cycle's frames together would: one wake-up per cycle. Goal (issue 14): at
+// most 4 system calls and 2 clock reads per cycle. In a guest clock_gettime is a system call (no vDSO clock
+// source): there strace sees the clock reads too, and they must equal the loop's count.
+TEST(Loop, steadyCycleCostsAtMostFourSystemCallsAndTwoClockReads) {
+  constexpr std::uint64_t kWarm = 1100;  // past the engine's warm-up (its page-fault sample)
+  constexpr std::uint64_t kSteady = 1000;
+  daemon::DaemonConfig config;
+  config.can.interface = "vcan0";
+  config.realtime.priority = 0;
+  config.loop.deadline_periods = 5000.0;
+  config.loop.resync_s = 30.0;
+  std::string error;
+  auto estimator = daemon::buildEstimator(config, kData + "/gp2.gpm", error);
+  ASSERT_TRUE(estimator) << error;
+  daemon::EstimatorExchange exchange;
+  exchange.setInitial(estimator.get());
+  drv::CanSocketConfig can;
+  can.interface = config.can.interface;
+  for (std::uint32_t i = 0; i < 4; ++i) can.rx_ids.push_back(config.protocol.motor_base_id + i);
+  drv::CanSocket socket;
+  ASSERT_EQ(socket.open(can), drv::CanStatus::kOk)
+      << socket.describeLastError() << " (run in tools/with-vcan)";
+  daemon::FlightRecorder recorder(1000);
+  daemon::LoopStatus status;
+  daemon::LatencyHistogram latency(10'000), compute(10'000);
+  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, status, latency, compute, exchange});
+  ASSERT_TRUE(loop.init(error)) << error;
+  const drv::Codec codec;
+  std::vector<drv::MotorFeedback> motors;
+  for (const auto& r : drv::readCandumpLog(kData + "/replay.log")) {
+    drv::MotorFeedback m;
+    if (codec.decodeMotor(r.frame, m) == drv::DecodeStatus::kOk) motors.push_back(m);
+  }
+  ASSERT_GE(motors.size(), 400u);
+  ASSERT_TRUE(pinToCpu0());
+  const pid_t loop_tid = gettid();
+  const std::string trace = ::testing::TempDir() + "rt_loop_strace.txt";
+
+  std::string failure;
+  daemon::LoopSnapshot before, after;
+  std::map<std::string, std::uint64_t> traced;
+  std::thread sender([&] {
+    auto fail = [&](std::string why) {
+      failure = std::move(why);
+      loop.requestStop();
+    };
+    sched_param fifo{};
+    fifo.sched_priority = 10;
+    if (!pinToCpu0() || pthread_setschedparam(pthread_self(), SCHED_FIFO, &fifo) != 0)
+      return fail("sender: CPU 0 at SCHED_FIFO refused (the test runs as root in tools/with-vcan)");
+    drv::CanSocket tx;
+    if (tx.open("vcan0") != drv::CanStatus::kOk) return fail("sender: vcan0: " + tx.describeLastError());
+    auto waitAnswered = [&](std::uint64_t k) {
+      while (status.read().cycles < k) std::this_thread::sleep_for(std::chrono::microseconds(200));
+    };
+    auto sendCycle = [&](std::uint64_t k) {
+      std::array<drv::CanFrame, 4> frames;
+      for (std::size_t i = 0; i < 4; ++i) {
+        drv::MotorFeedback m = motors[(k * 4 + i) % (motors.size() / 4 * 4)];
+        m.sequence = static_cast<std::uint8_t>(k);
+        (void)codec.encodeMotor(m, frames[i]);
+      }
+      std::size_t sent = 0;
+      return drv::rt::sendBatch(tx, frames, sent) == drv::CanStatus::kOk && sent == 4;
+    };
+    for (std::uint64_t k = 0; k < kWarm; ++k) {
+      waitAnswered(k);
+      if (!sendCycle(k)) return fail("sender: sendmmsg: " + tx.describeLastError());
+    }
+    waitAnswered(kWarm);
+    const std::string pid = std::to_string(loop_tid);
+    const char* argv[] = {"strace", "-c", "-o", trace.c_str(), "-p", pid.c_str(), nullptr};
+    pid_t strace_pid = -1;
+    if (posix_spawnp(&strace_pid, "strace", nullptr, nullptr, const_cast<char* const*>(argv), environ) != 0)
+      return fail("strace could not be started (tools/install-deps installs it)");
+    for (int i = 0; i < 1000 && tracerOf(loop_tid) != strace_pid; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    if (tracerOf(loop_tid) != strace_pid) return fail("strace did not attach to the loop thread in 10 s");
+    before = status.read();
+    for (std::uint64_t k = kWarm; k < kWarm + kSteady; ++k) {
+      waitAnswered(k);
+      if (!sendCycle(k)) return fail("sender: sendmmsg: " + tx.describeLastError());
+    }
+    waitAnswered(kWarm + kSteady);
+    after = status.read();
+    kill(strace_pid, SIGINT);
+    int wstatus = 0;
+    waitpid(strace_pid, &wstatus, 0);
+    traced = straceCalls(trace);
+    loop.requestStop();
+  });
+  (void)loop.run();
+  sender.join();
+  ASSERT_TRUE(failure.empty()) << failure;
+
+  const std::uint64_t cycles = after.cycles - before.cycles;
+  const std::uint64_t wakeups = after.wakeups - before.wakeups;
+  const std::uint64_t syscalls = after.syscalls - before.syscalls;
+  const std::uint64_t clock_reads = after.clock_reads - before.clock_reads;
+  const std::uint64_t traced_clock = traced.count("clock_gettime") != 0 ? traced["clock_gettime"] : 0;
+  std::uint64_t traced_total = 0;
+  std::string kinds;
+  for (const auto& [name, n] : traced) {
+    traced_total += n;
+    kinds += " " + name + "=" + std::to_string(n);
+  }
+  std::printf(
+      "steady: %llu cycles, %llu wake-ups, %llu system calls (%.2f per cycle), %llu clock reads (%.2f per "
+      "cycle); strace on the loop thread:%s\n",
+      static_cast<unsigned long long>(cycles), static_cast<unsigned long long>(wakeups),
+      static_cast<unsigned long long>(syscalls), static_cast<double>(syscalls) / static_cast<double>(cycles),
+      static_cast<unsigned long long>(clock_reads),
+      static_cast<double>(clock_reads) / static_cast<double>(cycles), kinds.c_str());
+  ASSERT_EQ(cycles, kSteady);
+  EXPECT_LE(syscalls, 4 * cycles) << "goal: at most 4 system calls per steady cycle";
+  EXPECT_LE(clock_reads, 2 * cycles) << "goal: at most 2 clock reads per steady cycle";
+  // strace sees what the loop counted, give or take the wait in progress at attach and detach and the
+  // publish that follows each count.
+  for (const char* counted : {"epoll_pwait2", "recvmmsg", "sendmmsg", "getsockopt", "read", "getrusage",
+                              "epoll_ctl", "timerfd_settime", "clock_gettime"}) {
+    traced_total -= traced.count(counted) != 0 ? traced[counted] : 0;
+  }
+  EXPECT_EQ(traced_total, 0u) << "a system call the loop does not count:" << kinds;
+  const std::uint64_t traced_counted =
+      traced["epoll_pwait2"] + traced["recvmmsg"] + traced["sendmmsg"] + traced["getsockopt"] + traced["read"];
+  EXPECT_LE(traced_counted, syscalls + 3) << kinds;
+  EXPECT_GE(traced_counted + 3, syscalls) << kinds;
+  EXPECT_EQ(traced["sendmmsg"], cycles) << "one sendmmsg per cycle for both force frames";
+  if (traced_clock > 0) {
+    // A guest: clock_gettime is a system call here, and strace's count checks the loop's.
+    EXPECT_LE(traced_clock, clock_reads + 2);
+    EXPECT_GE(traced_clock + 2, clock_reads);
+  }
 }

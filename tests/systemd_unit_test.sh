@@ -37,7 +37,7 @@ expand() {
   done
 }
 allowed=$(comm -23 <(expand @system-service | sort -u) <(expand @privileged | sort -u))
-for call in mlockall sched_setscheduler sched_setaffinity prctl epoll_wait timerfd_settime recvmmsg sendto; do
+for call in mlockall sched_setscheduler sched_setaffinity prctl epoll_pwait2 recvmmsg sendmmsg getsockopt; do
   if ! grep -qx "$call" <<<"$allowed"; then echo "FAIL: SystemCallFilter denies $call"; fail=1; fi
 done
 score=$(systemd-analyze security --offline=yes "$work/gripforced.service" 2>&1 |
