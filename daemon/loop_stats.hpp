@@ -53,14 +53,14 @@ class LatencyHistogram {
 /// Counters of the loop's own I/O. Plain integers: only the loop thread touches them; other threads see them
 /// in the LoopSnapshot the loop publishes.
 struct LoopIoCounters {
-  std::uint64_t wakeups = 0;     ///< loop iterations
-  std::uint64_t frames_rx = 0;   ///< frames read from the socket
-  std::uint64_t frames_tx = 0;   ///< force frames written
-  std::uint64_t tx_dropped = 0;  ///< force frames dropped: socket full (EAGAIN/ENOBUFS)
-  std::uint64_t bus_off = 0;     ///< bus-off events
-  std::uint64_t link_downs = 0;  ///< interface went down or away
-  std::uint64_t reopens = 0;     ///< socket re-opened after the interface came back
-  std::uint64_t syscalls = 0;    ///< system calls the loop made itself (the socket counts its own)
+  std::uint64_t wakeups = 0;      ///< loop iterations
+  std::uint64_t frames_rx = 0;    ///< frames read from the socket
+  std::uint64_t frames_tx = 0;    ///< force frames written
+  std::uint64_t tx_dropped = 0;   ///< force frames dropped: socket full (EAGAIN/ENOBUFS)
+  std::uint64_t bus_off = 0;      ///< bus-off events
+  std::uint64_t link_downs = 0;   ///< interface went down or away
+  std::uint64_t reopens = 0;      ///< socket re-opened after the interface came back
+  std::uint64_t syscalls = 0;     ///< system calls the loop made itself (the socket counts its own)
   std::uint64_t clock_reads = 0;  ///< clock_gettime calls (vDSO) of the loop
 };
 
@@ -96,8 +96,8 @@ struct LoopSnapshot {
   std::uint64_t out_of_distribution = 0;  ///< cycles with either jaw flagged out of distribution
   std::uint64_t model_swaps = 0;          ///< hot reloads applied
   std::uint64_t wakeups = 0;              ///< loop iterations
-  std::uint64_t syscalls = 0;             ///< system calls of the loop thread in run() (socket re-opens aside)
-  std::uint64_t clock_reads = 0;          ///< clock_gettime calls of the loop thread
+  std::uint64_t syscalls = 0;     ///< system calls of the loop thread in run() (socket re-opens aside)
+  std::uint64_t clock_reads = 0;  ///< clock_gettime calls of the loop thread
 };
 
 /// A single-writer seqlock over a value made of 64-bit words. The writer never waits; a reader retries while

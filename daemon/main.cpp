@@ -101,7 +101,8 @@ void logFullStatistics(const Shared& s) {
   spdlog::info(
       "statistics: cycles complete={} (degraded={}) stale={} (deadline={} overtaken={}) "
       "inconsistent={} frames duplicates={} conflicts={} late={} out_of_window={} missed={} resyncs={} "
-      "(by evidence={} abandoned={}) wakeups={} syscalls={} clock_reads={} model_swaps={} link_downs={} reopens={} error_frames={}",
+      "(by evidence={} abandoned={}) wakeups={} syscalls={} clock_reads={} model_swaps={} link_downs={} "
+      "reopens={} error_frames={}",
       c.complete, c.degraded, c.stale, c.stale_deadline, c.stale_overtaken, c.inconsistent, c.duplicates,
       c.conflicts, c.late, c.out_of_window, c.missed, c.resyncs, c.resyncs_evidence, c.abandoned, c.wakeups,
       c.syscalls, c.clock_reads, c.model_swaps, c.link_downs, c.reopens, c.error_frames);

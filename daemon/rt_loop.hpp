@@ -11,9 +11,9 @@
 //   send:    whatever the engine emitted, with the latency field stamped just before the frames leave, in one
 //            sendmmsg
 //
-// A steady cycle (its frames read in one wake-up) costs 3 system calls (epoll_pwait2, recvmmsg, sendmmsg) and 2
-// clock reads (the wake-up, the send); each further wake-up within a cycle costs 2 calls and 1 read. The loop
-// counts both (LoopSnapshot::syscalls, clock_reads; tests/rt_loop_test.cpp checks them against strace).
+// A steady cycle (its frames read in one wake-up) costs 3 system calls (epoll_pwait2, recvmmsg, sendmmsg) and
+// 2 clock reads (the wake-up, the send); each further wake-up within a cycle costs 2 calls and 1 read. The
+// loop counts both (LoopSnapshot::syscalls, clock_reads; tests/rt_loop_test.cpp checks them against strace).
 //   publish: one LoopSnapshot of every counter, through a seqlock (LoopStatus), for housekeeping
 //
 // Everything it touches (socket buffers, engine, estimators, ring, histograms) is allocated before run().

@@ -402,7 +402,8 @@ CanStatus sendBatch(CanSocket& s, std::span<const CanFrame> frames, std::size_t&
       const int n = ::sendmmsg(s.fd_, &s.tx_msgs_[done], static_cast<unsigned>(want - done), MSG_DONTWAIT);
       if (n > 0) {
         for (int i = 0; i < n; ++i) {
-          // A CAN frame is sent whole or not at all; a short count would be a kernel bug, counted as a failure.
+          // A CAN frame is sent whole or not at all; a short count would be a kernel bug, counted as a
+          // failure.
           if (s.tx_msgs_[done].msg_len == s.tx_iov_[done].iov_len) {
             ++s.stats_.tx_frames;
             ++sent;

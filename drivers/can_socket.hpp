@@ -11,9 +11,9 @@
 // handed to the caller. Every frame carries its kernel receive timestamp (SO_TIMESTAMPNS, CLOCK_REALTIME) in
 // time_us, and the kernel's count of frames dropped on this socket's queue (SO_RXQ_OVFL) is kept in stats().
 // One rt::receive() drains the queue with recvmmsg(MSG_DONTWAIT) in batches of kBatch into the caller's
-// array. Send: sendmmsg(MSG_DONTWAIT), one call for a cycle's frames; a full queue (EAGAIN, ENOBUFS) drops the frame and counts it; the loop
-// goes on. CAN FD (CAN_RAW_FD_FRAMES) is optional; with it on, classic frames are still received and sent as
-// classic.
+// array. Send: sendmmsg(MSG_DONTWAIT), one call for a cycle's frames; a full queue (EAGAIN, ENOBUFS) drops
+// the frame and counts it; the loop goes on. CAN FD (CAN_RAW_FD_FRAMES) is optional; with it on, classic
+// frames are still received and sent as classic.
 #include <linux/can.h>
 #include <linux/can/raw.h>
 #include <sys/socket.h>
@@ -105,7 +105,8 @@ class CanSocket {
   static constexpr std::size_t kBatch = 32;  ///< frames per recvmmsg() call
   static_assert(kBatch >= 1 && kBatch <= 1024, "recvmmsg batch (UIO_MAXIOV bounds vlen)");
   static constexpr std::size_t kTxBatch = 8;  ///< frames per sendmmsg() call
-  static_assert(kTxBatch >= 2 && kTxBatch <= 1024, "a cycle's two force frames fit one sendmmsg (UIO_MAXIOV)");
+  static_assert(kTxBatch >= 2 && kTxBatch <= 1024,
+                "a cycle's two force frames fit one sendmmsg (UIO_MAXIOV)");
 
   CanSocket() = default;
   ~CanSocket();

@@ -240,12 +240,12 @@ TEST(Loop, soakWithMixedFaultsCountsEachExactlyAllocatesNothingAndStaysFlat) {
   EXPECT_GT(n(Fault::kJawDriveDisabled), 0u);
 }
 
-// A steady cycle's cost, counted by the loop (LoopSnapshot::syscalls, clock_reads) and by strace attached to the
-// loop thread alone, so a system call the loop forgot to count shows up. Each cycle's four motor frames are
-// queued before the loop can run (the sender is SCHED_FIFO on the loop's CPU and sends them in one sendmmsg),
-// as a bus adapter that hands over a cycle's frames together would: one wake-up per cycle. Goal (issue 14): at
-// most 4 system calls and 2 clock reads per cycle. In a guest clock_gettime is a system call (no vDSO clock
-// source): there strace sees the clock reads too, and they must equal the loop's count.
+// A steady cycle's cost, counted by the loop (LoopSnapshot::syscalls, clock_reads) and by strace attached to
+// the loop thread alone, so a system call the loop forgot to count shows up. Each cycle's four motor frames
+// are queued before the loop can run (the sender is SCHED_FIFO on the loop's CPU and sends them in one
+// sendmmsg), as a bus adapter that hands over a cycle's frames together would: one wake-up per cycle. Goal
+// (issue 14): at most 4 system calls and 2 clock reads per cycle. In a guest clock_gettime is a system call
+// (no vDSO clock source): there strace sees the clock reads too, and they must equal the loop's count.
 TEST(Loop, steadyCycleCostsAtMostFourSystemCallsAndTwoClockReads) {
   constexpr std::uint64_t kWarm = 1100;  // past the engine's warm-up (its page-fault sample)
   constexpr std::uint64_t kSteady = 1000;
@@ -366,8 +366,8 @@ TEST(Loop, steadyCycleCostsAtMostFourSystemCallsAndTwoClockReads) {
     traced_total -= traced.count(counted) != 0 ? traced[counted] : 0;
   }
   EXPECT_EQ(traced_total, 0u) << "a system call the loop does not count:" << kinds;
-  const std::uint64_t traced_counted =
-      traced["epoll_pwait2"] + traced["recvmmsg"] + traced["sendmmsg"] + traced["getsockopt"] + traced["read"];
+  const std::uint64_t traced_counted = traced["epoll_pwait2"] + traced["recvmmsg"] + traced["sendmmsg"] +
+                                       traced["getsockopt"] + traced["read"];
   EXPECT_LE(traced_counted, syscalls + 3) << kinds;
   EXPECT_GE(traced_counted + 3, syscalls) << kinds;
   EXPECT_EQ(traced["sendmmsg"], cycles) << "one sendmmsg per cycle for both force frames";
