@@ -670,10 +670,10 @@ TEST(Gripforced, everySystemCallItMakesIsAllowedByTheUnitsSystemCallFilter) {
   // (ThreadSanitizer's runtime intercepts mlockall and never makes the call.)
 #if defined(__SANITIZE_THREAD__)
   const std::initializer_list<const char*> expected = {"sched_setscheduler", "sched_setaffinity",
-                                                       "epoll_wait", "recvmmsg"};
+                                                       "epoll_pwait2", "recvmmsg", "sendmmsg"};
 #else
   const std::initializer_list<const char*> expected = {"mlockall", "sched_setscheduler", "sched_setaffinity",
-                                                       "epoll_wait", "recvmmsg"};
+                                                       "epoll_pwait2", "recvmmsg", "sendmmsg"};
 #endif
   for (const char* call : expected)
     EXPECT_EQ(used.count(call), 1u) << call << " not in the trace:\n" << readText(trace).substr(0, 2000);
