@@ -2,6 +2,14 @@
 cmake_minimum_required(VERSION 3.25)
 project(gripforce VERSION 0.1.0 DESCRIPTION "Sensorless grip force estimation" LANGUAGES CXX)
 
+# gripforce is a system service: the default prefix is the Debian package's, /usr (config in /etc, the unit in
+# /usr/lib/systemd/system). A local install elsewhere: -DCMAKE_INSTALL_PREFIX=/usr/local (config in
+# /usr/local/etc). Set before GNUInstallDirs, which derives the full paths (CMAKE_INSTALL_FULL_SYSCONFDIR) from it.
+if(CMAKE_INSTALL_PREFIX_INITIALIZED_TO_DEFAULT)
+  set(CMAKE_INSTALL_PREFIX /usr CACHE PATH "Install prefix" FORCE)
+endif()
+include(GNUInstallDirs)
+
 option(GRIPFORCE_WERROR "Treat compiler warnings as errors (CI)" OFF)
 option(GRIPFORCE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GRIPFORCE_TSAN "Build with ThreadSanitizer (docs/testing.md)" OFF)
@@ -76,3 +84,76 @@ endif()
 if(GRIPFORCE_FUZZ)
   add_subdirectory(tests/fuzz)
 endif()
+
+# --- installation and the Debian package (docs/robot.md) --------------------------------------------------------
+# Paths the unit files name, substituted at configure time: the installed daemon, config and docs.
+set(GRIPFORCE_SYSTEMD_UNITDIR lib/systemd/system CACHE STRING "systemd system unit directory, relative to the prefix")
+set(GRIPFORCE_CONFDIR ${CMAKE_INSTALL_FULL_SYSCONFDIR}/gripforce)  # /etc/gripforce for prefix /usr
+foreach(unit gripforced.service gripforced@.service)
+  configure_file(systemd/${unit}.in ${CMAKE_BINARY_DIR}/systemd/${unit} @ONLY)
+  install(FILES ${CMAKE_BINARY_DIR}/systemd/${unit} DESTINATION ${GRIPFORCE_SYSTEMD_UNITDIR})
+endforeach()
+# The daemon's system user (the units' User=), created by systemd-sysusers from the package's postinst.
+install(FILES systemd/gripforce.sysusers DESTINATION lib/sysusers.d RENAME gripforce.conf)
+install(FILES config/gripforced.toml DESTINATION ${GRIPFORCE_CONFDIR})
+install(FILES config/gripforce.dbc DESTINATION ${CMAKE_INSTALL_DATADIR}/gripforce)
+install(FILES README.md docs/robot.md docs/daemon.md docs/protocol.md docs/security.md docs/reliability.md
+              docs/gp.md docs/model-format.md docs/real-data.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+
+# Man pages from --help (help2man, tools/man-page), with every sub-command's --help; built with `all`, laid out
+# as a MANPATH entry (build/<preset>/man/man1, man8: `man -M`, and the units' Documentation=man: in the tests).
+find_program(HELP2MAN help2man REQUIRED)
+set(_man ${CMAKE_BINARY_DIR}/man)
+foreach(page gripforce:1 gripforced:8)
+  string(REPLACE ":" ";" page ${page})
+  list(GET page 0 _prog)
+  list(GET page 1 _sec)
+  if(_prog STREQUAL gripforce)
+    set(_what "offline tools for sensorless grip force estimation")
+  else()
+    set(_what "real-time grip force estimator daemon")
+  endif()
+  add_custom_command(OUTPUT ${_man}/man${_sec}/${_prog}.${_sec}.gz
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${_man}/man${_sec}
+    COMMAND ${CMAKE_SOURCE_DIR}/tools/man-page $<TARGET_FILE:${_prog}> ${_sec} ${PROJECT_VERSION} ${_what}
+            ${_man}/man${_sec}/${_prog}.${_sec}.gz
+    DEPENDS ${_prog} ${CMAKE_SOURCE_DIR}/tools/man-page VERBATIM)
+  install(FILES ${_man}/man${_sec}/${_prog}.${_sec}.gz DESTINATION ${CMAKE_INSTALL_MANDIR}/man${_sec})
+  list(APPEND _man_pages ${_man}/man${_sec}/${_prog}.${_sec}.gz)
+endforeach()
+add_custom_target(gripforce_man ALL DEPENDS ${_man_pages})
+
+# CPack: `cmake --build build/default --target package` writes gripforce_<version>_<arch>.deb. Depends: the
+# shared libraries' Debian packages as dpkg-shlibdeps finds them (header-only Eigen and CLI11 leave none), and
+# systemd (the units, systemd-sysusers); can-utils and iproute2 recommended. The units are installed disabled: a
+# robot daemon needs a trained model and a configured CAN interface first (docs/robot.md); postinst creates the
+# user and reloads systemd, an upgrade restarts running instances, removal stops and disables them.
+configure_file(tools/debian/conffiles.in ${CMAKE_BINARY_DIR}/debian/conffiles @ONLY)
+foreach(script postinst prerm postrm)
+  file(COPY tools/debian/${script} DESTINATION ${CMAKE_BINARY_DIR}/debian
+       FILE_PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
+endforeach()
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME gripforce)
+set(CPACK_PACKAGE_VENDOR gripforce)
+set(CPACK_PACKAGE_CONTACT "gripforce maintainers <gripforce@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "sensorless grip force estimation daemon (gripforced) and CLI (gripforce)")
+set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
+set(CPACK_SET_DESTDIR ON)  # the config's absolute /etc destination lands in the package, not on this machine
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)  # gripforce_0.1.0_amd64.deb
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS "systemd")
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "can-utils, iproute2")
+set(CPACK_DEBIAN_PACKAGE_DESCRIPTION [[
+gripforced estimates the grip force of cable-driven surgical instruments from
+the motor drives' position and torque frames on SocketCAN, at 1 kHz, with a
+frozen Gaussian Process model or a dynamic-model UKF, and writes force frames
+back. gripforce simulates and imports recordings, trains and freezes models,
+predicts and evaluates. The service is installed disabled: see
+/usr/share/doc/gripforce/robot.md.]])
+set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA ${CMAKE_BINARY_DIR}/debian/conffiles ${CMAKE_BINARY_DIR}/debian/postinst
+                                       ${CMAKE_BINARY_DIR}/debian/prerm ${CMAKE_BINARY_DIR}/debian/postrm)
+set(CPACK_DEBIAN_PACKAGE_CONTROL_STRICT_PERMISSION ON)
+set(CPACK_STRIP_FILES ON)  # RelWithDebInfo binaries without their debug sections
+include(CPack)

@@ -26,4 +26,4 @@ target_link_libraries(gripforce_daemon_rt PUBLIC gripforce_daemon_core Threads::
 add_executable(gripforced main.cpp)
 target_link_libraries(gripforced PRIVATE gripforce_daemon_rt gripforce_version CLI11::CLI11 spdlog::spdlog
                                          PkgConfig::SYSTEMD)
-install(TARGETS gripforced RUNTIME DESTINATION sbin)
+install(TARGETS gripforced RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})

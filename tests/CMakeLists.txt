@@ -118,9 +118,14 @@ add_executable(can_echo EXCLUDE_FROM_ALL bench/can_echo.cpp)
 target_link_libraries(can_echo PRIVATE gripforce_drivers)
 
 # --- systemd ----------------------------------------------------------------------------------------------------
-add_test(NAME systemd_unit COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh ${CMAKE_SOURCE_DIR}
+add_test(NAME systemd_unit COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh ${CMAKE_BINARY_DIR}
                                    $<TARGET_FILE:gripforced>)
 set_tests_properties(systemd_unit PROPERTIES LABELS unit)
+
+# --- the Debian package: built by the test itself (cpack), unpacked into a scratch root and checked -------------
+add_test(NAME package COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}
+                              ${PROJECT_VERSION} ${CMAKE_BINARY_DIR}/test-data/daemon/gp2.gpm)
+set_tests_properties(package PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED daemon_data RESOURCE_LOCK package)
 
 # --- gripforced end to end --------------------------------------------------------------------------------------
 add_test(NAME daemon_test_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_daemon_test_data.sh $<TARGET_FILE:gripforce>

@@ -39,3 +39,4 @@ add_executable(gripforce
 )
 target_link_libraries(gripforce PRIVATE gripforce_cli gripforce_sim gripforce_version CLI11::CLI11 fmt::fmt
                                         gripforce_options)
+install(TARGETS gripforce RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
