@@ -129,9 +129,9 @@ add_custom_target(gripforce_man ALL DEPENDS ${_man_pages})
 # robot daemon needs a trained model and a configured CAN interface first (docs/robot.md); postinst creates the
 # user and reloads systemd, an upgrade restarts running instances, removal stops and disables them.
 configure_file(tools/debian/conffiles.in ${CMAKE_BINARY_DIR}/debian/conffiles @ONLY)
-foreach(script postinst prerm postrm)
-  file(COPY tools/debian/${script} DESTINATION ${CMAKE_BINARY_DIR}/debian
-       FILE_PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
+foreach(script postinst prerm postrm)  # configure_file: an edited script re-runs CMake, so the package has it
+  configure_file(tools/debian/${script} ${CMAKE_BINARY_DIR}/debian/${script} COPYONLY
+                 FILE_PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
 endforeach()
 set(CPACK_GENERATOR DEB)
 set(CPACK_PACKAGE_NAME gripforce)

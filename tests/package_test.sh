@@ -52,7 +52,7 @@ for s in postinst prerm postrm; do
   [ -x "$work/control/$s" ] || bad "maintainer script $s missing or not executable"
   sh -n "$work/control/$s" || bad "$s: shell syntax"
 done
-grep -q 'systemd-sysusers gripforce.conf' "$work/control/postinst" || bad "postinst does not create the user"
+grep -q 'systemd-sysusers .*gripforce.conf' "$work/control/postinst" || bad "postinst does not create the user"
 if grep -Eq '^[^#]*(systemctl|deb-systemd-helper) .*enable' "$work/control/postinst"; then
   bad "postinst enables the service (it is installed disabled: docs/robot.md)"
 fi
@@ -130,7 +130,10 @@ out=$("$root/usr/sbin/gripforced" --config "$conf" --check-config 2>&1) || rc=$?
 [ $rc -eq 3 ] && grep -q '/etc/gripforce/model.gpm' <<<"$out" ||
   bad "without a model, --check-config should exit 3 naming /etc/gripforce/model.gpm (got $rc: $out)"
 cmp -s "$root/usr/share/gripforce/gripforce.dbc" "$src/config/gripforce.dbc" || bad "the packaged DBC differs"
-grep -qx 'u gripforce - .*' "$root/usr/lib/sysusers.d/gripforce.conf" || bad "sysusers.d file defines no user gripforce"
+# postinst, as dpkg --root runs it (DPKG_ROOT: the user into the scratch root, the host's systemd untouched).
+if ! out=$(DPKG_ROOT=$root sh "$work/control/postinst" configure "" 2>&1); then bad "postinst configure: $out"; fi
+grep -q '^gripforce:x:[0-9]*:[0-9]*:.*:/usr/sbin/nologin$' "$root/etc/passwd" 2>/dev/null ||
+  bad "postinst created no system user gripforce in the scratch root"
 
 # The installed units: the paths they name are the installed files; verify each (ExecStart pointed into the scratch
 # root, man pages from it), the template as an instance.
