@@ -615,8 +615,8 @@ std::set<std::string> syscallGroup(const std::string& group) {
 }  // namespace
 
 TEST(Gripforced, everySystemCallItMakesIsAllowedByTheUnitsSystemCallFilter) {
-  // The unit's filter: SystemCallFilter= lines, an allow list then ~deny lists (systemd/gripforced.service.in,
-  // as configured into the build tree).
+  // The unit's filter: SystemCallFilter= lines, an allow list then ~deny lists
+  // (systemd/gripforced.service.in, as configured into the build tree).
   std::set<std::string> allowed;
   std::ifstream unit(std::string(GRIPFORCE_BINARY_DIR) + "/systemd/gripforced.service");
   for (std::string line; std::getline(unit, line);) {
