@@ -33,9 +33,10 @@ field() { dpkg-deb -f "$deb" "$1"; }
 depends=$(field Depends)
 echo "Depends: $depends"
 echo "Recommends: $(field Recommends)"
-for lib in libspdlog libfmt libsocketcan libtomlplusplus libnlopt libsystemd0 libstdc++6 libc6 systemd; do
+for lib in libspdlog libfmt libsocketcan libtomlplusplus libnlopt libsystemd0 libstdc++6 libc6; do
   grep -q "$lib" <<<"$depends" || bad "Depends lacks $lib"
 done
+grep -Eq '(^|, )systemd(,|$)' <<<"$depends" || bad "Depends lacks systemd (the units, systemd-sysusers)"
 # Every dependency is a run-time package: no -dev, compiler, build or test tool.
 for pkg in $(tr ',|' '\n\n' <<<"$depends" | sed 's/(.*)//; s/ //g'); do
   case $pkg in
