@@ -139,6 +139,11 @@ set(CPACK_PACKAGE_VENDOR gripforce)
 set(CPACK_PACKAGE_CONTACT "gripforce maintainers <gripforce@localhost>")
 set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "sensorless grip force estimation daemon (gripforced) and CLI (gripforce)")
 set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
+if(NOT CMAKE_INSTALL_PREFIX STREQUAL "/usr")
+  # A build tree configured before the default became /usr keeps its cached prefix.
+  message(WARNING "CMAKE_INSTALL_PREFIX is ${CMAKE_INSTALL_PREFIX}: the .deb (target package) would install there, "
+                  "not in /usr as a Debian package must (reconfigure with -DCMAKE_INSTALL_PREFIX=/usr)")
+endif()
 set(CPACK_SET_DESTDIR ON)  # the config's absolute /etc destination lands in the package, not on this machine
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)  # gripforce_0.1.0_amd64.deb
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
