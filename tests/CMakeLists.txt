@@ -123,9 +123,14 @@ add_test(NAME systemd_unit COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test
 set_tests_properties(systemd_unit PROPERTIES LABELS unit)
 
 # --- the Debian package: built by the test itself (cpack), unpacked into a scratch root and checked -------------
-add_test(NAME package COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}
-                              ${PROJECT_VERSION} ${CMAKE_BINARY_DIR}/test-data/daemon/gp2.gpm)
-set_tests_properties(package PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED daemon_data RESOURCE_LOCK package)
+# Not in sanitizer builds: their binaries need the sanitizer runtimes (a .deb of them would depend on libasan),
+# and no package is ever made from one. The default preset, which CI runs first, has it.
+if(NOT GRIPFORCE_SANITIZE AND NOT GRIPFORCE_TSAN)
+  add_test(NAME package COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}
+                                ${PROJECT_VERSION} ${CMAKE_BINARY_DIR}/test-data/daemon/gp2.gpm)
+  set_tests_properties(package PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED daemon_data
+                                          RESOURCE_LOCK package)
+endif()
 
 # --- gripforced end to end --------------------------------------------------------------------------------------
 add_test(NAME daemon_test_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_daemon_test_data.sh $<TARGET_FILE:gripforce>
