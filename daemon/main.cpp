@@ -3,7 +3,6 @@
 // thread becomes the real-time loop (daemon/rt_loop.hpp). A housekeeping thread at normal priority handles
 // signals, hot reload, the flight recorder, logging and systemd notifications, off the real-time path.
 #include <signal.h>
-#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <systemd/sd-daemon.h>
 #include <time.h>
@@ -21,6 +20,7 @@
 #include "daemon/estimator_factory.hpp"
 #include "daemon/flight_recorder.hpp"
 #include "daemon/instance_lock.hpp"
+#include "daemon/logging.hpp"
 #include "daemon/loop_stats.hpp"
 #include "daemon/realtime.hpp"
 #include "daemon/rt_loop.hpp"
@@ -159,32 +159,20 @@ void reloadModel(Shared& s, const gd::DaemonConfig& config, const std::string& m
 }
 
 /// Logs what changed in the link's state (libsocketcan + netlink; drivers/link_monitor.hpp).
-void superviseLink(drv::LinkMonitor& monitor, const drv::CanSocket& socket, drv::CanBusState& last_bus) {
+void superviseLink(gd::LinkSupervisor& link) {
   const auto now = std::chrono::steady_clock::now().time_since_epoch();
-  const drv::LinkStatus& st =
-      monitor.poll(std::chrono::duration_cast<std::chrono::microseconds>(now).count(), &socket.errors());
-  if (st.went_down)
-    spdlog::warn("link: {} went down or away; the loop re-opens it when it is back",
-                 socket.config().interface);
-  if (st.came_up) spdlog::info("link: {} is up again", socket.config().interface);
-  if (st.bus != last_bus) {
-    spdlog::warn("link: bus state {} -> {} (tx errors {}, rx errors {})", drv::toString(last_bus),
-                 drv::toString(st.bus), st.tx_errors, st.rx_errors);
-    last_bus = st.bus;
-  }
-  if (st.restart_requested) spdlog::warn("link: bus-off: controller restart requested (restart-ms is 0)");
+  for (const gd::LogLine& line :
+       link.poll(std::chrono::duration_cast<std::chrono::microseconds>(now).count()))
+    spdlog::log(line.level, "{}", line.text);
 }
 
 void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& model_path, gd::Loop& loop,
                   const drv::CanSocket& socket, sigset_t signals) {
-  drv::LinkMonitor monitor;
-  drv::LinkMonitorConfig link;
-  link.interface = config.can.interface;
-  const bool supervised = monitor.open(link);
-  if (!supervised) spdlog::warn("link: supervision of {} unavailable (netlink)", config.can.interface);
-  // The first poll only learns the state (main() already warned if it is down); later ones report changes.
-  if (supervised) (void)monitor.poll(0, &socket.errors());
-  drv::CanBusState last_bus = drv::CanBusState::kUnknown;
+  // open() only learns the state (main() already warned if it is down); later polls report changes.
+  gd::LinkSupervisor link;
+  const bool supervised = link.open(config.can.interface, &socket.errors());
+  if (!supervised)
+    spdlog::warn("link: supervision of {} unavailable (netlink: {})", config.can.interface, link.error());
   gd::RecorderDumps dumps(config.recorder);
   using clock = std::chrono::steady_clock;
   const auto summary_period = config.statistics.summary_rate_hz > 0
@@ -221,7 +209,7 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
       case gd::DumpReason::kNone:
         break;
     }
-    if (supervised) superviseLink(monitor, socket, last_bus);
+    if (supervised) superviseLink(link);
     const std::uint64_t wakeups = s.status.read().wakeups;
     if (watchdog && wakeups != last_wakeups) sd_notify(0, "WATCHDOG=1");  // only while the loop advances
     last_wakeups = wakeups;
@@ -261,7 +249,8 @@ static int run(int argc, char** argv) {
   app.add_option("-i,--interface", interface_override, "CAN interface, overrides [can] interface");
   app.add_option("-m,--model", model_override, "frozen model file, overrides [estimator] model_path");
   app.add_flag("--check-config", check_only, "validate the configuration and the model, then exit");
-  app.set_version_flag("--version", std::string("gripforced ") + gripforce::kVersion);
+  app.set_version_flag("--version", std::string("gripforced ") + gripforce::kVersion + " (commit " +
+                                        gripforce::kGitCommit + ")");
   app.footer(exitCodesHelp());
   try {
     app.parse(argc, argv);
@@ -280,9 +269,9 @@ static int run(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   for (int sig : {SIGTERM, SIGINT}) sigaddset(&signals, sig);
 
-  auto logger = spdlog::stderr_color_mt("gripforced");
-  spdlog::set_default_logger(logger);
-  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+  // The journal (priorities, no second timestamp) when stderr is the journal, else the console
+  // (daemon/logging.hpp).
+  (void)gd::setUpLogging("gripforced");
 
   gd::DaemonConfig config;
   try {
@@ -360,7 +349,7 @@ static int run(int argc, char** argv) {
     return kExitRealtime;
   }
 
-  spdlog::info("gripforced {} on {}: {} model {}, period {} us, deadline {} periods{}", gripforce::kVersion,
+  spdlog::info("gripforced {} on {}: {} model {}, period {} us, deadline {} periods{}", gripforce::kBuildId,
                config.can.interface, est::toString(config.estimator.kind), model_path,
                config.loop.control_period_us, config.loop.deadline_periods,
                s.degraded.load() ? ", DEGRADED (real-time settings failed)" : "");

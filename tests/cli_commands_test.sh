@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: MIT
+# The command line itself (tools/gripforce.cpp, cmd_version, cmd_train, cmd_retime): an unknown command is
+# named with the list of commands, --version works for both binaries, `version` prints the commit, compiler and
+# every library it promises, a model records version and commit, `train -c` reads a site's protocol map (and
+# without it a remapped log gets a hint naming the IDs), `retime` defaults to the 1 kHz control period.
+#   tests/cli_commands_test.sh GRIPFORCE_BINARY GRIPFORCED_BINARY
+set -uo pipefail
+gripforced=$2
+# shellcheck source=tests/support/cli_test.sh
+. "$(dirname "$0")/support/cli_test.sh"
+
+# Unknown commands, at the top and one level down.
+err=$("$gripforce" frobnicate 2>&1 >/dev/null)
+rc=$?
+[ "$rc" -eq 2 ] || bad "frobnicate: exit $rc, want 2"
+case $err in *"unknown command 'frobnicate'; commands: version, sim, import, train, predict, inspect, eval, retime"*) ;;
+  *) bad "frobnicate: message: $err" ;;
+esac
+err=$("$gripforce" import frob x 2>&1 >/dev/null)
+[ $? -eq 2 ] || bad "import frob: want exit 2"
+case $err in *"gripforce import: unknown command 'frob'; commands: mrdlab"*) ;; *) bad "import frob: $err" ;; esac
+"$gripforce" >/dev/null 2>&1
+[ $? -eq 2 ] || bad "no command: want exit 2"
+
+# --version and version.
+for bin in "$gripforce" "$gripforced"; do
+  out=$("$bin" --version 2>&1)
+  rc=$?
+  [ "$rc" -eq 0 ] || bad "$bin --version: exit $rc: $out"
+  printf '%s\n' "$out" | grep -Eq '^gripforced? [0-9]+\.[0-9]+\.[0-9]+ \(commit [^)]+\)$' ||
+    bad "$bin --version: $out"
+done
+commit=$("$gripforce" --version | sed -E 's/.*\(commit (.*)\)$/\1/')
+[ -n "$commit" ] || bad "no commit in --version"
+out=$("$gripforce" version)
+[ $? -eq 0 ] || bad "version: nonzero exit"
+for lib in Eigen fmt spdlog 'toml++' CLI11 NLopt libsocketcan libsystemd; do
+  printf '%s\n' "$out" | grep -Eq "^$(printf '%s' "$lib" | sed 's/+/\\+/g') [0-9]+(\.[0-9]+)*$" ||
+    bad "version: no version line for $lib: $out"
+done
+printf '%s\n' "$out" | grep -Eq '^compiler: [A-Za-z]+ [0-9]' || bad "version: no compiler line: $out"
+[ "$(printf '%s\n' "$out" | head -1)" = "$("$gripforce" --version)" ] || bad "version's first line is not --version"
+
+# A model records the version and the commit of the build that trained it.
+trainModel "$work/m.gpm" --coupling none --max-points 50
+tool=$("$gripforce" inspect "$work/m.gpm" | sed -n 's/^tool version: *//p')
+[ "$tool" = "$("$gripforce" --version | sed 's/^gripforce //; s/(commit /(/')" ] ||
+  bad "model tool version '$tool' is not the build's version and commit"
+
+# train -c: a log recorded with a site's own map. Without the map: the hint; with it: a model whose motors
+# and inputs are those of the default log's.
+sed -E 's/ 11([0-3])#/ 51\1#/; s/ 300#/ 700#/' "$work/in.log" >"$work/remap.log"
+printf '[protocol]\nmotor_base_id = 0x510\nsensor_id = 0x700\n' >"$work/site.toml"
+err=$("$gripforce" train "$work/remap.log" --hyper paper --coupling none -q -o "$work/r.gpm" 2>&1 >/dev/null)
+rc=$?
+[ "$rc" -eq 2 ] || bad "remapped log without -c: exit $rc, want 2"
+case $err in *"0 complete cycles"*"10000 frames read, 10000 of them with IDs outside the protocol map (0x510, 0x511, 0x512, 0x513, 0x700)"*"expects motor frames 0x110..0x113 and force-sensor frames 0x300"*"-c CONFIG"*) ;;
+  *) bad "remapped log without -c: message: $err" ;;
+esac
+[ ! -e "$work/r.gpm" ] || bad "a failed train left r.gpm"
+"$gripforce" train "$work/remap.log" --hyper paper --coupling none --max-points 50 -q -c "$work/site.toml" \
+  -o "$work/r.gpm" >/dev/null || bad "train -c site.toml failed"
+# The same samples as the default-protocol log: the same training points and hyperparameters.
+modelFields() { "$gripforce" inspect --json "$1" | tr ',' '\n' | grep -Ev '"(model|bytes|source_name|source_sha256|created_unix_s)"'; }
+modelFields "$work/m.gpm" >"$work/m.json"
+modelFields "$work/r.gpm" >"$work/r.json"
+[ "$(wc -l <"$work/m.json")" -gt 10 ] || bad "inspect --json gave too little: $(cat "$work/m.json")"
+cmp -s "$work/m.json" "$work/r.json" || bad "train -c: the model differs from the default log's (beyond provenance)"
+"$gripforce" eval "$work/remap.log" -m "$work/r.gpm" -c "$work/site.toml" >/dev/null || bad "eval -c of the model"
+printf 'protocol = 3\n' >"$work/bad.toml"
+err=$("$gripforce" train "$work/remap.log" -q -c "$work/bad.toml" -o "$work/r2.gpm" 2>&1 >/dev/null)
+[ $? -eq 2 ] || bad "train -c bad.toml: want exit 2"
+case $err in *"bad.toml"*) ;; *) bad "train -c bad.toml: message does not name the file: $err" ;; esac
+
+# retime's default period is the control period: consecutive motor-frame cycles 1 ms apart.
+"$gripforce" retime "$work/in.log" --motor-only -o "$work/r.log" >/dev/null || bad "retime failed"
+t0=$(sed -n 1p "$work/r.log" | sed -E 's/^\(([0-9]+)\.([0-9]+)\).*/\1\2/')
+t1=$(sed -n 5p "$work/r.log" | sed -E 's/^\(([0-9]+)\.([0-9]+)\).*/\1\2/')
+[ $((10#$t1 - 10#$t0)) -eq 1000 ] || bad "retime default period: $((10#$t1 - 10#$t0)) us, want 1000"
+
+finish "cli commands"
