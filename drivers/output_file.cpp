@@ -29,7 +29,10 @@ std::string directoryOf(const std::string& path) {
 
 }  // namespace
 
+bool isStdoutPath(const std::string& path) { return path == OutputFile::kStdoutPath; }
+
 std::string outputTargetProblem(const std::string& path) {
+  if (isStdoutPath(path)) return "";
   struct stat st {};
   if (::lstat(path.c_str(), &st) != 0) return errno == ENOENT ? "" : errnoText();
   if (S_ISREG(st.st_mode)) return "";
@@ -38,10 +41,31 @@ std::string outputTargetProblem(const std::string& path) {
   return "is not a regular file (a device, FIFO or socket); refusing to replace it";
 }
 
+std::string outputProblem(const std::string& output, const std::vector<std::string>& inputs) {
+  if (const std::string problem = outputTargetProblem(output); !problem.empty())
+    return output + ": " + problem;
+  struct stat out {};
+  const bool exists =
+      isStdoutPath(output) ? ::fstat(STDOUT_FILENO, &out) == 0 : ::stat(output.c_str(), &out) == 0;
+  if (!exists) return "";  // a new file is no input
+  for (const std::string& input : inputs) {
+    struct stat in {};
+    if (input.empty() || isStdoutPath(input) || ::stat(input.c_str(), &in) != 0) continue;
+    if (in.st_dev == out.st_dev && in.st_ino == out.st_ino) {
+      const std::string shown = isStdoutPath(output) ? "standard output" : output;
+      return shown + ": is also the input " + input +
+             "; refusing to overwrite an input (write to another file)";
+    }
+  }
+  return "";
+}
+
 OutputFile::~OutputFile() { abandon(); }
 
 bool OutputFile::fail(const std::string& what) {
-  if (!failed_) error_ = path_ + ": " + what;  // the first failure is the cause; keep it
+  if (!failed_)
+    error_ = (to_stdout_ ? std::string("standard output") : path_) + ": " +
+             what;  // the first failure is the cause
   failed_ = true;
   return false;
 }
@@ -52,6 +76,14 @@ bool OutputFile::open(const std::string& path, mode_t mode) {
   error_.clear();
   failed_ = false;
   used_ = 0;
+  to_stdout_ = false;
+  if (isStdoutPath(path)) {
+    std::fflush(stdout);  // anything printed through stdio goes first
+    to_stdout_ = true;
+    fd_ = STDOUT_FILENO;
+    if (!buffer_) buffer_ = std::make_unique<char[]>(kBufferBytes);
+    return true;
+  }
   const std::string name = std::filesystem::path(path).filename().string();
   if (name.empty() || name == "." || name == "..") return fail("not a file name");
   if (const std::string problem = outputTargetProblem(path); !problem.empty()) return fail(problem);
@@ -126,6 +158,11 @@ bool OutputFile::sync() {
   if (failed_) return false;
   if (!isOpen()) return fail("sync without open");
   if (fd_ < 0) return true;  // synced already
+  if (to_stdout_) {          // a pipe or terminal cannot be fsynced, and standard output is not ours to close
+    const bool flushed = flushBuffer();
+    fd_ = -1;
+    return flushed;
+  }
   bool ok = flushBuffer();
   if (ok && ::fsync(fd_) != 0) ok = fail("fsync failed: " + errnoText());
   if (::close(fd_) != 0 && ok) ok = fail("close failed: " + errnoText());
@@ -137,6 +174,10 @@ bool OutputFile::commit() {
   if (!sync()) {
     abandon();
     return false;
+  }
+  if (to_stdout_) {
+    to_stdout_ = false;
+    return true;
   }
   // Checked again: the target may have changed since open(). rename() never follows a link at the target,
   // but it would replace the link itself, or a device node.
@@ -163,6 +204,12 @@ bool OutputFile::commit() {
 }
 
 void OutputFile::abandon() {
+  if (to_stdout_) {  // what reached standard output stays there; the rest is dropped
+    fd_ = -1;
+    to_stdout_ = false;
+    used_ = 0;
+    return;
+  }
   if (fd_ >= 0) ::close(fd_);
   fd_ = -1;
   if (!temp_path_.empty()) ::unlink(temp_path_.c_str());

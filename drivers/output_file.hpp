@@ -5,12 +5,16 @@
 // the old target is left as it was; a symbolic link, directory, device, FIFO or socket at the target path
 // is refused, never written through or replaced. For every file the offline tools write (not for the RT
 // thread: it allocates and blocks).
+// The path "-" (kStdoutPath) is standard output: bytes go there as they are written (in kBufferBytes
+// blocks), commit() flushes them, and nothing can be taken back: a failure after the first block leaves
+// what was written. A command that writes data to standard output prints its messages to standard error.
 #include <sys/types.h>
 
 #include <cstddef>
 #include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace gripforce::drv {
 
@@ -18,6 +22,8 @@ class OutputFile {
  public:
   static constexpr std::size_t kBufferBytes = std::size_t{64} * 1024;  ///< writes are gathered up to this
   static constexpr mode_t kDefaultMode = 0644;  ///< permissions of a new file (before the umask)
+
+  static constexpr const char* kStdoutPath = "-";  ///< the path that means standard output
 
   OutputFile() = default;
   ~OutputFile();  ///< an uncommitted file is abandoned
@@ -44,7 +50,8 @@ class OutputFile {
   /// that commit() refuses it. Returns false.
   bool fail(const std::string& what);
 
-  [[nodiscard]] bool isOpen() const { return !temp_path_.empty(); }
+  [[nodiscard]] bool isOpen() const { return !temp_path_.empty() || to_stdout_; }
+  [[nodiscard]] bool toStdout() const { return to_stdout_; }
   [[nodiscard]] const std::string& path() const { return path_; }
   [[nodiscard]] const std::string& error() const { return error_; }
 
@@ -57,14 +64,24 @@ class OutputFile {
   std::unique_ptr<char[]> buffer_;
   std::size_t used_ = 0;  ///< bytes of buffer_ not yet written [B]
   bool failed_ = false;
+  bool to_stdout_ = false;  ///< opened as kStdoutPath: fd_ is standard output, no temporary
   std::string error_;
 };
 
 /// Writes all `size` bytes to `fd`, retrying short writes and EINTR. Returns 0, or the errno that stopped it.
 [[nodiscard]] int writeAll(int fd, const char* data, std::size_t size);
 
+/// True for the path that means standard output ("-").
+[[nodiscard]] bool isStdoutPath(const std::string& path);
+
 /// Why `path` may not be replaced by an output file (a symbolic link, a directory, not a regular file), or ""
-/// if it is absent or a regular file.
+/// if it is absent, a regular file or "-" (standard output).
 [[nodiscard]] std::string outputTargetProblem(const std::string& path);
+
+/// The check every command with inputs and an output makes before it reads or writes anything:
+/// outputTargetProblem(output), then whether the output is one of the inputs (the same file by st_dev and
+/// st_ino, so a second name, a hard link or a symbolic link to an input counts; for "-", whatever standard
+/// output is). Returns "output: reason" ("x.log: is also the input x.log; ...") or "" if it may be written.
+[[nodiscard]] std::string outputProblem(const std::string& output, const std::vector<std::string>& inputs);
 
 }  // namespace gripforce::drv

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: MIT
 // drv::OutputFile (drivers/output_file.*): a file appears whole or not at all. A failed write (a full disk,
 // simulated with RLIMIT_FSIZE in a child) keeps the old file and leaves no temporary; a symbolic link,
-// directory or device at the target is refused and left as it was.
+// directory or device at the target is refused and left as it was. "-" is standard output; outputProblem
+// refuses an output that is one of the inputs under any name (st_dev/st_ino).
 #include <gtest/gtest.h>
 
 #include <signal.h>
@@ -178,4 +179,79 @@ TEST(OutputFile, callerFailureIsKeptAndCommitRefusesTheFile) {
   EXPECT_FALSE(out.commit());
   EXPECT_FALSE(fs::exists(path));
   EXPECT_EQ(entries(dir.path()), 0u);
+}
+
+TEST(OutputFile, dashIsStandardOutputAndNoFileNamedDashAppears) {
+  TempDir dir;
+  const std::string capture = dir.file("stdout");
+  // Standard output redirected to a file, as a shell would (in a child: the test runner's own stays as it
+  // was).
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (::chdir(dir.path().c_str()) != 0) ::_exit(3);
+    std::FILE* f = std::freopen(capture.c_str(), "w", stdout);
+    if (f == nullptr) ::_exit(3);
+    std::printf("before ");  // stdio's buffer goes first
+    drv::OutputFile out;
+    const bool ok =
+        out.open("-") && out.toStdout() && out.write("data 1\n") && out.print("data %d\n", 2) && out.commit();
+    ::_exit(ok ? 0 : 1);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_EQ(readAll(capture), "before data 1\ndata 2\n");
+  EXPECT_FALSE(fs::exists(dir.file("-")));
+  EXPECT_EQ(entries(dir.path()), 1u) << "no temporary, no file named '-'";
+}
+
+TEST(OutputFile, writeErrorOnStandardOutputNamesIt) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (std::freopen("/dev/full", "w", stdout) == nullptr) ::_exit(3);
+    drv::OutputFile out;
+    const bool ok = out.open("-") && out.write("x") && out.commit();
+    ::_exit(!ok && out.error().rfind("standard output: write failed", 0) == 0 ? 0 : 1);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "commit on /dev/full must fail with 'standard output: write failed'";
+}
+
+TEST(OutputProblem, anInputUnderAnyNameIsRefused) {
+  TempDir dir;
+  const std::string in = dir.file("in.log");
+  writeFile(in, "data");
+  ASSERT_EQ(::link(in.c_str(), dir.file("hard.log").c_str()), 0);
+  fs::create_directory(dir.file("sub"));
+  const std::string other_name = dir.file("sub") + "/../in.log";
+  for (const std::string& out : {in, dir.file("hard.log"), other_name}) {
+    const std::string problem = drv::outputProblem(out, {"", dir.file("unrelated.log"), in});
+    EXPECT_NE(problem.find(out + ": is also the input " + in), std::string::npos) << out << ": " << problem;
+  }
+  EXPECT_EQ(drv::outputProblem(dir.file("new.log"), {in}), "") << "a file that does not exist yet";
+  writeFile(dir.file("other.log"), "x");
+  EXPECT_EQ(drv::outputProblem(dir.file("other.log"), {in}), "") << "another existing file";
+  ASSERT_EQ(::symlink(in.c_str(), dir.file("link.log").c_str()), 0);
+  EXPECT_NE(drv::outputProblem(dir.file("link.log"), {in}).find("is a symbolic link"), std::string::npos);
+  EXPECT_EQ(readAll(in), "data");
+}
+
+TEST(OutputProblem, standardOutputThatIsAnInputIsRefused) {
+  TempDir dir;
+  const std::string in = dir.file("in.log");
+  writeFile(in, "data");
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (std::freopen(in.c_str(), "a", stdout) == nullptr) ::_exit(3);  // `cmd in.log -o - >> in.log`
+    const std::string problem = drv::outputProblem("-", {in});
+    ::_exit(problem.find("standard output: is also the input") != std::string::npos ? 0 : 1);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_EQ(drv::outputProblem("-", {in}), "") << "the test runner's stdout is no input";
 }
