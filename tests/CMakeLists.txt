@@ -82,6 +82,7 @@ gripforce_unit_test(loop_stats LIBS gripforce_daemon_rt)
 gripforce_unit_test(flight_recorder LIBS gripforce_daemon_rt)
 gripforce_unit_test(instance_lock LIBS gripforce_daemon_rt)
 gripforce_unit_test(realtime LIBS gripforce_daemon_rt)
+gripforce_unit_test(logging LIBS gripforce_daemon_log)
 gripforce_unit_test(daemon_config LIBS gripforce_daemon_core)
 gripforce_unit_test(evaluation LIBS gripforce_cli)
 gripforce_unit_test(estimator_factory LIBS gripforce_daemon_core FIXTURES daemon_data)
@@ -140,6 +141,9 @@ add_test(NAME cli_output_files COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_output_fi
 set_tests_properties(cli_output_files PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME predict_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/predict_cli_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(predict_cli PROPERTIES LABELS unit TIMEOUT 120)
+add_test(NAME cli_commands COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_commands_test.sh $<TARGET_FILE:gripforce>
+                                   $<TARGET_FILE:gripforced>)
+set_tests_properties(cli_commands PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME inspect_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inspect_cli_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(inspect_cli PROPERTIES LABELS unit TIMEOUT 120)
 

@@ -3,9 +3,12 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
+#include "gripforce/version.hpp"
 #include "tools/cli.hpp"
 
 namespace {
@@ -22,6 +25,31 @@ int withStdoutChecked(int rc) {
   return rc;
 }
 
+/// "unknown command 'x'" and the commands there are, if argv names a command (or an import format, at any
+/// level) that does not exist; "" otherwise. CLI11 alone would say "A subcommand is required" or "The
+/// following argument was not expected".
+std::string unknownCommand(const CLI::App& app, int argc, char** argv) {
+  const CLI::App* level = &app;
+  std::string path = "gripforce";
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg.empty() || arg[0] == '-') return "";  // options: CLI11's own checks
+    const std::vector<const CLI::App*> subs = level->get_subcommands([](const CLI::App*) { return true; });
+    if (subs.empty()) return "";  // a command's own positional arguments
+    const CLI::App* found = nullptr;
+    std::string names;
+    for (const CLI::App* sub : subs) {
+      if (sub->get_name() == arg) found = sub;
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (found == nullptr)
+      return path + ": unknown command '" + arg + "'; commands: " + names + " (" + path + " --help)";
+    level = found;
+    path += " " + arg;
+  }
+  return "";
+}
+
 int run(int argc, char** argv) {
   CLI::App app{
       "gripforce: offline tools for sensorless grip force estimation of cable-driven surgical instruments.\n"
@@ -35,6 +63,12 @@ int run(int argc, char** argv) {
   gripforce::cli::addInspectCommand(app);
   gripforce::cli::addEvalCommand(app);
   gripforce::cli::addRetimeCommand(app);
+  app.set_version_flag("--version", std::string("gripforce ") + gripforce::kVersion + " (commit " +
+                                        gripforce::kGitCommit + ")");
+  if (const std::string unknown = unknownCommand(app, argc, argv); !unknown.empty()) {
+    std::fprintf(stderr, "%s\n", unknown.c_str());
+    return gripforce::cli::kExitBadInput;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {
