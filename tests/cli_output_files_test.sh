@@ -5,7 +5,10 @@
 # `eval --write-csv` and `eval --write-forces` fail with exit 2 and a message naming the file, and the old
 # file is left byte for byte, with no temporary beside it; a symbolic link or device at the output path is
 # refused and left as it was; `predict`, `inspect` and `eval` fail when standard output cannot be written.
-# `retime` refuses times beyond the offline clock. (`import` is tested in tests/mrdlab_import_test.cpp.)
+# `retime` refuses times beyond the offline clock. `-` as an output is standard output (retime, eval), with
+# every message on standard error, or refused where the output is two files or binary (sim, import, train);
+# no command writes over one of its inputs (the same file by device and inode: a second name, a hard link);
+# `train` finds an output it cannot create before the fit. (`import` is tested in tests/mrdlab_import_test.cpp.)
 #   tests/cli_output_files_test.sh GRIPFORCE_BINARY
 set -uo pipefail
 # shellcheck source=tests/support/cli_test.sh
@@ -94,5 +97,58 @@ stdout_full "$gripforce" inspect --json "$work/m.gpm"
 stdout_full "$gripforce" eval "$work/in.log" -m "$work/m.gpm"
 stdout_full "$gripforce" version
 stdout_full "$gripforce" predict "$work/m.gpm" --header </dev/null
+
+# "-" is standard output: the data alone there, the messages on standard error, no file named "-".
+cd "$work" || exit 1
+"$gripforce" retime in.log --motor-only -o - >"$work/r-stdout.log" 2>"$work/r-stderr" || bad "retime -o -: failed"
+"$gripforce" retime in.log --motor-only -o "$work/r-file.log" >/dev/null || bad "retime -o FILE: failed"
+cmp -s "$work/r-stdout.log" "$work/r-file.log" || bad "retime -o - differs from retime -o FILE"
+grep -q '^retime: in.log -> -: ' "$work/r-stderr" || bad "retime -o -: summary not on stderr: $(cat "$work/r-stderr")"
+"$gripforce" eval in.log -m m.gpm --write-csv - >"$work/e-stdout.csv" 2>"$work/e-stderr" || bad "eval --write-csv -"
+"$gripforce" eval in.log -m m.gpm --write-csv "$work/e-file.csv" >/dev/null || bad "eval --write-csv FILE"
+cmp -s "$work/e-stdout.csv" "$work/e-file.csv" || bad "eval --write-csv - differs from the file"
+grep -q '^jaw ' "$work/e-stderr" || bad "eval --write-csv -: report not on stderr"
+"$gripforce" eval in.log -m m.gpm --write-forces - >"$work/f-stdout.log" 2>/dev/null || bad "eval --write-forces -"
+"$gripforce" eval in.log -m m.gpm --write-forces "$work/f-file.log" >/dev/null || bad "eval --write-forces FILE"
+cmp -s "$work/f-stdout.log" "$work/f-file.log" || bad "eval --write-forces - differs from the file"
+for cmd in "eval in.log -m m.gpm --write-csv - --write-forces" "sim --duration-s 0.1 -o" \
+  "train in.log --hyper paper --max-points 50 -q -o" "import mrdlab $work/none.TXT -o"; do
+  # shellcheck disable=SC2086 # the command's words
+  err=$("$gripforce" $cmd - 2>&1 >/dev/null)
+  rc=$?
+  [ "$rc" -eq 2 ] || bad "$cmd -: exit $rc, want 2"
+  case $err in *"-o -:"* | *"standard output"*) ;; *) bad "$cmd -: message: $err" ;; esac
+done
+ls -A "$work" | grep -qx -- '-.*\|-' && bad "a file named '-' was created: $(ls -A "$work")"
+cd - >/dev/null || exit 1
+
+# No command overwrites one of its inputs, whatever the name (the same name, a hard link, another path).
+cp "$work/in.log" "$work/x.log"
+cp "$work/in.log.truth.csv" "$work/x.log.truth.csv"
+ln -f "$work/x.log" "$work/x-hard.log"
+cp "$work/m.gpm" "$work/mx.gpm"
+cp "$work/x.log" "$work/x.orig"
+for cmd in "retime $work/x.log -o $work/x.log" "retime $work/x.log -o $work/x-hard.log" \
+  "retime $work/x.log -o $work/../$(basename "$work")/x.log" \
+  "train $work/x.log --hyper paper --max-points 50 -q -o $work/x-hard.log" \
+  "eval $work/x.log -m $work/mx.gpm --write-csv $work/x.log" \
+  "eval $work/x.log -m $work/mx.gpm --write-forces $work/mx.gpm" \
+  "eval $work/x.log -m $work/mx.gpm --write-csv $work/x.log.truth.csv" \
+  "import mrdlab $work/x.log -o $work/x-hard.log"; do
+  # shellcheck disable=SC2086 # the command's words
+  err=$("$gripforce" $cmd 2>&1 >/dev/null)
+  rc=$?
+  [ "$rc" -eq 2 ] || bad "$cmd: exit $rc, want 2"
+  case $err in *"is also the input"*) ;; *) bad "$cmd: message: $err" ;; esac
+done
+cmp -s "$work/x.log" "$work/x.orig" || bad "an input log was changed"
+cmp -s "$work/mx.gpm" "$work/m.gpm" || bad "the model input was changed"
+
+# train finds an output it cannot create before the fit, exit 2 (the fit would take minutes on real data).
+err=$("$gripforce" train "$work/in.log" --hyper cv --max-points 500 -o "$work/no/such/dir/m.gpm" 2>&1 >/dev/null)
+rc=$?
+[ "$rc" -eq 2 ] || bad "train -o into a missing directory: exit $rc, want 2"
+case $err in *"$work/no/such/dir/m.gpm: cannot create"*) ;; *) bad "train -o missing dir: message: $err" ;; esac
+case $err in *"sweep"* | *"jaw"*) bad "train -o missing dir: it trained first: $err" ;; esac
 
 finish "cli output files"

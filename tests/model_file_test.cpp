@@ -24,7 +24,7 @@ using gripforce::test::writeBytes;
 
 TEST(ReadModelFile, goodFileRoundTrips) {
   const TempDir dir;
-  const std::string path = dir.file("model.gfgp");
+  const std::string path = dir.file("model.gpm");
   const est::GpModel m = smallModel();
   writeBytes(path, est::serialiseGpModel(m));
   est::GpModel r;
@@ -35,7 +35,7 @@ TEST(ReadModelFile, goodFileRoundTrips) {
 
 TEST(ReadModelFile, missingFileIsRefusedWithItsName) {
   const TempDir dir;
-  const std::string path = dir.file("missing.gfgp");
+  const std::string path = dir.file("missing.gpm");
   EXPECT_EQ(readError(path), path + ": No such file or directory");
   EXPECT_EQ(readError(dir.path()).rfind(dir.path() + ": read error: ", 0), 0u) << readError(dir.path());
 }
@@ -45,7 +45,7 @@ TEST(ReadModelFile, oversizeFileIsRefusedWithItsName) {
   // One byte over the largest valid model, starting like a model: too large, read no further.
   std::vector<std::uint8_t> bytes(est::kGpModelMaxBytes + 1, 0);
   std::copy(est::kGpModelMagic, est::kGpModelMagic + est::kGpModelMagicSize, bytes.begin());
-  const std::string large = dir.file("large.gfgp");
+  const std::string large = dir.file("large.gpm");
   writeBytes(large, bytes);
   EXPECT_EQ(readError(large), large + ": larger than the largest valid GP model (" +
                                   std::to_string(est::kGpModelMaxBytes) + " bytes)");
@@ -60,7 +60,7 @@ TEST(ReadModelFile, truncatedOrCorruptFileIsRefusedWithItsName) {
   const TempDir dir;
   const std::vector<std::uint8_t> good = est::serialiseGpModel(smallModel());
   for (const std::size_t size : {std::size_t{0}, std::size_t{10}, good.size() / 2, good.size() - 1}) {
-    const std::string path = dir.file("trunc" + std::to_string(size) + ".gfgp");
+    const std::string path = dir.file("trunc" + std::to_string(size) + ".gpm");
     writeBytes(path,
                std::vector<std::uint8_t>(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(size)));
     const std::string error = readError(path);
@@ -69,7 +69,7 @@ TEST(ReadModelFile, truncatedOrCorruptFileIsRefusedWithItsName) {
   }
   std::vector<std::uint8_t> flipped = good;
   flipped[flipped.size() / 2] ^= 0x10;
-  const std::string path = dir.file("flipped.gfgp");
+  const std::string path = dir.file("flipped.gpm");
   writeBytes(path, flipped);
   EXPECT_EQ(readError(path).rfind(path + ": ", 0), 0u) << readError(path);
 }

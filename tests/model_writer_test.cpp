@@ -25,7 +25,7 @@ using gripforce::test::writeBytes;
 
 TEST(ModelWriter, writeThenReadRoundTrips) {
   const TempDir dir;
-  const std::string path = dir.file("model.gfgp");
+  const std::string path = dir.file("model.gpm");
   const est::GpModel m = smallModel();
   cli::writeModelFile(path, m);
   const est::GpModel r = cli::readModelOrThrow(path);
@@ -34,7 +34,7 @@ TEST(ModelWriter, writeThenReadRoundTrips) {
 
 TEST(ModelWriter, readThrowsTheReadersErrorAndWriteNamesItsFile) {
   const TempDir dir;
-  const std::string path = dir.file("trunc.gfgp");
+  const std::string path = dir.file("trunc.gpm");
   auto bytes = est::serialiseGpModel(smallModel());
   bytes.resize(bytes.size() / 2);
   writeBytes(path, bytes);
@@ -44,13 +44,13 @@ TEST(ModelWriter, readThrowsTheReadersErrorAndWriteNamesItsFile) {
   } catch (const std::runtime_error& e) {
     EXPECT_EQ(e.what(), readError(path));
   }
-  EXPECT_THROW((void)cli::readModelOrThrow(dir.file("missing.gfgp")), std::runtime_error);
+  EXPECT_THROW((void)cli::readModelOrThrow(dir.file("missing.gpm")), std::runtime_error);
   try {
-    cli::writeModelFile("/nonexistent/dir/m.gfgp", smallModel());
+    cli::writeModelFile("/nonexistent/dir/m.gpm", smallModel());
     ADD_FAILURE() << "no exception";
   } catch (const std::runtime_error& e) {
     EXPECT_EQ(std::string(e.what()).rfind(
-                  "/nonexistent/dir/m.gfgp: cannot create a temporary file in /nonexistent/dir", 0),
+                  "/nonexistent/dir/m.gpm: cannot create a temporary file in /nonexistent/dir", 0),
               0u)
         << e.what();
   }

@@ -352,3 +352,33 @@ TEST(GripforceDbc, encodedFramesPutEachSignalWhereTheTableSays) {
     }
   }
 }
+
+TEST(GripforceDbc, sigmaRangeIsWhatTheCodecSends) {
+  // The code is the truth: a σ far beyond the field saturates at the largest value that is not "unknown"
+  // (raw 0xFFFF); the DBC's physical range of Sigma must end there, and docs/protocol.md says the same.
+  Codec codec;
+  CanFrame f;
+  ASSERT_TRUE(codec.encodeForce(Jaw::kLeft, {1.0, 1e9, 0, 1, est::EstimatorKind::kGp2, 5.0}, f))
+      << "a huge sigma saturates";
+  Jaw jaw{};
+  gripforce::drv::ForceEstimate back;
+  ASSERT_EQ(codec.decodeForce(f, jaw, back), gripforce::drv::DecodeStatus::kOk);
+  std::ifstream in(std::string(GRIPFORCE_SOURCE_DIR) + "/config/gripforce.dbc");
+  ASSERT_TRUE(in);
+  std::string line;
+  int sigma_signals = 0;
+  while (std::getline(in, line)) {
+    double lo = -1.0, hi = -1.0;
+    if (std::sscanf(line.c_str(), " SG_ Sigma : %*d|%*d@1+ (%*[^)]) [%lf|%lf]", &lo, &hi) == 2) {
+      ++sigma_signals;
+      EXPECT_EQ(lo, 0.0) << line;
+      EXPECT_NEAR(hi, back.sigma_n, 1e-9) << line;
+    }
+  }
+  EXPECT_EQ(sigma_signals, 2);
+  std::ifstream doc(std::string(GRIPFORCE_SOURCE_DIR) + "/docs/protocol.md");
+  const std::string text((std::istreambuf_iterator<char>(doc)), std::istreambuf_iterator<char>());
+  char expected[32];
+  std::snprintf(expected, sizeof expected, "σ 0…%.3f N", back.sigma_n);
+  EXPECT_NE(text.find(expected), std::string::npos) << "docs/protocol.md should say " << expected;
+}

@@ -33,11 +33,22 @@ struct EvalOptions {
 };
 
 int runEval(const EvalOptions& o) {
-  for (const std::string& path : {o.write_forces, o.write_csv}) {  // refused before the replay, not after
+  // Refused before the replay, not after: a target that cannot be replaced, an input as output, or both
+  // outputs on standard output.
+  // LOG.truth.csv counts as an input whether or not it is read: it belongs to the recording.
+  const std::vector<std::string> inputs = {o.log, o.log + ".truth.csv", o.model, o.config, o.forces, o.truth};
+  for (const std::string& path : {o.write_forces, o.write_csv}) {
     if (path.empty()) continue;
-    if (const std::string problem = drv::outputTargetProblem(path); !problem.empty())
-      throw std::runtime_error(path + ": " + problem);
+    if (const std::string problem = drv::outputProblem(path, inputs); !problem.empty())
+      throw std::runtime_error(problem);
   }
+  const bool forces_to_stdout = drv::isStdoutPath(o.write_forces);
+  const bool csv_to_stdout = drv::isStdoutPath(o.write_csv);
+  if (forces_to_stdout && csv_to_stdout)
+    throw std::runtime_error(
+        "--write-forces - and --write-csv -: only one of them can go to standard output");
+  // With data on standard output, the report goes to standard error.
+  FILE* const report = forces_to_stdout || csv_to_stdout ? stderr : stdout;
   daemon::DaemonConfig config;
   if (!o.config.empty()) config = daemon::loadDaemonConfig(o.config);
   const std::vector<drv::CandumpRecord> records = drv::readCandumpLog(o.log);
@@ -47,8 +58,8 @@ int runEval(const EvalOptions& o) {
   if (!o.forces.empty()) {
     std::uint64_t unpaired = 0;
     outputs = readCapturedForces(drv::readCandumpLog(o.forces), config.protocol, unpaired);
-    std::printf("capture %s: %zu force-frame pairs, %llu unpaired frames\n", o.forces.c_str(), outputs.size(),
-                static_cast<unsigned long long>(unpaired));
+    std::fprintf(report, "capture %s: %zu force-frame pairs, %llu unpaired frames\n", o.forces.c_str(),
+                 outputs.size(), static_cast<unsigned long long>(unpaired));
   } else {
     if (o.model.empty() && o.estimator != "dynamic_ukf") {
       std::fprintf(stderr, "eval: give --model MODEL (or --forces CAPTURE to score a daemon's output)\n");
@@ -74,8 +85,8 @@ int runEval(const EvalOptions& o) {
       return kExitBadInput;
     }
     outputs = replayOffline(records, config, estimator.get());
-    std::printf("offline %s over %s: %zu output cycles\n", est::toString(config.estimator.kind),
-                o.log.c_str(), outputs.size());
+    std::fprintf(report, "offline %s over %s: %zu output cycles\n", est::toString(config.estimator.kind),
+                 o.log.c_str(), outputs.size());
   }
 
   std::vector<TruthRow> truth;
@@ -85,16 +96,17 @@ int runEval(const EvalOptions& o) {
   }
   if (!truth_name.empty()) {
     truth = readTruthCsv(truth_name);
-    std::printf(
+    std::fprintf(
+        report,
         "truth: %s (the recording's truth CSV: noise-free if simulated, a reference sensor if imported)\n",
         truth_name.c_str());
   } else {
     truth = truthFromSensorFrames(records, config.protocol);
-    std::printf("truth: the force-sensor frames (0x%X) of %s (measured, with sensor noise)\n",
-                config.protocol.sensor_id, o.log.c_str());
+    std::fprintf(report, "truth: the force-sensor frames (0x%X) of %s (measured, with sensor noise)\n",
+                 config.protocol.sensor_id, o.log.c_str());
   }
   const Evaluation e = evaluate(outputs, truth, static_cast<double>(config.loop.control_period_us));
-  std::printf("%s", formatEvaluation(e).c_str());
+  std::fprintf(report, "%s", formatEvaluation(e).c_str());
 
   if (!o.write_forces.empty()) {
     drv::OutputFile out;  // an old file stays as it was unless the whole log is written
@@ -139,10 +151,13 @@ void addEvalCommand(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_flag("--sensor-truth", o->sensor_truth,
                 "Score against the force-sensor frames even if a truth CSV exists");
-  cmd->add_option("--write-forces", o->write_forces, "Write the offline force frames as a candump -l log");
-  cmd->add_option("--write-csv", o->write_csv,
-                  "Write one CSV row per output cycle: time_us, seq, force, sigma and flags per jaw, and the "
-                  "truth it was scored against");
+  cmd->add_option("--write-forces", o->write_forces,
+                  "Write the offline force frames as a candump -l log ('-': standard output, the report then "
+                  "goes to standard error)");
+  cmd->add_option(
+      "--write-csv", o->write_csv,
+      "Write one CSV row per output cycle: time_us, seq, force, sigma and flags per jaw, and the "
+      "truth it was scored against ('-': standard output, the report then goes to standard error)");
   cmd->callback([o] {
     int rc = 0;
     try {

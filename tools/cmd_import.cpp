@@ -20,6 +20,7 @@
 
 #include <fmt/format.h>
 
+#include "drivers/output_file.hpp"
 #include "tools/cli.hpp"
 #include "tools/import/mrdlab.hpp"
 
@@ -186,6 +187,9 @@ void runImport(const ImportCliOptions& o) {
   options.start_time_us = std::llround(o.start_time_s * 1e6);
   options.strict_range = o.strict;
   try {
+    if (drv::isStdoutPath(o.output))  // writeRunLog says the same; a folder import would make a folder "-"
+      throw std::runtime_error(
+          "-o -: an imported run is a log and its truth CSV beside it; give a file name");
     if (endsWith(o.input, ".tar.xz") || endsWith(o.input, ".txz")) {
       if (!fs::is_regular_file(o.input))
         throw std::runtime_error(fmt::format("{}: no such archive", o.input));
@@ -198,6 +202,8 @@ void runImport(const ImportCliOptions& o) {
       convertFolders(foldersWithRuns(o.input), o.output, options, o.input, o.input,
                      (fs::path(o.input) / "").string());
     } else {
+      if (const std::string problem = drv::outputProblem(o.output, {o.input}); !problem.empty())
+        throw std::runtime_error(problem);
       convertOne(o.input, o.input, o.output, options);
     }
   } catch (const std::exception& e) {

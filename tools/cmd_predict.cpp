@@ -1,6 +1,5 @@
 // SPDX-License-Identifier: MIT
 // gripforce predict: CSV of raw GP inputs on stdin, mean and sigma of both jaws on stdout.
-#include <algorithm>
 #include <array>
 #include <cctype>
 #include <cmath>
@@ -24,26 +23,79 @@ struct PredictOptions {
   bool header = false;
 };
 
-/// Comma-separated doubles of a line; false if a field is empty or not a complete number.
-bool parseRow(const std::string& line, std::vector<double>& out) {
+/// Where a row failed to parse: 1-based character column and field number, and why.
+struct RowError {
+  std::size_t column = 0;
+  std::size_t field = 0;
+  std::string what;
+};
+
+/// A field with its surrounding blanks removed, and the column of its first character (1-based).
+std::string trimmedField(const std::string& line, std::size_t begin, std::size_t end, std::size_t& column) {
+  while (begin < end && std::isspace(static_cast<unsigned char>(line[begin]))) ++begin;
+  while (end > begin && std::isspace(static_cast<unsigned char>(line[end - 1]))) --end;
+  column = begin + 1;
+  return line.substr(begin, end - begin);
+}
+
+/// Comma-separated doubles of a line; false (with where and why) if a field is empty or not a complete finite
+/// number.
+bool parseRow(const std::string& line, std::vector<double>& out, RowError& error) {
   out.clear();
   std::size_t pos = 0;
   while (true) {
     const std::size_t comma = line.find(',', pos);
-    std::string field = line.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
-    while (!field.empty() && std::isspace(static_cast<unsigned char>(field.back()))) field.pop_back();
-    std::size_t lead = 0;
-    while (lead < field.size() && std::isspace(static_cast<unsigned char>(field[lead]))) ++lead;
-    field.erase(0, lead);
-    if (field.empty()) return false;
-    char* end = nullptr;
-    const double v = std::strtod(field.c_str(), &end);
+    const std::size_t end = comma == std::string::npos ? line.size() : comma;
+    std::size_t column = 0;
+    const std::string field = trimmedField(line, pos, end, column);
+    error = RowError{column, out.size() + 1, ""};
+    if (field.empty()) {
+      error.what = "empty field";
+      return false;
+    }
+    char* stop = nullptr;
+    const double v = std::strtod(field.c_str(), &stop);
     // ERANGE alone is an underflow to a subnormal or zero: a valid, tiny input. Overflow gives inf.
-    if (end != field.c_str() + field.size() || !std::isfinite(v)) return false;
+    if (stop != field.c_str() + field.size() || !std::isfinite(v)) {
+      error.what = "'" + field + "' is not a finite number";
+      return false;
+    }
     out.push_back(v);
     if (comma == std::string::npos) return true;
     pos = comma + 1;
   }
+}
+
+/// The documented input columns of a model (docs/gp.md, "Prediction"): the only header names accepted.
+std::vector<std::string> inputColumns(bool gp3, bool wrist) {
+  std::vector<std::string> names;
+  for (const char* jaw : {"left", "right"}) {
+    names.push_back(std::string("q_m_") + jaw);
+    names.push_back(std::string("tau_") + jaw);
+    if (gp3) names.push_back(std::string("qdot_m_") + jaw);
+  }
+  if (wrist) names.emplace_back("q_wrist");
+  return names;
+}
+
+/// True if the line is exactly the header of `names` (blanks around a name allowed).
+bool isHeader(const std::string& line, const std::vector<std::string>& names) {
+  std::size_t pos = 0;
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    const std::size_t comma = line.find(',', pos);
+    const bool last = i + 1 == names.size();
+    if (last != (comma == std::string::npos)) return false;
+    std::size_t column = 0;
+    if (trimmedField(line, pos, last ? line.size() : comma, column) != names[i]) return false;
+    pos = comma + 1;
+  }
+  return true;
+}
+
+std::string joined(const std::vector<std::string>& names) {
+  std::string s;
+  for (const std::string& n : names) s += (s.empty() ? "" : ",") + n;
+  return s;
 }
 
 int runPredict(const PredictOptions& o) {
@@ -68,8 +120,11 @@ int runPredict(const PredictOptions& o) {
       return kExitBadInput;
     }
   }
+  const std::vector<std::string> names = inputColumns(gp3, needs_wrist);
+  const std::string expected = joined(names);
   std::string line;
   std::vector<double> v;
+  RowError error;
   std::size_t line_no = 0;
   bool first = true;
   if (o.header)
@@ -79,20 +134,22 @@ int runPredict(const PredictOptions& o) {
     ++line_no;
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty()) continue;
-    // A first line that is not numbers but has letters is the header.
-    const bool header = first && !parseRow(line, v) && std::any_of(line.begin(), line.end(), [](char c) {
-                          return std::isalpha(static_cast<unsigned char>(c));
-                        });
+    // Only the first line may be a header, and only with the documented names: any other line that does not
+    // parse is an error (a typo in the first row must not silently drop it).
+    const bool header = first && isHeader(line, names);
     first = false;
     if (header) continue;
-    if (!parseRow(line, v) || v.size() != columns) {
-      std::fprintf(stderr, "predict: stdin:%zu: expected %zu comma-separated finite numbers (%s), got '%s'\n",
-                   line_no, columns,
-                   gp3 ? (needs_wrist ? "q_m,tau,qdot_m per jaw left then right, then q_wrist"
-                                      : "q_m,tau,qdot_m per jaw left then right")
-                       : (needs_wrist ? "q_m_left,tau_left,q_m_right,tau_right,q_wrist"
-                                      : "q_m_left,tau_left,q_m_right,tau_right"),
-                   line.c_str());
+    if (!parseRow(line, v, error)) {
+      std::fprintf(stderr,
+                   "predict: stdin:%zu:%zu: field %zu: %s (expected %zu comma-separated finite numbers "
+                   "%s, or that header on the first line)\n",
+                   line_no, error.column, error.field, error.what.c_str(), columns, expected.c_str());
+      return kExitBadInput;
+    }
+    if (v.size() != columns) {
+      std::fprintf(stderr,
+                   "predict: stdin:%zu:%zu: expected %zu comma-separated finite numbers (%s), got %zu\n",
+                   line_no, line.size() + 1, columns, expected.c_str(), v.size());
       return kExitBadInput;
     }
     const double q_wrist = needs_wrist ? v[columns - 1] : 0.0;
@@ -126,7 +183,10 @@ void addPredictCommand(CLI::App& app) {
       "Predict grip forces with a GP model: CSV rows of raw inputs in SI units on stdin\n"
       "(GP2: q_m_left,tau_left,q_m_right,tau_right; GP3: q_m,tau,qdot_m per jaw, left then right;\n"
       "models with coupling compensation or wrist input take q_wrist [rad] as one more last column;\n"
-      "a header line is allowed), rows of mean_left,sigma_left,mean_right,sigma_right [N] on stdout.\n"
+      "an optional first line may name those columns: q_m_left,tau_left,q_m_right,tau_right[,q_wrist];\n"
+      "GP3 q_m_left,tau_left,qdot_m_left,q_m_right,tau_right,qdot_m_right[,q_wrist]; any other line that\n"
+      "does not parse is an error naming its line and column, exit 2),\n"
+      "rows of mean_left,sigma_left,mean_right,sigma_right [N] on stdout.\n"
       "sigma is the 1-sigma of a measured force: latent variance plus the sensor noise sigma_n^2.\n"
       "To run an estimator over a candump log and score it, use 'gripforce eval' (--write-csv for per-cycle "
       "rows).");

@@ -19,13 +19,17 @@ namespace {
 struct RetimeOptions {
   std::string input;
   std::string output;
-  std::int64_t period_us = 4000;
+  std::int64_t period_us = 1000;  ///< the daemon's control period (1 kHz); slow vcan replays pass more
   std::int64_t frame_spacing_us = 100;
   bool motor_only = false;
   double start_s = -1.0;
 };
 
 int runRetime(const RetimeOptions& o) {
+  if (const std::string problem = drv::outputProblem(o.output, {o.input}); !problem.empty()) {
+    std::fprintf(stderr, "retime: %s\n", problem.c_str());
+    return kExitBadInput;
+  }
   const std::vector<drv::CandumpRecord> records = drv::readCandumpLog(o.input);
   const drv::Codec codec;
   if (o.frame_spacing_us * static_cast<std::int64_t>(drv::kMotorCount + 1) >= o.period_us) {
@@ -77,9 +81,11 @@ int runRetime(const RetimeOptions& o) {
     std::fprintf(stderr, "retime: %s\n", out.error().c_str());
     return kExitBadInput;
   }
-  std::printf("retime: %s -> %s: %lld cycles, %llu frames, period %lld us\n", o.input.c_str(),
-              o.output.c_str(), static_cast<long long>(cycle + 1), static_cast<unsigned long long>(written),
-              static_cast<long long>(o.period_us));
+  // The summary goes to standard error when the log itself goes to standard output (-o -).
+  std::fprintf(drv::isStdoutPath(o.output) ? stderr : stdout,
+               "retime: %s -> %s: %lld cycles, %llu frames, period %lld us\n", o.input.c_str(),
+               o.output.c_str(), static_cast<long long>(cycle + 1), static_cast<unsigned long long>(written),
+               static_cast<long long>(o.period_us));
   return 0;
 }
 
@@ -90,8 +96,12 @@ void addRetimeCommand(CLI::App& app) {
   auto* cmd =
       app.add_subcommand("retime", "Rewrite a candump log's timestamps for paced replay with canplayer -I");
   cmd->add_option("log", o->input, "Input candump -l log")->required()->check(CLI::ExistingFile);
-  cmd->add_option("-o,--output", o->output, "Output candump -l log")->required();
-  cmd->add_option("--period-us", o->period_us, "Time between cycles in the output [us]")
+  cmd->add_option("-o,--output", o->output,
+                  "Output candump -l log ('-': standard output); never one of the inputs")
+      ->required();
+  cmd->add_option("--period-us", o->period_us,
+                  "Time between cycles in the output [us] (default: the 1 kHz control period; a slow vcan "
+                  "replay needs more, docs/testing.md)")
       ->check(CLI::Range(100, 1000000))
       ->capture_default_str();
   cmd->add_option("--frame-spacing-us", o->frame_spacing_us, "Time between the frames of one cycle [us]")

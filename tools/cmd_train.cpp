@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "daemon/daemon_config.hpp"
 #include "drivers/output_file.hpp"
 #include "estimators/gp_model.hpp"
 #include "gripforce/version.hpp"
@@ -24,6 +25,7 @@ namespace {
 struct TrainOptions {
   std::vector<std::string> logs;
   std::string output;
+  std::string config;  ///< gripforced.toml whose [protocol] map the logs were recorded with
   std::string estimator = "gp2";
   std::string hyper = "cv";
   std::size_t max_points = 500;
@@ -126,7 +128,7 @@ class TrainConsole {
   to.range_margin = o.range_margin;
   to.ood_sigma_fraction = o.ood_sigma_fraction;
   to.instrument = o.instrument;
-  to.tool_version = kVersion;
+  to.tool_version = kBuildId;  // version and git commit: builds can be told apart
   to.created_unix_s = static_cast<std::int64_t>(std::time(nullptr));
   return true;
 }
@@ -135,15 +137,37 @@ int runTrain(const TrainOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   TrainModelOptions to;
   if (!toModelOptions(o, to)) return kExitBadInput;
-  // A target that will be refused (a link, a device, a directory) is refused before minutes of training.
-  if (const std::string problem = drv::outputTargetProblem(o.output); !problem.empty()) {
-    std::fprintf(stderr, "train: %s: %s\n", o.output.c_str(), problem.c_str());
+  // Everything about the output is checked before minutes of training: a model is binary (no "-"), the
+  // target must be replaceable (not a link, device or directory), not one of the inputs, and creatable (the
+  // temporary beside it is created now, so a missing directory or a read-only one fails here, exit 2).
+  if (drv::isStdoutPath(o.output)) {
+    std::fprintf(stderr, "train: -o -: a model is a binary file; give a file name\n");
+    return kExitBadInput;
+  }
+  std::vector<std::string> inputs = o.logs;
+  if (!o.config.empty()) inputs.push_back(o.config);
+  if (const std::string problem = drv::outputProblem(o.output, inputs); !problem.empty()) {
+    std::fprintf(stderr, "train: %s\n", problem.c_str());
+    return kExitBadInput;
+  }
+  drv::ProtocolConfig protocol;
+  if (!o.config.empty()) {
+    try {
+      protocol = daemon::loadDaemonConfig(o.config).protocol;  // the one loader, as gripforced and eval -c
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "train: %s\n", e.what());
+      return kExitBadInput;
+    }
+  }
+  drv::OutputFile out;
+  if (!out.open(o.output)) {
+    std::fprintf(stderr, "train: %s\n", out.error().c_str());
     return kExitBadInput;
   }
   TrainConsole console(o.restarts);
   TrainedModel trained;
   try {
-    trained = trainGpModel(readTrainingInput(o.logs), to, console.hooks(o.quiet, to.hyper));
+    trained = trainGpModel(readTrainingInput(o.logs, protocol), to, console.hooks(o.quiet, to.hyper));
   } catch (const std::exception& e) {
     console.endLine();
     std::fprintf(stderr, "train: %s\n", e.what());
@@ -151,7 +175,7 @@ int runTrain(const TrainOptions& o) {
   }
   console.endLine();
   try {
-    writeModelFile(o.output, trained.model);
+    writeModelFile(out, trained.model);
     (void)readModelOrThrow(o.output);  // the file we wrote must load: it is what the daemon will read
   } catch (const std::exception& e) {
     std::fprintf(stderr, "train: %s\n", e.what());
@@ -180,7 +204,13 @@ void addTrainCommand(CLI::App& app) {
                   "candump -l logs with motor frames (0x110..0x113) and force-sensor frames (0x300); several "
                   "are pooled. A missing or unusable log is an error naming it (exit code 2)")
       ->required();
-  cmd->add_option("-o,--output", opts->output, "model file to write (docs/model-format.md)")->required();
+  cmd->add_option("-o,--output", opts->output,
+                  "model file to write (.gpm, docs/model-format.md); checked and created before the fit")
+      ->required();
+  cmd->add_option("-c,--config", opts->config,
+                  "gripforced.toml whose [protocol] map (IDs, scales, instrument motors) the logs use; "
+                  "default: the default protocol (docs/protocol.md)")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--estimator", opts->estimator, "gp2: inputs (q_m, tau); gp3: (q_m, tau, qdot_m)")
       ->check(CLI::IsMember({"gp2", "gp3"}))
       ->capture_default_str();

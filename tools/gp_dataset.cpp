@@ -80,6 +80,25 @@ std::array<double, est::kJaws> fitCouplingFromRecordings(std::span<const Recordi
   return c;
 }
 
+std::string protocolMismatchHint(const Recording& rec, const drv::ProtocolConfig& protocol) {
+  if (rec.unknown_ids.empty()) return "";
+  std::string ids;
+  for (const std::uint32_t id : rec.unknown_ids) {
+    char hex[16];
+    std::snprintf(hex, sizeof hex, "%s0x%X", ids.empty() ? "" : ", ", id);
+    ids += hex;
+  }
+  char expected[160];
+  std::snprintf(
+      expected, sizeof expected,
+      "the protocol map expects motor frames 0x%X..0x%X and force-sensor frames 0x%X", protocol.motor_base_id,
+      protocol.motor_base_id + static_cast<std::uint32_t>(drv::kMotorCount) - 1, protocol.sensor_id);
+  return "; " + std::to_string(rec.frames) + " frames read, " + std::to_string(rec.rejected_frames) +
+         " of them with IDs outside the protocol map (" + ids + (rec.more_unknown_ids ? ", ..." : "") +
+         "); " + expected +
+         ": if this log uses another map, give it with -c CONFIG ([protocol], docs/protocol.md)";
+}
+
 TrainingLogs loadTrainingLogs(const std::vector<std::string>& paths, const drv::ProtocolConfig& protocol) {
   if (paths.empty()) throw std::runtime_error("no training log given");
   TrainingLogs logs;
@@ -88,10 +107,10 @@ TrainingLogs loadTrainingLogs(const std::vector<std::string>& paths, const drv::
     Recording rec = loadRecording(path, protocol);  // throws "path: ..." / "path:line: ..."
     const double period_s = rec.medianCyclePeriod_s();
     if (rec.cyclesWithForce() < 2 || !(period_s > 0.0))
-      throw std::runtime_error(
-          path + ": " + std::to_string(rec.cyclesWithForce()) +
-          " complete cycles with a force-sensor frame (paired by sequence number); training "
-          "needs at least 2 per log");
+      throw std::runtime_error(path + ": " + std::to_string(rec.cyclesWithForce()) +
+                               " complete cycles with a force-sensor frame (paired by sequence number); "
+                               "training needs at least 2 per log" +
+                               protocolMismatchHint(rec, protocol));
     if (logs.recordings.empty()) {
       logs.period_s = period_s;
     } else if (std::abs(period_s - logs.period_s) > kMaxCyclePeriodMismatch * logs.period_s) {

@@ -61,6 +61,11 @@ struct TrainingLogs {
 /// Reads every log (loadRecording). Throws std::runtime_error naming the file if it cannot be read or is
 /// malformed, has fewer than 2 complete cycles with a force-sensor frame, or its median cycle period differs
 /// from the first log's by more than kMaxCyclePeriodMismatch.
+/// "" if the recording has no frames of IDs outside the protocol map, else a hint for an error message: how
+/// many frames were read, which unknown IDs they carry and which IDs the map expects (a log recorded with a
+/// site's own map and read without it).
+[[nodiscard]] std::string protocolMismatchHint(const Recording& rec, const drv::ProtocolConfig& protocol);
+
 [[nodiscard]] TrainingLogs loadTrainingLogs(const std::vector<std::string>& paths,
                                             const drv::ProtocolConfig& protocol = {});
 

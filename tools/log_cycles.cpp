@@ -59,8 +59,18 @@ Recording pairCycles(const std::vector<drv::CandumpRecord>& records, const drv::
   for (const auto& r : records) {
     ++rec.frames;
     drv::FrameKind kind{};
-    if (codec.classify(r.frame, kind) != drv::DecodeStatus::kOk) {
+    if (const drv::DecodeStatus st = codec.classify(r.frame, kind); st != drv::DecodeStatus::kOk) {
       ++rec.rejected_frames;
+      if (st != drv::DecodeStatus::kUnknownId) continue;
+      const std::uint32_t id = r.frame.rawId();
+      const auto at = std::lower_bound(rec.unknown_ids.begin(), rec.unknown_ids.end(), id);
+      if (at == rec.unknown_ids.end() || *at != id) {
+        if (rec.unknown_ids.size() < kMaxListedUnknownIds) {
+          rec.unknown_ids.insert(at, id);
+        } else {
+          rec.more_unknown_ids = true;
+        }
+      }
       continue;
     }
     if (kind == drv::FrameKind::kMotor) {

@@ -45,6 +45,10 @@ struct Recording {
                                        ///< if they differ, the cycle is inconsistent and not usable)
   std::uint64_t orphan_sensor_frames = 0;  ///< sensor frames with no recent motor cycle of their sequence
   std::uint64_t force_frames = 0;          ///< estimated-force frames (ignored here)
+  /// Distinct IDs (without flag bits) of the frames the protocol map does not know, ascending, at most
+  /// kMaxListedUnknownIds: what a log recorded with another map carries instead.
+  std::vector<std::uint32_t> unknown_ids;
+  bool more_unknown_ids = false;  ///< more distinct unknown IDs than unknown_ids lists
 
   [[nodiscard]] std::size_t completeCycles() const;
   [[nodiscard]] std::size_t cyclesWithForce() const;  ///< usable cycles with a measured force
@@ -55,6 +59,8 @@ struct Recording {
 /// Cycles are matched by sequence number within a window of this many most recent cycles (far below the
 /// 256-cycle wrap, so a late frame can never join the wrong lap of the counter).
 inline constexpr std::size_t kPairingWindowCycles = 32;
+/// Unknown IDs a Recording lists (a hint in messages, not a statistic).
+inline constexpr std::size_t kMaxListedUnknownIds = 16;
 
 /// Pairs the frames of already-read log records.
 [[nodiscard]] Recording pairCycles(const std::vector<drv::CandumpRecord>& records,

@@ -11,10 +11,14 @@
 
 namespace gripforce::cli {
 void writeModelFile(const std::string& path, const est::GpModel& model) {
-  const std::vector<std::uint8_t> bytes = est::serialiseGpModel(model);
   drv::OutputFile out;
-  if (!out.open(path) ||
-      !out.write(std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size())) ||
+  if (!out.open(path)) throw std::runtime_error(out.error());
+  writeModelFile(out, model);
+}
+
+void writeModelFile(drv::OutputFile& out, const est::GpModel& model) {
+  const std::vector<std::uint8_t> bytes = est::serialiseGpModel(model);
+  if (!out.write(std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size())) ||
       !out.commit()) {
     throw std::runtime_error(out.error());
   }

@@ -106,6 +106,7 @@ est::GpFeatureConfig featureConfig(const TrainingInput& in, const TrainModelOpti
   f.kind = o.kind;
   f.wrist_input = o.wrist_input;
   f.velocity.sample_period_s = in.logs.period_s;  // GP3's filter runs at the recordings' cycle rate
+  f.instrument = in.protocol.instrument;  // the motors it reads: the daemon checks its map against this
   switch (o.coupling) {
     case CouplingMode::kNone:
       f.coupling_compensation = false;
@@ -214,10 +215,11 @@ std::vector<std::string> modelReport(
 
 }  // namespace
 
-TrainingInput readTrainingInput(const std::vector<std::string>& paths) {
+TrainingInput readTrainingInput(const std::vector<std::string>& paths, const drv::ProtocolConfig& protocol) {
   TrainingInput in;
   in.paths = paths;
-  in.logs = loadTrainingLogs(paths);
+  in.protocol = protocol;
+  in.logs = loadTrainingLogs(paths, protocol);
   for (const std::string& path : paths) in.digests.push_back(sha256File(path));
   return in;
 }

@@ -56,10 +56,13 @@ struct TrainingInput {
   std::vector<std::string> paths;  ///< as given (their base names go into the provenance and the report)
   TrainingLogs logs;               ///< loadTrainingLogs(paths)
   std::vector<Sha256> digests;     ///< sha256File of each path
+  drv::ProtocolConfig protocol;  ///< the map the logs were read with; its instrument map goes into the model
 };
 
-/// Reads and pairs every log and hashes its file. Throws std::runtime_error naming the file.
-[[nodiscard]] TrainingInput readTrainingInput(const std::vector<std::string>& paths);
+/// Reads and pairs every log with `protocol` (a site's map: `train -c`, loaded as gripforced loads it) and
+/// hashes its file. Throws std::runtime_error naming the file.
+[[nodiscard]] TrainingInput readTrainingInput(const std::vector<std::string>& paths,
+                                              const drv::ProtocolConfig& protocol = {});
 
 /// Optional live output while a model trains (every member may be empty).
 struct TrainModelHooks {

@@ -89,7 +89,7 @@ def main():
 
         # gp_model (both targets): small GP2 and GP3 models, and the GP2 one cut short.
         for estimator in ("gp2", "gp3"):
-            model = pathlib.Path(tmp) / f"{estimator}.gfgp"
+            model = pathlib.Path(tmp) / f"{estimator}.gpm"
             subprocess.run([gripforce, "train", "--estimator", estimator, "--max-points", "6", "--hyper", "paper",
                             "-o", model, log], check=True, stdout=subprocess.DEVNULL)
             write("gp_model", estimator, model.read_bytes())

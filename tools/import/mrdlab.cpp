@@ -132,6 +132,8 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
   const auto check = [](bool ok, const drv::OutputFile& f) {
     if (!ok) throw std::runtime_error(f.error());
   };
+  if (drv::isStdoutPath(log_path))  // the truth CSV is named after the log: standard output cannot hold both
+    throw std::runtime_error("-o -: an imported run is a log and its truth CSV beside it; give a file name");
   check(log.open(log_path), log);
   check(csv.open(log_path + ".truth.csv"), csv);
   check(

@@ -62,6 +62,11 @@ bool writeRecording(const SimConfig& config, const RecordingOptions& options, Re
     error = f.error();
     return false;
   };
+  if (drv::isStdoutPath(options.log_path)) {
+    // A recording is two files (the truth CSV is named after the log): standard output cannot hold both.
+    error = "-o -: a recording is a log and its truth CSV beside it; give a file name";
+    return false;
+  }
   if (!log.open(options.log_path)) return failed(log);
   if (!csv.open(truthPath(options.log_path))) return failed(csv);
   if (!csv.write(kTruthHeader)) return failed(csv);
