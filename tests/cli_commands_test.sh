@@ -20,8 +20,18 @@ esac
 err=$("$gripforce" import frob x 2>&1 >/dev/null)
 [ $? -eq 2 ] || bad "import frob: want exit 2"
 case $err in *"gripforce import: unknown command 'frob'; commands: mrdlab"*) ;; *) bad "import frob: $err" ;; esac
-"$gripforce" >/dev/null 2>&1
-[ $? -eq 2 ] || bad "no command: want exit 2"
+for args in "" "import" "-x" "import -x"; do
+  # shellcheck disable=SC2086 # the words
+  err=$("$gripforce" $args 2>&1 >/dev/null)
+  rc=$?
+  [ "$rc" -eq 2 ] || bad "'gripforce $args': exit $rc, want 2"
+  case $err in *"no command given; commands: "* | *"option '-x' before a command; commands: "*) ;;
+    *) bad "'gripforce $args': message: $err" ;;
+  esac
+done
+"$gripforce" --help >/dev/null || bad "--help: nonzero exit"
+"$gripforce" import --help >/dev/null || bad "import --help: nonzero exit"
+"$gripforce" train --help | grep -q -- '-c,--config' || bad "train --help does not list -c"
 
 # --version and version.
 for bin in "$gripforce" "$gripforced"; do
@@ -59,6 +69,7 @@ case $err in *"0 complete cycles"*"10000 frames read, 10000 of them with IDs out
   *) bad "remapped log without -c: message: $err" ;;
 esac
 [ ! -e "$work/r.gpm" ] || bad "a failed train left r.gpm"
+if ls -A "$work" | grep -q '\.tmp-'; then bad "a failed train left its temporary: $(ls -A "$work")"; fi
 "$gripforce" train "$work/remap.log" --hyper paper --coupling none --max-points 50 -q -c "$work/site.toml" \
   -o "$work/r.gpm" >/dev/null || bad "train -c site.toml failed"
 # The same samples as the default-protocol log: the same training points and hyperparameters.

@@ -404,6 +404,8 @@ TEST(Gripforced, badModelOnSighupKeepsTheOldModelRunning) {
   });
   EXPECT_NE(err.find("reload:"), std::string::npos) << err;
   EXPECT_NE(err.find("the old model keeps running"), std::string::npos) << err;
+  // vcan0 was up from the start: its first supervision poll is no news (daemon/logging.hpp, LinkSupervisor).
+  EXPECT_EQ(err.find("up again"), std::string::npos) << err;
   const auto reference = offline(drv::readCandumpLog(log), kData + "/gp2.gpm");
   const Comparison c = compare(live, reference);
   EXPECT_GE(c.valid, 2 * reference.size() * 8 / 10);

@@ -25,29 +25,38 @@ int withStdoutChecked(int rc) {
   return rc;
 }
 
-/// "unknown command 'x'" and the commands there are, if argv names a command (or an import format, at any
-/// level) that does not exist; "" otherwise. CLI11 alone would say "A subcommand is required" or "The
-/// following argument was not expected".
-std::string unknownCommand(const CLI::App& app, int argc, char** argv) {
+/// The names of a level's commands, "a, b, c" ("" for a command without sub-commands).
+std::string commandNames(const CLI::App& level) {
+  std::string names;
+  for (const CLI::App* sub : level.get_subcommands([](const CLI::App*) { return true; }))
+    names += (names.empty() ? "" : ", ") + sub->get_name();
+  return names;
+}
+
+/// A message naming what is wrong with the command words of argv, with the commands there are: "unknown
+/// command 'x'" (at any level: `gripforce x`, `gripforce import x`), "no command given", or an option before
+/// the command; "" if a command is named (its options are CLI11's to check) or for --help/--version. CLI11
+/// alone would say "A subcommand is required" or "The following argument was not expected".
+std::string commandProblem(const CLI::App& app, int argc, char** argv) {
   const CLI::App* level = &app;
   std::string path = "gripforce";
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
-    if (arg.empty() || arg[0] == '-') return "";  // options: CLI11's own checks
-    const std::vector<const CLI::App*> subs = level->get_subcommands([](const CLI::App*) { return true; });
-    if (subs.empty()) return "";  // a command's own positional arguments
+    const std::string names = commandNames(*level);
+    if (names.empty()) return "";  // a command's own arguments
+    if (arg == "-h" || arg == "--help" || (level == &app && arg == "--version")) return "";
+    if (!arg.empty() && arg[0] == '-')
+      return path + ": option '" + arg + "' before a command; commands: " + names + " (" + path + " --help)";
     const CLI::App* found = nullptr;
-    std::string names;
-    for (const CLI::App* sub : subs) {
+    for (const CLI::App* sub : level->get_subcommands([](const CLI::App*) { return true; }))
       if (sub->get_name() == arg) found = sub;
-      names += (names.empty() ? "" : ", ") + sub->get_name();
-    }
     if (found == nullptr)
       return path + ": unknown command '" + arg + "'; commands: " + names + " (" + path + " --help)";
     level = found;
     path += " " + arg;
   }
-  return "";
+  const std::string names = commandNames(*level);
+  return names.empty() ? "" : path + ": no command given; commands: " + names + " (" + path + " --help)";
 }
 
 int run(int argc, char** argv) {
@@ -65,8 +74,8 @@ int run(int argc, char** argv) {
   gripforce::cli::addRetimeCommand(app);
   app.set_version_flag("--version", std::string("gripforce ") + gripforce::kVersion + " (commit " +
                                         gripforce::kGitCommit + ")");
-  if (const std::string unknown = unknownCommand(app, argc, argv); !unknown.empty()) {
-    std::fprintf(stderr, "%s\n", unknown.c_str());
+  if (const std::string problem = commandProblem(app, argc, argv); !problem.empty()) {
+    std::fprintf(stderr, "%s\n", problem.c_str());
     return gripforce::cli::kExitBadInput;
   }
   try {
