@@ -32,4 +32,4 @@ target_link_libraries(gripforce_daemon_log PUBLIC gripforce_drivers spdlog::spdl
 add_executable(gripforced main.cpp)
 target_link_libraries(gripforced PRIVATE gripforce_daemon_rt gripforce_daemon_log gripforce_version CLI11::CLI11
                                          spdlog::spdlog PkgConfig::SYSTEMD)
-install(TARGETS gripforced RUNTIME DESTINATION sbin)
+install(TARGETS gripforced RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})

@@ -617,9 +617,10 @@ std::set<std::string> syscallGroup(const std::string& group) {
 }  // namespace
 
 TEST(Gripforced, everySystemCallItMakesIsAllowedByTheUnitsSystemCallFilter) {
-  // The unit's filter: SystemCallFilter= lines, an allow list then ~deny lists (systemd/gripforced.service).
+  // The unit's filter: SystemCallFilter= lines, an allow list then ~deny lists
+  // (systemd/gripforced.service.in, as configured into the build tree).
   std::set<std::string> allowed;
-  std::ifstream unit(std::string(GRIPFORCE_SOURCE_DIR) + "/systemd/gripforced.service");
+  std::ifstream unit(std::string(GRIPFORCE_BINARY_DIR) + "/systemd/gripforced.service");
   for (std::string line; std::getline(unit, line);) {
     if (!line.starts_with("SystemCallFilter=")) continue;
     std::istringstream groups(line.substr(std::strlen("SystemCallFilter=")));
@@ -672,10 +673,10 @@ TEST(Gripforced, everySystemCallItMakesIsAllowedByTheUnitsSystemCallFilter) {
   // (ThreadSanitizer's runtime intercepts mlockall and never makes the call.)
 #if defined(__SANITIZE_THREAD__)
   const std::initializer_list<const char*> expected = {"sched_setscheduler", "sched_setaffinity",
-                                                       "epoll_wait", "recvmmsg"};
+                                                       "epoll_pwait2", "recvmmsg", "sendmmsg"};
 #else
-  const std::initializer_list<const char*> expected = {"mlockall", "sched_setscheduler", "sched_setaffinity",
-                                                       "epoll_wait", "recvmmsg"};
+  const std::initializer_list<const char*> expected = {
+      "mlockall", "sched_setscheduler", "sched_setaffinity", "epoll_pwait2", "recvmmsg", "sendmmsg"};
 #endif
   for (const char* call : expected)
     EXPECT_EQ(used.count(call), 1u) << call << " not in the trace:\n" << readText(trace).substr(0, 2000);
