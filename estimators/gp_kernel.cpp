@@ -90,6 +90,30 @@ __attribute__((target("avx2,fma"))) double seKernelRowAvx2(const double* z, std:
   return hsum(mean);
 }
 
+namespace {
+
+__attribute__((target("avx2,fma"))) void seCorrelationsAvx2(double* v, std::size_t n) noexcept {
+  const __m256d exponent = _mm256_set1_pd(kSeExponent);
+  std::size_t i = 0;
+  for (; i + 4 <= n; i += 4)
+    _mm256_storeu_pd(v + i, expNonPositive(_mm256_mul_pd(exponent, _mm256_loadu_pd(v + i))));
+  if (i == n) return;
+  alignas(32) double tail[4] = {0.0, 0.0, 0.0, 0.0};  // the last 1..3 by the same polynomial
+  for (std::size_t t = 0; i + t < n; ++t) tail[t] = v[i + t];
+  _mm256_store_pd(tail, expNonPositive(_mm256_mul_pd(exponent, _mm256_load_pd(tail))));
+  for (std::size_t t = 0; i + t < n; ++t) v[i + t] = tail[t];
+}
+
+}  // namespace
+
+void seCorrelations(double* r2_to_e, std::size_t n) noexcept {
+  if (cpuHasAvx2Fma()) {
+    seCorrelationsAvx2(r2_to_e, n);
+    return;
+  }
+  for (std::size_t i = 0; i < n; ++i) r2_to_e[i] = seCorrelation(r2_to_e[i]);
+}
+
 bool cpuHasAvx2Fma() noexcept {
   static const bool have = detectAvx2Fma();
   return have;

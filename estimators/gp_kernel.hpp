@@ -100,6 +100,13 @@ inline constexpr double kSeExponent = -0.5;
   return r2;
 }
 
+// ---- many correlations at once (training's kernel matrix) ---------------------------------------------
+
+/// v_i ← seCorrelation(v_i) = exp(−½ v_i) in place for n squared distances r² ≥ 0: the AVX2 + FMA polynomial
+/// exp of seKernelRowAvx2 where cpuHasAvx2Fma() (≈ 1 ulp, the same formula for every element, a remainder of
+/// fewer than 4 included), else seCorrelation per element. Training builds K(X, X) column by column with it.
+void seCorrelations(double* r2_to_e, std::size_t n) noexcept;
+
 // ---- one kernel row against all training points (the predictor's O(N·D) part) --------------------------
 
 /// k_i = seKernel(|zq − z_i|², σ_f²) for np points stored dim-major (z[c·np + i], scaled inputs; np a

@@ -3,74 +3,68 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <nlopt.hpp>
 #include <numbers>
 #include <random>
 #include <stdexcept>
+#include <thread>
 
 #include "estimators/gp_kernel.hpp"
 #include "estimators/gp_predictor.hpp"
+#include "estimators/gp_train_lml.hpp"
 
 namespace gripforce::est {
 namespace {
 
-constexpr double kLog2Pi = 1.8378770664093453;  // log(2π)
-
-/// ℓ_d⁻² of each input (gp_kernel.hpp's training order of r²).
-GpVector inverseSquaredLengths(const GpHyper& h, std::size_t dims) {
-  GpVector inv_l2{};
-  for (std::size_t k = 0; k < dims; ++k) inv_l2[k] = inverseSquaredLength(h.length_scale[k]);
-  return inv_l2;
-}
-
-/// Pairwise SE kernel without σ_f² (seCorrelation) of the rows of xs: E_ik = exp(−½ Σ_d (x_id − x_kd)²/ℓ_d²).
+/// The whole symmetric E of train_detail::seCorrelationLower.
 Eigen::MatrixXd seExp(const Eigen::MatrixXd& xs, const GpHyper& h) {
   const Eigen::Index n = xs.rows();
-  const auto d = static_cast<std::size_t>(xs.cols());
   Eigen::MatrixXd e(n, n);
-  const GpVector inv_l2 = inverseSquaredLengths(h, d);
-  const auto stride = static_cast<std::size_t>(n);  // column-major: a row's entries are n apart
-  for (Eigen::Index i = 0; i < n; ++i) {
-    e(i, i) = seCorrelation(0.0);
-    for (Eigen::Index j = 0; j < i; ++j)
-      e(i, j) = e(j, i) =
-          seCorrelation(seStandardisedSquaredDistance(&xs(i, 0), &xs(j, 0), d, stride, inv_l2.data()));
-  }
+  train_detail::seCorrelationLower(xs.data(), n, xs.cols(), h, e.data());
+  for (Eigen::Index j = 0; j + 1 < n; ++j) e.row(j).tail(n - j - 1) = e.col(j).tail(n - j - 1).transpose();
   return e;
 }
 
+/// One start of the optimisation: its own state, so starts run on separate threads.
 struct Objective {
-  const Eigen::MatrixXd* xs;
-  const Eigen::VectorXd* ys;
-  int evaluations = 0;
+  const Eigen::MatrixXd* xs = nullptr;
+  const Eigen::VectorXd* ys = nullptr;
   int start = 0;
-  double best_lml = -std::numeric_limits<double>::infinity();
+  int evaluations = 0;
+  double best_lml = -std::numeric_limits<double>::infinity();  ///< of this start
   std::vector<double> best_theta;
-  double best_all = -std::numeric_limits<double>::infinity();
-  const GpProgressFn* progress;
+  /// Shared by all starts: the best LML so far (progress display only) and the callback, under `mutex`.
+  std::mutex* mutex = nullptr;
+  double* best_all = nullptr;
+  const GpProgressFn* progress = nullptr;
+  train_detail::LmlWorkspacePtr workspace = train_detail::makeLmlWorkspace();
 };
 
 double nloptObjective(const std::vector<double>& theta, std::vector<double>& grad, void* data) {
   auto* o = static_cast<Objective*>(data);
   ++o->evaluations;
-  Eigen::VectorXd t =
+  const Eigen::VectorXd t =
       Eigen::Map<const Eigen::VectorXd>(theta.data(), static_cast<Eigen::Index>(theta.size()));
-  Eigen::VectorXd g;
-  const double lml = logMarginalLikelihood(*o->xs, *o->ys, fromLogParams(t), grad.empty() ? nullptr : &g);
+  const double lml = train_detail::logMarginalLikelihood(o->xs->data(), o->xs->rows(), o->xs->cols(),
+                                                        o->ys->data(), fromLogParams(t),
+                                                        grad.empty() ? nullptr : grad.data(), *o->workspace);
   if (!std::isfinite(lml)) {
     std::fill(grad.begin(), grad.end(), 0.0);
     return -1e100;  // K not positive definite here: the line search backs off
   }
-  for (std::size_t i = 0; i < grad.size(); ++i) grad[i] = g(static_cast<Eigen::Index>(i));
   if (lml > o->best_lml) {
     o->best_lml = lml;
     o->best_theta = theta;
   }
-  o->best_all = std::max(o->best_all, lml);
-  if (*o->progress && o->evaluations % 10 == 0)
-    (*o->progress)(GpTrainProgress{o->start, o->evaluations, lml, o->best_all});
+  if (*o->progress) {
+    const std::lock_guard<std::mutex> lock(*o->mutex);
+    *o->best_all = std::max(*o->best_all, lml);
+    if (o->evaluations % 10 == 0) (*o->progress)(GpTrainProgress{o->start, o->evaluations, lml, *o->best_all});
+  }
   return lml;
 }
 
@@ -124,60 +118,11 @@ GpHyper fromLogParams(const Eigen::VectorXd& t) {
 
 double logMarginalLikelihood(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& h,
                              Eigen::VectorXd* grad) {
-  const Eigen::Index n = xs.rows();
-  const Eigen::Index d = xs.cols();
-  const double sf2 = h.signal_sd * h.signal_sd;
-  const double sn2 = h.noise_sd * h.noise_sd;
-  const Eigen::MatrixXd e = seExp(xs, h);
-  Eigen::MatrixXd k = e * sf2;
-  k.diagonal().array() += sn2;
-  const Eigen::LLT<Eigen::MatrixXd> llt(k);
-  if (llt.info() != Eigen::Success) return -std::numeric_limits<double>::infinity();
-  const Eigen::VectorXd alpha = llt.solve(ys);  // Alg. 2.1 line 3
-  const double log_det_half = llt.matrixLLT().diagonal().array().log().sum();
-  const double lml = -0.5 * ys.dot(alpha) - log_det_half - 0.5 * static_cast<double>(n) * kLog2Pi;
-  if (!std::isfinite(lml)) return -std::numeric_limits<double>::infinity();
-  if (grad != nullptr) {
-    // W = ααᵀ − K⁻¹; ∂lml/∂θ_j = ½ Σ_ik W_ik ∂K_ik/∂θ_j (W and ∂K symmetric: sum the lower triangle twice).
-    //   ∂K/∂log σ_f = 2 σ_f² E,  ∂K/∂log σ_n = 2 σ_n² I,  ∂K/∂log ℓ_d = σ_f² E ∘ (Δ_d² / ℓ_d²).
-    // K⁻¹ = L⁻ᵀL⁻¹ with L⁻¹ by block columns (each solves only the rows below its diagonal block: n³/3
-    // flops instead of the n³ of a full triangular solve), then a symmetric rank update into the lower
-    // triangle, the only part read below: 4/3 n³ in all, against 2 n³ for llt.solve(I).
-    const Eigen::MatrixXd& lf = llt.matrixLLT();
-    Eigen::MatrixXd linv = Eigen::MatrixXd::Zero(n, n);
-    constexpr Eigen::Index kBlock = 64;
-    for (Eigen::Index j0 = 0; j0 < n; j0 += kBlock) {
-      const Eigen::Index b = std::min(kBlock, n - j0);
-      const Eigen::Index nb = n - j0;
-      linv.block(j0, j0, nb, b) =
-          lf.block(j0, j0, nb, nb).triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(nb, b));
-    }
-    Eigen::MatrixXd w = alpha * alpha.transpose();
-    w.selfadjointView<Eigen::Lower>().rankUpdate(linv.transpose(), -1.0);
-    grad->setZero(d + 2);
-    const GpVector inv_l2 = inverseSquaredLengths(h, static_cast<std::size_t>(d));
-    GpVector gl{};
-    double gsf = 0.0;
-    double trace = 0.0;
-    for (Eigen::Index j = 0; j < n; ++j) {
-      trace += w(j, j);
-      gsf += 0.5 * w(j, j);  // E_jj = 1, counted once; off-diagonal pairs twice below
-      for (Eigen::Index i = j + 1; i < n; ++i) {
-        const double we = w(i, j) * e(i, j);
-        gsf += we;
-        for (Eigen::Index c = 0; c < d; ++c) {
-          const double dx = xs(i, c) - xs(j, c);
-          gl[static_cast<std::size_t>(c)] += we * dx * dx * inv_l2[static_cast<std::size_t>(c)];
-        }
-      }
-    }
-    // Off-diagonal sums above are over i > j, i.e. half of Σ_ik; the ½ of Eq. 5.9 cancels that factor 2.
-    for (Eigen::Index c = 0; c < d; ++c) (*grad)(c) = sf2 * gl[static_cast<std::size_t>(c)];
-    (*grad)(d) =
-        2.0 * sf2 * gsf;  // ½·Σ_ik W_ik·2σ_f² E_ik = σ_f² (Σ_diag + 2 Σ_{i>j}) = 2σ_f² (½Σ_diag + Σ_{i>j})
-    (*grad)(d + 1) = sn2 * trace;
-  }
-  return lml;
+  const train_detail::LmlWorkspacePtr ws = train_detail::makeLmlWorkspace();
+  if (grad == nullptr)
+    return train_detail::logMarginalLikelihood(xs.data(), xs.rows(), xs.cols(), ys.data(), h, nullptr, *ws);
+  grad->setZero(xs.cols() + 2);
+  return train_detail::logMarginalLikelihood(xs.data(), xs.rows(), xs.cols(), ys.data(), h, grad->data(), *ws);
 }
 
 GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpTrainConfig& config,
@@ -194,47 +139,74 @@ GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
   lo[d + 1] = std::log(config.bounds.noise_min);
   hi[d + 1] = std::log(config.bounds.noise_max);
 
-  Objective obj{&xs,
-                &ys,
-                0,
-                0,
-                -std::numeric_limits<double>::infinity(),
-                {},
-                -std::numeric_limits<double>::infinity(),
-                &progress};
-  std::vector<double> overall_theta;
-  double overall = -std::numeric_limits<double>::infinity();
+  // Every start point is drawn here, in start order from one generator, before any runs: start i's point and
+  // its L-BFGS run depend on i alone, so the result does not depend on the number of threads.
+  const int starts = config.restarts + 1;  // the initial point, then config.restarts random ones
+  std::vector<std::vector<double>> initial(static_cast<std::size_t>(starts), std::vector<double>(p));
   std::mt19937_64 rng(config.seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  for (int start = 0; start <= config.restarts; ++start) {
-    std::vector<double> theta(p);
-    if (start == 0) {
-      const Eigen::VectorXd t0 = toLogParams(config.initial, d);
-      for (std::size_t k = 0; k < p; ++k)
-        theta[k] = std::clamp(t0(static_cast<Eigen::Index>(k)), lo[k], hi[k]);
-    } else {
-      for (std::size_t k = 0; k < p; ++k) theta[k] = lo[k] + (hi[k] - lo[k]) * unit(rng);
-    }
-    nlopt::opt opt(nlopt::LD_LBFGS, static_cast<unsigned>(p));
-    opt.set_lower_bounds(lo);
-    opt.set_upper_bounds(hi);
-    opt.set_max_objective(nloptObjective, &obj);
-    opt.set_maxeval(config.max_evaluations);
-    opt.set_ftol_rel(1e-13);
-    opt.set_xtol_rel(1e-10);
-    obj.evaluations = 0;
-    obj.start = start;
-    obj.best_lml = -std::numeric_limits<double>::infinity();
-    obj.best_theta.clear();
-    double value = 0.0;
+  const Eigen::VectorXd t0 = toLogParams(config.initial, d);
+  for (std::size_t k = 0; k < p; ++k)
+    initial[0][k] = std::clamp(t0(static_cast<Eigen::Index>(k)), lo[k], hi[k]);
+  for (std::size_t s = 1; s < initial.size(); ++s)
+    for (std::size_t k = 0; k < p; ++k) initial[s][k] = lo[k] + (hi[k] - lo[k]) * unit(rng);
+
+  std::mutex mutex;
+  double best_all = -std::numeric_limits<double>::infinity();
+  std::vector<Objective> runs(initial.size());
+  for (Objective& r : runs) {
+    r.xs = &xs;
+    r.ys = &ys;
+    r.mutex = &mutex;
+    r.best_all = &best_all;
+    r.progress = &progress;
+  }
+  std::vector<std::exception_ptr> failures(initial.size());
+  auto runStart = [&](std::size_t s) {
+    Objective& obj = runs[s];
+    obj.start = static_cast<int>(s);
     try {
-      (void)opt.optimize(theta, value);
-    } catch (const std::exception&) {
-      // Round-off limited or failed line search: the best point evaluated so far stands.
+      nlopt::opt opt(nlopt::LD_LBFGS, static_cast<unsigned>(p));
+      opt.set_lower_bounds(lo);
+      opt.set_upper_bounds(hi);
+      opt.set_max_objective(nloptObjective, &obj);
+      opt.set_maxeval(config.max_evaluations);
+      opt.set_ftol_rel(1e-13);
+      opt.set_xtol_rel(1e-10);
+      std::vector<double> theta = initial[s];
+      double value = 0.0;
+      try {
+        (void)opt.optimize(theta, value);
+      } catch (const std::runtime_error&) {
+        // NLopt's roundoff-limited or failed line search: the best point evaluated so far stands.
+      } catch (const std::invalid_argument&) {
+      }
+    } catch (...) {
+      failures[s] = std::current_exception();  // e.g. std::bad_alloc: rethrown below, by start order
     }
-    if (!obj.best_theta.empty() && obj.best_lml > overall) {
-      overall = obj.best_lml;
-      overall_theta = obj.best_theta;
+  };
+  const unsigned hardware = std::max(1U, std::thread::hardware_concurrency());
+  const std::size_t threads =
+      std::min<std::size_t>(initial.size(), config.threads > 0 ? static_cast<std::size_t>(config.threads)
+                                                               : static_cast<std::size_t>(hardware));
+  std::atomic<std::size_t> next{0};
+  auto worker = [&] {
+    for (std::size_t s = next++; s < initial.size(); s = next++) runStart(s);
+  };
+  std::vector<std::thread> pool;
+  for (std::size_t t = 1; t < threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+  for (const std::exception_ptr& f : failures)
+    if (f) std::rethrow_exception(f);
+
+  // The best start by LML; a tie goes to the lower start index.
+  std::vector<double> overall_theta;
+  double overall = -std::numeric_limits<double>::infinity();
+  for (const Objective& r : runs) {
+    if (!r.best_theta.empty() && r.best_lml > overall) {
+      overall = r.best_lml;
+      overall_theta = r.best_theta;
     }
   }
   if (overall_theta.empty()) throw std::runtime_error("GP hyperparameter optimisation found no valid point");
@@ -416,16 +388,17 @@ GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>
     m.hyper = initial;
   }
 
-  const Eigen::LLT<Eigen::MatrixXd> llt(kernelMatrix(xs, m.hyper));
+  // One factorisation gives the stored L, α and the recorded LML.
+  Eigen::MatrixXd l = kernelMatrix(xs, m.hyper);
+  const Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(l);
   if (llt.info() != Eigen::Success) throw std::runtime_error("GP kernel matrix is not positive definite");
   const Eigen::VectorXd alpha = llt.solve(ys);
-  const Eigen::MatrixXd l = llt.matrixL();
   m.alpha.assign(alpha.data(), alpha.data() + n);
   m.chol.resize(n * (n + 1) / 2);
   for (std::size_t i = 0; i < n; ++i)
     for (std::size_t j = 0; j <= i; ++j)
       m.chol[i * (i + 1) / 2 + j] = l(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
-  m.log_marginal_likelihood = logMarginalLikelihood(xs, ys, m.hyper);
+  m.log_marginal_likelihood = train_detail::lmlOfFactor(l.data(), l.rows(), ys.data(), alpha.data());
 
   for (std::size_t k = 0; k < dims; ++k) {
     m.range_min[k] = std::numeric_limits<double>::infinity();

@@ -33,7 +33,9 @@ struct GpTrainConfig {
   std::size_t cv_folds = 5;     ///< contiguous blocks of the (time-ordered) training points
   GpHyper initial{};            ///< the first start of the optimisation; the fixed values if !optimize
   GpHyperBounds bounds{};
-  int restarts = 5;                     ///< random restarts after the first start (uniform in the log box)
+  int restarts = 5;  ///< random starts after the first (uniform in the log box): restarts + 1 starts in all, as
+                     ///< scikit-learn's n_restarts_optimizer
+  int threads = 0;   ///< threads running the starts; 0: std::thread::hardware_concurrency() (≤ restarts + 1)
   std::uint64_t seed = 1;               ///< restart generator seed: training is deterministic
   int max_evaluations = 300;            ///< per start
   double range_margin = 0.1;            ///< OOD range margin, fraction of the training range
@@ -67,8 +69,11 @@ void standardise(const std::vector<double>& inputs, const std::vector<double>& t
 [[nodiscard]] double logMarginalLikelihood(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
                                            const GpHyper& hyper, Eigen::VectorXd* grad = nullptr);
 
-/// Maximises the LML from config.initial and config.restarts random starts; returns the best hyperparameters
-/// and their LML in best_lml.
+/// Maximises the LML from config.initial and config.restarts random starts (restarts + 1 L-BFGS runs, spread
+/// over config.threads threads); returns the best hyperparameters and their LML in best_lml, the lowest start
+/// index on a tie. The start points are drawn in start order from config.seed before any run, so the result
+/// does not depend on the number of threads. `progress` is called from the worker threads, one call at a
+/// time.
 [[nodiscard]] GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
                                     const GpTrainConfig& config, double& best_lml,
                                     const GpProgressFn& progress = {});
