@@ -145,6 +145,30 @@ TEST(GpKernel, avx2RowEqualsTheScalarKernelToRoundingWhereTheCpuHasAvx2) {
   std::printf("AVX2 row against the scalar kernel: largest |δk| is %.2f of the stated bound\n", worst_ratio);
 }
 
+// seCorrelations (training's K, column segments of any length): every element, the 1..3 of a tail included,
+// is exp(−½ r²) to a few ulp of std::exp where the AVX2 polynomial runs, and exactly seCorrelation elsewhere.
+TEST(GpKernel, seCorrelationsIsTheCorrelationOfEachElementForEveryLength) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> r2(0.0, 60.0);
+  for (std::size_t n = 0; n <= 13; ++n) {
+    std::vector<double> v(n), want(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      v[i] = i == 0 ? 0.0 : r2(rng);
+      want[i] = est::seCorrelation(v[i]);
+    }
+    est::seCorrelations(v.data(), n);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (est::cpuHasAvx2Fma())
+        EXPECT_LE(std::fabs(v[i] - want[i]), 4.0 * kU * want[i]) << "n " << n << " element " << i;
+      else
+        EXPECT_EQ(v[i], want[i]) << "n " << n << " element " << i;
+    }
+    if (n > 0) {
+      EXPECT_EQ(v[0], 1.0);  // r² = 0: exactly 1, the diagonal of E
+    }
+  }
+}
+
 // Training evaluates r² from standardised inputs with ℓ⁻² per term, the predictor from scaled inputs z. On
 // the same data the two kernel matrices agree to rounding: with |z| ≤ 10 and r² ≤ 60 here, relative 1e-13.
 TEST(GpKernel, trainingAndRunTimeOrdersOfTheKernelAgree) {

@@ -3,6 +3,8 @@
 // scikit-learn golden vectors (tests/tools/make_gp_golden.py → tests/data/gp_golden_*.txt).
 #include <gtest/gtest.h>
 
+#include <Eigen/Cholesky>
+
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -177,6 +179,116 @@ TEST(GpTrain, gradientMatchesFiniteDifferences) {
                       (2 * step);
     EXPECT_NEAR(g(j), fd, 1e-5 * std::max(1.0, std::fabs(fd))) << "θ_" << j;
   }
+}
+
+/// The LML and its gradient the textbook way (GPML Alg. 2.1, Eq. 5.9), dense and unoptimised: std::exp per
+/// pair of the full K, K⁻¹ by solving against the identity, each ∂K/∂θ_j formed as a dense matrix and
+/// ½ tr((ααᵀ − K⁻¹) ∂K/∂θ_j) summed over all N² entries.
+double referenceLml(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& h,
+                    Eigen::VectorXd& grad) {
+  const Eigen::Index n = xs.rows(), d = xs.cols();
+  const double sf2 = h.signal_sd * h.signal_sd, sn2 = h.noise_sd * h.noise_sd;
+  Eigen::MatrixXd e(n, n);
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (Eigen::Index k = 0; k < n; ++k) {
+      double r2 = 0.0;
+      for (Eigen::Index c = 0; c < d; ++c) {
+        const double l = h.length_scale[static_cast<std::size_t>(c)];
+        r2 += (xs(i, c) - xs(k, c)) * (xs(i, c) - xs(k, c)) / (l * l);
+      }
+      e(i, k) = std::exp(-0.5 * r2);
+    }
+  const Eigen::MatrixXd kmat = sf2 * e + sn2 * Eigen::MatrixXd::Identity(n, n);
+  const Eigen::LLT<Eigen::MatrixXd> llt(kmat);
+  const Eigen::VectorXd alpha = llt.solve(ys);
+  const Eigen::MatrixXd kinv = llt.solve(Eigen::MatrixXd::Identity(n, n));
+  const Eigen::MatrixXd w = alpha * alpha.transpose() - kinv;
+  grad.resize(d + 2);
+  for (Eigen::Index c = 0; c < d; ++c) {
+    const double l = h.length_scale[static_cast<std::size_t>(c)];
+    Eigen::MatrixXd dk(n, n);
+    for (Eigen::Index i = 0; i < n; ++i)
+      for (Eigen::Index k = 0; k < n; ++k)
+        dk(i, k) = sf2 * e(i, k) * (xs(i, c) - xs(k, c)) * (xs(i, c) - xs(k, c)) / (l * l);
+    grad(c) = 0.5 * (w.cwiseProduct(dk)).sum();
+  }
+  grad(d) = 0.5 * (w.cwiseProduct(2.0 * sf2 * e)).sum();
+  grad(d + 1) = 0.5 * (w.cwiseProduct(2.0 * sn2 * Eigen::MatrixXd::Identity(n, n))).sum();
+  // −½ log det K = −Σ log L_ii
+  return -0.5 * ys.dot(alpha) - llt.matrixLLT().diagonal().array().log().sum() -
+         0.5 * static_cast<double>(n) * std::log(2.0 * M_PI);
+}
+
+// The blocked, lower-triangle, vector-exp evaluation against the dense textbook one, for sizes that are and
+// are not multiples of its 64-row blocks, D = 1..3. Both are rounding-limited: with K's condition number
+// below 1e3 here, the LML agrees to 1e-10 relative and every gradient entry to 1e-8 of its scale.
+TEST(GpTrain, lmlAndGradientEqualTheDenseTextbookFormula) {
+  for (std::size_t dims = 1; dims <= 3; ++dims) {
+    for (std::size_t n : {7U, 64U, 150U, 300U}) {
+      std::mt19937_64 rng(100 * dims + n);
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      std::vector<double> x(n * dims), y(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        double s = 0.0;
+        for (std::size_t k = 0; k < dims; ++k) s += std::sin(2.0 * (x[i * dims + k] = u(rng)));
+        y[i] = s + 0.1 * u(rng);
+      }
+      const auto norm = est::computeStandardisation(x, y, dims);
+      Eigen::MatrixXd xs;
+      Eigen::VectorXd ys;
+      est::standardise(x, y, dims, norm, xs, ys);
+      GpHyper h;
+      h.length_scale = {0.7, 1.3, 0.9, 0.0};
+      for (std::size_t k = dims; k < est::kGpMaxDims; ++k) h.length_scale[k] = 0.0;
+      h.signal_sd = 1.1;
+      h.noise_sd = 0.3;
+      Eigen::VectorXd g, g_ref;
+      const double lml = est::logMarginalLikelihood(xs, ys, h, &g);
+      const double lml_ref = referenceLml(xs, ys, h, g_ref);
+      EXPECT_NEAR(lml, lml_ref, 1e-10 * std::fabs(lml_ref)) << "D " << dims << " N " << n;
+      EXPECT_EQ(est::logMarginalLikelihood(xs, ys, h), lml) << "the value does not depend on the gradient";
+      ASSERT_EQ(g.size(), g_ref.size());
+      const double scale = std::max(1.0, g_ref.cwiseAbs().maxCoeff());
+      for (Eigen::Index j = 0; j < g.size(); ++j)
+        EXPECT_NEAR(g(j), g_ref(j), 1e-8 * scale) << "D " << dims << " N " << n << " θ_" << j;
+    }
+  }
+}
+
+// Starts run on threads; each start's point is fixed by its index, so 1, 2 or 5 threads give the same
+// hyperparameters and LML, bit for bit.
+TEST(GpTrain, optimisedHyperparametersDoNotDependOnTheThreadCount) {
+  std::vector<double> x, y;
+  synthetic(120, 11, x, y);
+  const auto norm = est::computeStandardisation(x, y, 2);
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd ys;
+  est::standardise(x, y, 2, norm, xs, ys);
+  GpTrainConfig c;
+  c.initial = est::paperHyper(2);
+  c.restarts = 4;
+  c.max_evaluations = 60;
+  std::vector<GpHyper> found;
+  std::vector<double> lmls;
+  for (int threads : {1, 2, 5}) {
+    c.threads = threads;
+    double lml = 0.0;
+    int calls = 0;
+    found.push_back(est::optimiseHyper(xs, ys, c, lml, [&](const est::GpTrainProgress&) { ++calls; }));
+    lmls.push_back(lml);
+    EXPECT_GT(calls, 0);
+  }
+  for (std::size_t i = 1; i < found.size(); ++i) {
+    EXPECT_EQ(lmls[i], lmls[0]);
+    EXPECT_EQ(found[i].signal_sd, found[0].signal_sd);
+    EXPECT_EQ(found[i].noise_sd, found[0].noise_sd);
+    for (std::size_t k = 0; k < 2; ++k) EXPECT_EQ(found[i].length_scale[k], found[0].length_scale[k]);
+  }
+  // The best of the starts is at least as good as the first start alone.
+  c.restarts = 0;
+  double first = 0.0;
+  (void)est::optimiseHyper(xs, ys, c, first);
+  EXPECT_GE(lmls[0], first);
 }
 
 // ---- scikit-learn golden vectors
