@@ -50,8 +50,8 @@ double nloptObjective(const std::vector<double>& theta, std::vector<double>& gra
   const Eigen::VectorXd t =
       Eigen::Map<const Eigen::VectorXd>(theta.data(), static_cast<Eigen::Index>(theta.size()));
   const double lml = train_detail::logMarginalLikelihood(o->xs->data(), o->xs->rows(), o->xs->cols(),
-                                                        o->ys->data(), fromLogParams(t),
-                                                        grad.empty() ? nullptr : grad.data(), *o->workspace);
+                                                         o->ys->data(), fromLogParams(t),
+                                                         grad.empty() ? nullptr : grad.data(), *o->workspace);
   if (!std::isfinite(lml)) {
     std::fill(grad.begin(), grad.end(), 0.0);
     return -1e100;  // K not positive definite here: the line search backs off
@@ -63,7 +63,8 @@ double nloptObjective(const std::vector<double>& theta, std::vector<double>& gra
   if (*o->progress) {
     const std::lock_guard<std::mutex> lock(*o->mutex);
     *o->best_all = std::max(*o->best_all, lml);
-    if (o->evaluations % 10 == 0) (*o->progress)(GpTrainProgress{o->start, o->evaluations, lml, *o->best_all});
+    if (o->evaluations % 10 == 0)
+      (*o->progress)(GpTrainProgress{o->start, o->evaluations, lml, *o->best_all});
   }
   return lml;
 }
@@ -122,7 +123,8 @@ double logMarginalLikelihood(const Eigen::MatrixXd& xs, const Eigen::VectorXd& y
   if (grad == nullptr)
     return train_detail::logMarginalLikelihood(xs.data(), xs.rows(), xs.cols(), ys.data(), h, nullptr, *ws);
   grad->setZero(xs.cols() + 2);
-  return train_detail::logMarginalLikelihood(xs.data(), xs.rows(), xs.cols(), ys.data(), h, grad->data(), *ws);
+  return train_detail::logMarginalLikelihood(xs.data(), xs.rows(), xs.cols(), ys.data(), h, grad->data(),
+                                             *ws);
 }
 
 GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpTrainConfig& config,

@@ -33,9 +33,9 @@ struct GpTrainConfig {
   std::size_t cv_folds = 5;     ///< contiguous blocks of the (time-ordered) training points
   GpHyper initial{};            ///< the first start of the optimisation; the fixed values if !optimize
   GpHyperBounds bounds{};
-  int restarts = 5;  ///< random starts after the first (uniform in the log box): restarts + 1 starts in all, as
-                     ///< scikit-learn's n_restarts_optimizer
-  int threads = 0;   ///< threads running the starts; 0: std::thread::hardware_concurrency() (≤ restarts + 1)
+  int restarts = 5;  ///< random starts after the first (uniform in the log box): restarts + 1 starts in all,
+                     ///< as scikit-learn's n_restarts_optimizer
+  int threads = 0;  ///< threads running the starts; 0: std::thread::hardware_concurrency() (≤ restarts + 1)
   std::uint64_t seed = 1;               ///< restart generator seed: training is deterministic
   int max_evaluations = 300;            ///< per start
   double range_margin = 0.1;            ///< OOD range margin, fraction of the training range

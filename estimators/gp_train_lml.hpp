@@ -13,7 +13,8 @@
 namespace gripforce::est::train_detail {
 
 /// The N×N buffers of one evaluation, kept over an optimiser's evaluations: fresh 2 MB matrices at every
-/// evaluation (N = 500) are fresh pages from the kernel each time, about 15 % of the evaluation in page faults.
+/// evaluation (N = 500) are fresh pages from the kernel each time, about 15 % of the evaluation in page
+/// faults.
 struct LmlWorkspace;
 struct LmlWorkspaceDeleter {
   void operator()(LmlWorkspace* ws) const noexcept;

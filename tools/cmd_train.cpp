@@ -205,7 +205,10 @@ void addTrainCommand(CLI::App& app) {
          "per jaw) or c [rad/rad]")
       ->capture_default_str();
   cmd->add_flag("--wrist-input", opts->wrist_input, "add the wrist motor position as one more GP input");
-  cmd->add_option("--restarts", opts->restarts, "random restarts of the optimiser")
+  cmd->add_option(
+         "--restarts", opts->restarts,
+         "--hyper optimize: random starts after the first (the first is the paper point): R makes R+1 "
+         "L-BFGS runs, like scikit-learn's n_restarts_optimizer=R; they run in parallel, one per CPU core")
       ->check(CLI::Range(0, 100))
       ->capture_default_str();
   cmd->add_option("--seed", opts->seed, "seed of the random restarts")->capture_default_str();

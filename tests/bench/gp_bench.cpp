@@ -11,34 +11,21 @@
 
 #include "estimators/gp_predictor.hpp"
 #include "estimators/gp_train.hpp"
+#include "tests/bench/bench_data.hpp"
 
 namespace est = gripforce::est;
 
 namespace {
 
-constexpr std::size_t kN = 500;
+constexpr std::size_t kN = 500;  ///< training points per jaw where a benchmark takes no size argument
 
-/// Jaw-like data without a random generator: golden-ratio sequences, reproduced exactly in the Python script.
-void benchData(std::size_t n, std::size_t jaw, std::vector<double>& x, std::vector<double>& y) {
-  x.clear();
-  y.clear();
-  for (std::size_t i = 0; i < n; ++i) {
-    const double k = static_cast<double>(i + 1 + 1000 * jaw);
-    const double u1 = std::fmod(k * 0.6180339887498949, 1.0);
-    const double u2 = std::fmod(k * 0.7548776662466927, 1.0);
-    const double q = -0.4 + 1.0 * u1;
-    const double tau = -0.05 + 0.1 * u2;
-    x.push_back(q);
-    x.push_back(tau);
-    y.push_back(20.0 * std::max(0.0, q - 0.1) + 30.0 * tau + 0.05 * std::sin(12.9898 * k));
-  }
-}
+using gripforce::bench::benchData;
 
 est::GpHyper benchHyper() {
   est::GpHyper h;
-  h.length_scale = {0.3, 0.5, 0.0, 0.0};
-  h.signal_sd = 0.9;
-  h.noise_sd = 0.35;
+  h.length_scale = {gripforce::bench::kBenchLength[0], gripforce::bench::kBenchLength[1], 0.0, 0.0};
+  h.signal_sd = gripforce::bench::kBenchSignalSd;
+  h.noise_sd = gripforce::bench::kBenchNoiseSd;
   return h;
 }
 
@@ -47,23 +34,25 @@ struct Jaws {
   std::vector<est::GpVector> queries;
 };
 
-Jaws makeJaws(est::GpVarianceMode mode) {
+Jaws makeJaws(est::GpVarianceMode mode, std::size_t n) {
   Jaws j;
   est::GpTrainConfig c;
   c.optimize = false;
   c.initial = benchHyper();
   for (std::size_t k = 0; k < 2; ++k) {
     std::vector<double> x, y;
-    benchData(kN, k, x, y);
+    benchData(n, k, x, y);
     std::string err;
     if (!j.jaw[k].load(est::trainJaw(x, y, 2, c), mode, err)) throw std::runtime_error(err);
   }
-  for (int i = 0; i < 64; ++i) j.queries.push_back({-0.35 + 0.013 * i, -0.04 + 0.0012 * i, 0.0, 0.0});
+  std::vector<double> q;
+  gripforce::bench::benchQueries(q);
+  for (std::size_t i = 0; i + 1 < q.size(); i += 2) j.queries.push_back({q[i], q[i + 1], 0.0, 0.0});
   return j;
 }
 
 void predictBothJaws(benchmark::State& state, est::GpVarianceMode mode) {
-  Jaws j = makeJaws(mode);
+  Jaws j = makeJaws(mode, static_cast<std::size_t>(state.range(0)));
   est::GpPrediction p[2];
   std::size_t q = 0;
   for (auto _ : state) {
@@ -104,7 +93,7 @@ void streamFloor(benchmark::State& state, est::GpVarianceMode mode) {
     state.SkipWithError("the floor kernel needs AVX2");
     return;
   }
-  const Jaws j = makeJaws(mode);
+  const Jaws j = makeJaws(mode, static_cast<std::size_t>(state.range(0)));
   const std::size_t bytes = j.jaw[0].factorBytes() + j.jaw[1].factorBytes();
   std::vector<double> buf(bytes / sizeof(double) + 16, 1e-9);
   for (auto _ : state) benchmark::DoNotOptimize(streamSum(buf.data(), buf.size()));
@@ -147,11 +136,17 @@ void BM_GpTrainOptimize5Restarts(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_GpPredictBothJawsExactF64)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_StreamReadFloorExactF64)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_GpPredictBothJawsFloat32)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_StreamReadFloorFloat32)->Unit(benchmark::kMicrosecond);
+// Sizes of the issue-14 peer table (tools/bench-peers): N = 250, 500, 1000 per jaw.
+BENCHMARK(BM_GpPredictBothJawsExactF64)->Arg(250)->Arg(500)->Arg(1000)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_StreamReadFloorExactF64)->Arg(250)->Arg(500)->Arg(1000)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_GpPredictBothJawsFloat32)->Arg(250)->Arg(500)->Arg(1000)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_StreamReadFloorFloat32)->Arg(250)->Arg(500)->Arg(1000)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_GpLogLikelihoodWithGradient)->Arg(500)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_GpTrainOptimize5Restarts)->Iterations(1)->Unit(benchmark::kSecond);
+// The starts run on threads: wall time is the figure, the process's CPU time (all threads) beside it.
+BENCHMARK(BM_GpTrainOptimize5Restarts)
+    ->Iterations(1)
+    ->UseRealTime()
+    ->MeasureProcessCPUTime()
+    ->Unit(benchmark::kSecond);
 
 BENCHMARK_MAIN();
