@@ -169,6 +169,11 @@ set(CPACK_PACKAGE_VENDOR gripforce)
 set(CPACK_PACKAGE_CONTACT "gripforce maintainers <gripforce@localhost>")
 set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "sensorless grip force estimation daemon (gripforced) and CLI (gripforce)")
 set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
+if(GRIPFORCE_TRAINING_MARCH)
+  message(NOTICE "Note: GRIPFORCE_TRAINING_MARCH=${GRIPFORCE_TRAINING_MARCH}: a .deb from this build (target package) runs "
+                  "`gripforce train` only on CPUs with this machine's vector extensions; for a package for other "
+                  "machines configure with -DGRIPFORCE_TRAINING_MARCH= (docs/robot.md)")
+endif()
 if(NOT CMAKE_INSTALL_PREFIX STREQUAL "/usr")
   # A build tree configured before the default became /usr keeps its cached prefix.
   message(WARNING "CMAKE_INSTALL_PREFIX is ${CMAKE_INSTALL_PREFIX}: the .deb (target package) would install there, "
