@@ -6,6 +6,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <random>
 #include <stdexcept>
 
 #include "estimators/gp_kernel.hpp"
@@ -111,42 +112,83 @@ bool fail(std::string& error, const std::string& what) {
 
 bool finite(double v) { return std::isfinite(v); }
 
-/// Recomputes K from the stored inputs and hyperparameters (gp_kernel.hpp, in training's order of r²) and
-/// checks L·Lᵀ = K and K·α = y_s. O(N³/6) for the product, at load only; K is never stored whole.
+/// Checks L·Lᵀ = K and K·α = y_s in O(N²·D) without forming K or L·Lᵀ (Freivalds' randomised check): for
+/// kFactorProbes random ±1 vectors r, K·r against L·(Lᵀr). K is recomputed one row at a time from the stored
+/// inputs and hyperparameters by the run-time row kernel (gp_kernel.hpp), which differs from training's K by
+/// rounding only. A wrong L passes a probe only if its error E = L·Lᵀ − K has E·r ≈ 0; for any E with an
+/// entry above the tolerance a single ±1 vector exposes it with probability ≥ 1/2, so three miss it with
+/// probability ≤ 1/8 per bad row — and each bad row is tested independently.
+/// Tolerance per row i, from rounding analysis (Higham Thm 10.3 and §3.1, u = 2⁻⁵³): the stored factor
+/// satisfies L·Lᵀ = K + ΔK with |ΔK| ≤ γ_{N+1}|L||Lᵀ|, and the two products err by γ_N|K||r| and
+/// 2γ_N|L||Lᵀ||r|, so |K·r − L(Lᵀr)|_i ≤ 4(N+2)u·((|K||r|)_i + (|L||Lᵀ||r|)_i) with a factor of ≥ 1.3 spare
+/// for the kernel's own rounding (≤ 4u·σ_f² per entry).
 bool checkFactor(const GpJawModel& m, std::string& error) {
+  constexpr std::size_t kFactorProbes = 3;
   const std::size_t n = m.size();
   const std::size_t d = m.dims;
+  const std::size_t np = (n + 7) / 8 * 8;
   const double sf2 = m.hyper.signal_sd * m.hyper.signal_sd;
   const double sn2 = m.hyper.noise_sd * m.hyper.noise_sd;
-  std::vector<double> xs(n * d);  // standardised inputs, row-major
+  std::vector<double> z(d * np, 0.0);  // scaled inputs, dim-major (the predictor's layout)
   std::vector<double> ys(n);
   double y_max = 0.0;
+  for (std::size_t k = 0; k < d; ++k) {
+    const double f = scaledInputFactor(m.norm, m.hyper, k);
+    for (std::size_t i = 0; i < n; ++i)
+      z[k * np + i] = scaledInput(m.inputs[i * d + k], m.norm.input_mean[k], f);
+  }
   for (std::size_t i = 0; i < n; ++i) {
-    for (std::size_t k = 0; k < d; ++k) xs[i * d + k] = standardisedInput(m.inputs[i * d + k], m.norm, k);
     ys[i] = standardisedTarget(m.targets[i], m.norm);
     y_max = std::max(y_max, std::fabs(ys[i]));
   }
-  GpVector inv_l2{};
-  for (std::size_t k = 0; k < d; ++k) inv_l2[k] = inverseSquaredLength(m.hyper.length_scale[k]);
-  const double kmax = sf2 + sn2;
-  auto l = [&](std::size_t i, std::size_t j) { return m.chol[i * (i + 1) / 2 + j]; };
-  std::vector<double> k_alpha(n, 0.0);  // K·α, accumulated from the lower triangle
+  // Probe vectors, seeded by the factor's bits so a given file is always checked the same way.
+  std::uint64_t seed = 0x243F6A8885A308D3ull ^ n;
+  for (std::size_t i = 0; i < n; ++i)
+    seed = (seed ^ std::bit_cast<std::uint64_t>(m.chol[i * (i + 1) / 2])) * 0x100000001B3ull;
+  std::mt19937_64 rng(seed);
+  std::vector<double> r(kFactorProbes * np, 0.0);  // probe-major
+  for (std::size_t p = 0; p < kFactorProbes; ++p)
+    for (std::size_t i = 0; i < n; ++i) r[p * np + i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
+  // t = Lᵀr and ta = |L|ᵀ·1 (|r| = 1), then L·t and |L|·ta, by rows of the packed factor.
+  std::vector<double> t(kFactorProbes * n, 0.0), ta(n, 0.0);
   for (std::size_t i = 0; i < n; ++i) {
+    const double* li = &m.chol[i * (i + 1) / 2];
     for (std::size_t j = 0; j <= i; ++j) {
-      const double r2 = seStandardisedSquaredDistance(&xs[i * d], &xs[j * d], d, 1, inv_l2.data());
-      const double kij = seKernel(r2, sf2) + (i == j ? sn2 : 0.0);
-      double s = 0.0;
-      for (std::size_t t = 0; t <= j; ++t) s += l(i, t) * l(j, t);
-      if (!(std::fabs(s - kij) <= 1e-9 * kmax))
-        return fail(error, "Cholesky factor does not reproduce the kernel matrix at (" + std::to_string(i) +
-                               ", " + std::to_string(j) + ")");
-      k_alpha[i] += kij * m.alpha[j];
-      if (j != i) k_alpha[j] += kij * m.alpha[i];
+      ta[j] += std::fabs(li[j]);
+      for (std::size_t p = 0; p < kFactorProbes; ++p) t[p * n + j] += li[j] * r[p * np + i];
     }
   }
-  const double tol = 1e-7 * std::max(1.0, y_max);
-  for (std::size_t i = 0; i < n; ++i)
-    if (!(std::fabs(k_alpha[i] - ys[i]) <= tol)) return fail(error, "α does not solve K·α = y");
+  const SeKernelRowFn row_kernel = seKernelRow();
+  std::vector<double> alpha(np, 0.0), krow(np, 0.0);
+  std::copy(m.alpha.begin(), m.alpha.end(), alpha.begin());
+  const double u = std::ldexp(1.0, -53);
+  const double tol_k_alpha = 1e-7 * std::max(1.0, y_max);
+  for (std::size_t i = 0; i < n; ++i) {
+    GpVector zi{};
+    for (std::size_t k = 0; k < d; ++k) zi[k] = z[k * np + i];
+    // Row i of K (the noise on the diagonal added below) and (K·α)_i.
+    const double k_alpha =
+        row_kernel(z.data(), np, d, zi.data(), sf2, alpha.data(), krow.data()) + sn2 * m.alpha[i];
+    if (!(std::fabs(k_alpha - ys[i]) <= tol_k_alpha)) return fail(error, "α does not solve K·α = y");
+    double abs_k = sn2;
+    for (std::size_t j = 0; j < n; ++j) abs_k += std::fabs(krow[j]);
+    const double* li = &m.chol[i * (i + 1) / 2];
+    double abs_llt = 0.0;
+    for (std::size_t j = 0; j <= i; ++j) abs_llt += std::fabs(li[j]) * ta[j];
+    const double tol = 4.0 * static_cast<double>(n + 2) * u * (abs_k + abs_llt);
+    for (std::size_t p = 0; p < kFactorProbes; ++p) {
+      const double* rp = &r[p * np];
+      double kr = sn2 * rp[i];
+      for (std::size_t j = 0; j < n; ++j) kr += krow[j] * rp[j];
+      double llr = 0.0;
+      for (std::size_t j = 0; j <= i; ++j) llr += li[j] * t[p * n + j];
+      if (!(std::fabs(kr - llr) <= tol))
+        return fail(error,
+                    "Cholesky factor does not reproduce the kernel matrix (randomised check of L·Lᵀ·r = "
+                    "K·r fails in row " +
+                        std::to_string(i) + ")");
+    }
+  }
   return true;
 }
 

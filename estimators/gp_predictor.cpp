@@ -3,8 +3,12 @@
 
 #include <immintrin.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstring>
+#include <random>
 
 #include "estimators/gp_kernel.hpp"
 
@@ -110,13 +114,79 @@ const Dot8F64 kDot8F64 = kAvx2 ? dot8F64Avx2 : dot8F64Generic;
 const Dot4F32 kDot4F32 = kAvx2 ? dot4F32Avx2 : dot4F32Generic;
 const SeKernelRowFn kKernelRow = seKernelRow();
 
-bool fail(std::string& error, const char* what) {
+bool fail(std::string& error, const std::string& what) {
   error = what;
   return false;
 }
 
 bool allFinite(const std::vector<double>& v) {
   return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
+}
+
+/// The packed factor as a dense lower-triangular matrix, for Eigen's blocked triangular solves (load only).
+Eigen::MatrixXd denseFactor(const GpJawModel& m) {
+  const std::size_t n = m.size();
+  Eigen::MatrixXd l = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(n), static_cast<Eigen::Index>(n));
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = 0; j <= i; ++j)
+      l(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = m.chol[i * (i + 1) / 2 + j];
+  return l;
+}
+
+/// A seed that depends on the model's numbers, so every load of one model checks the same points.
+std::uint64_t modelSeed(const GpJawModel& m) {
+  std::uint64_t h = 0x9E3779B97F4A7C15ull ^ m.size();
+  for (double a : m.alpha) h = (h ^ std::bit_cast<std::uint64_t>(a)) * 0x100000001B3ull;
+  return h;
+}
+
+/// Check points (raw inputs): `train` training inputs at an even stride, then `box` uniform random points in
+/// [lo, hi] drawn from a generator seeded by the model (deterministic per model).
+std::vector<GpVector> checkPoints(const GpJawModel& m, const GpVector& lo, const GpVector& hi,
+                                  std::size_t train, std::size_t box) {
+  const std::size_t n = m.size();
+  const std::size_t d = m.dims;
+  std::vector<GpVector> pts;
+  const std::size_t t = std::min(train, n);
+  for (std::size_t s = 0; s < t; ++s) {
+    const std::size_t p = s * n / t;
+    GpVector x{};
+    for (std::size_t c = 0; c < d; ++c) x[c] = m.inputs[p * d + c];
+    pts.push_back(x);
+  }
+  std::mt19937_64 rng(modelSeed(m));
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  for (std::size_t s = 0; s < box; ++s) {
+    GpVector x{};
+    for (std::size_t c = 0; c < d; ++c) x[c] = lo[c] + (hi[c] - lo[c]) * u01(rng);
+    pts.push_back(x);
+  }
+  return pts;
+}
+
+/// Exact standardised latent variances σ_f² − |L⁻¹k*|² at scaled points zq (one per column of a D×M
+/// matrix): k* by the portable row kernel, then one blocked triangular solve for all M right-hand sides
+/// (Eigen's TRSM, N²M/2 flops).
+Eigen::VectorXd exactVariances(const Eigen::MatrixXd& l, const std::vector<double>& z, std::size_t np,
+                               std::size_t d, double sf2, const Eigen::MatrixXd& zq) {
+  const Eigen::Index n = l.rows();
+  const Eigen::Index cols = zq.cols();
+  Eigen::MatrixXd ks(n, cols);
+  std::vector<double> zero(np, 0.0), row(np, 0.0);
+  for (Eigen::Index c = 0; c < cols; ++c) {
+    (void)seKernelRowGeneric(z.data(), np, d, zq.col(c).data(), sf2, zero.data(), row.data());
+    std::copy(row.begin(), row.begin() + n, ks.col(c).data());
+  }
+  l.triangularView<Eigen::Lower>().solveInPlace(ks);
+  return (sf2 - ks.colwise().squaredNorm().array()).matrix().transpose();
+}
+
+/// Catmull-Rom weights of the four nodes around a point at fraction u ∈ [0, 1] of its cell.
+inline void catmullRom(double u, double* w) noexcept {
+  w[0] = 0.5 * u * ((2.0 - u) * u - 1.0);
+  w[1] = 0.5 * ((3.0 * u - 5.0) * u * u + 2.0);
+  w[2] = 0.5 * u * ((4.0 - 3.0 * u) * u + 1.0);
+  w[3] = 0.5 * (u - 1.0) * u * u;
 }
 
 }  // namespace
@@ -186,7 +256,16 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
   k32_.clear();
   var_bound_n2_ = 0.0;
   auto lAt = [&](std::size_t i, std::size_t j) { return m.chol[i * (i + 1) / 2 + j]; };
-  if (mode == GpVarianceMode::kExact) {
+  grid_.clear();
+  grid_h_ = 0.0;
+  grid_err_n_ = 0.0;
+  if (mode == GpVarianceMode::kGrid) {
+    n_ = n;
+    if (!buildGrid(m, error)) {
+      n_ = 0;
+      return false;
+    }
+  } else if (mode == GpVarianceMode::kExact) {
     for (std::size_t i = 0; i < n; ++i) row_[i + 1] = row_[i] + padded(i);
     l_off_.assign(row_[n], 0.0);
     l_rdiag_.resize(n);
@@ -195,17 +274,21 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
       l_rdiag_[i] = 1.0 / lAt(i, i);  // a multiply on the row-to-row critical path instead of a divide
     }
   } else {
-    // L⁻¹ column by column (forward substitution of the unit vectors), in float64, then rounded to float32.
-    std::vector<double> inv(n * (n + 1) / 2, 0.0);
-    auto invAt = [&](std::size_t i, std::size_t j) -> double& { return inv[i * (i + 1) / 2 + j]; };
-    for (std::size_t j = 0; j < n; ++j) {
-      invAt(j, j) = 1.0 / lAt(j, j);
-      for (std::size_t i = j + 1; i < n; ++i) {
-        double s = 0.0;
-        for (std::size_t t = j; t < i; ++t) s += lAt(i, t) * invAt(t, j);
-        invAt(i, j) = -s / lAt(i, i);
-      }
+    // L⁻¹ in float64 by column blocks: block j0 solves L[j0:, j0:]·X = I (rows above j0 of L⁻¹ are zero), a
+    // blocked triangular solve (TRSM) of N³/6 flops in all instead of the scalar column-by-column loop.
+    const Eigen::MatrixXd lf = denseFactor(m);
+    const auto ni = static_cast<Eigen::Index>(n);
+    Eigen::MatrixXd inv = Eigen::MatrixXd::Zero(ni, ni);
+    constexpr Eigen::Index kBlock = 64;
+    for (Eigen::Index j0 = 0; j0 < ni; j0 += kBlock) {
+      const Eigen::Index jb = std::min(kBlock, ni - j0);
+      auto blk = inv.block(j0, j0, ni - j0, jb);
+      blk.topRows(jb).setIdentity();
+      lf.bottomRightCorner(ni - j0, ni - j0).triangularView<Eigen::Lower>().solveInPlace(blk);
     }
+    auto invAt = [&](std::size_t i, std::size_t j) {
+      return inv(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
+    };
     for (std::size_t i = 0; i < n; ++i) row_[i + 1] = row_[i] + padded(i + 1);
     linv_f32_.assign(row_[n], 0.0f);
     k32_.assign(np, 0.0f);
@@ -213,7 +296,7 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
     //   ε_i = (2u + γ_{T_i})·Σ_j |L⁻¹_ij| |k_j| ≤ u (T_i + 4) · 1.01 · σ_f² Σ_j |L⁻¹_ij|,   u = 2⁻²⁴
     // (Higham, "Accuracy and Stability of Numerical Algorithms", §3.1; |k_j| ≤ σ_f²; the extra 2u covers the
     // float64 error of L⁻¹ itself). Then |δ(vᵀv)| ≤ 2‖v‖‖ε‖ + ‖ε‖² with ‖v‖ ≤ σ_f, and load() below checks
-    // the bound empirically at every training input.
+    // the bound empirically at a sample of training inputs and box points.
     const double u = std::ldexp(1.0, -24);
     double eps2 = 0.0;
     for (std::size_t i = 0; i < n; ++i) {
@@ -231,30 +314,25 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
     // + n·2⁻⁵² σ_f² for the float64 accumulation of vᵀv itself.
     var_bound_n2_ = (2.0 * std::sqrt(sf2_) * eps + eps2 + static_cast<double>(n) * std::ldexp(sf2_, -52)) *
                     y_scale_n_ * y_scale_n_;
-    // Empirical check of the bound at every training input against the float64 L⁻¹ (O(N³/2), load only).
+    // Empirical check of the bound at 32 training inputs and 32 random box points (seeded by the model)
+    // against the exact variance of one blocked triangular solve: 64·N²/2 flops, O(N²), load only.
+    const std::vector<GpVector> pts = checkPoints(m, lo_, hi_, 32, 32);
+    Eigen::MatrixXd zq(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(pts.size()));
+    for (std::size_t p = 0; p < pts.size(); ++p)
+      for (std::size_t c = 0; c < d; ++c)
+        zq(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(p)) =
+            scaledInput(pts[p][c], shift_[c], scale_[c]);
+    const Eigen::VectorXd var_exact = exactVariances(lf, z_, np, d, sf2_, zq);
     n_ = n;
-    std::vector<double> kd(np, 0.0);
-    for (std::size_t p = 0; p < n; ++p) {
-      GpVector x{};
-      GpVector zq{};
-      for (std::size_t c = 0; c < d; ++c) {
-        x[c] = m.inputs[p * d + c];
-        zq[c] = scaledInput(x[c], shift_[c], scale_[c]);
-      }
-      (void)seKernelRowGeneric(z_.data(), np, d, zq.data(), sf2_, alpha_.data(), kd.data());
-      double vtv = 0.0;
-      for (std::size_t i = 0; i < n; ++i) {
-        double vi = 0.0;
-        for (std::size_t j = 0; j <= i; ++j) vi += invAt(i, j) * kd[j];
-        vtv += vi * vi;
-      }
-      const double var_exact_n2 = std::max(0.0, sf2_ - vtv) * y_scale_n_ * y_scale_n_;
+    for (std::size_t p = 0; p < pts.size(); ++p) {
+      const double var_exact_n2 =
+          std::max(0.0, var_exact(static_cast<Eigen::Index>(p))) * y_scale_n_ * y_scale_n_;
       GpPrediction pr;
-      predict(x, pr);
+      predict(pts[p], pr);
       if (!(std::fabs(pr.latent_sd_n * pr.latent_sd_n - var_exact_n2) <= var_bound_n2_)) {
         n_ = 0;
         return fail(error,
-                    "float32 variance exceeds its error bound at a training input (ill-conditioned model)");
+                    "float32 variance exceeds its error bound at a check point (ill-conditioned model)");
       }
     }
   }
@@ -262,9 +340,151 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
   return true;
 }
 
+const char* toString(GpVarianceMode mode) noexcept {
+  switch (mode) {
+    case GpVarianceMode::kExact:
+      return "exact";
+    case GpVarianceMode::kFloat32:
+      return "float32";
+    case GpVarianceMode::kGrid:
+      return "grid";
+  }
+  return "?";
+}
+
+bool parseVarianceMode(const std::string& name, GpVarianceMode& mode) noexcept {
+  for (GpVarianceMode m : {GpVarianceMode::kExact, GpVarianceMode::kFloat32, GpVarianceMode::kGrid}) {
+    if (name == toString(m)) {
+      mode = m;
+      return true;
+    }
+  }
+  return false;
+}
+
+bool GpJawPredictor::buildGrid(const GpJawModel& m, std::string& error) {
+  const std::size_t n = n_;
+  const std::size_t d = d_;
+  if (d > 3)
+    return fail(error,
+                "grid variance supports 2 or 3 inputs; this model has 4 (wrist input): use exact or float32");
+  const Eigen::MatrixXd lf = denseFactor(m);
+  GpVector zhi{};
+  for (std::size_t k = 0; k < d; ++k) {
+    zlo_[k] = scaledInput(lo_[k], shift_[k], scale_[k]);
+    zhi[k] = scaledInput(hi_[k], shift_[k], scale_[k]);
+  }
+  // The check set: 32 training inputs and 512 random box points, exact by one blocked triangular solve.
+  const std::vector<GpVector> pts = checkPoints(m, lo_, hi_, 32, 512);
+  Eigen::MatrixXd zq(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(pts.size()));
+  for (std::size_t p = 0; p < pts.size(); ++p)
+    for (std::size_t c = 0; c < d; ++c)
+      zq(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(p)) =
+          scaledInput(pts[p][c], shift_[c], scale_[c]);
+  const Eigen::VectorXd var_check = exactVariances(lf, z_, np_, d, sf2_, zq);
+  const double tol_n = kGridSigmaTolerance * std::sqrt(sn2_) * y_scale_n_;
+  auto sigmaN = [&](double var) { return y_scale_n_ * std::sqrt(std::clamp(var, 0.0, sf2_) + sn2_); };
+  // Spacing 0.5 in z first (the SE kernel's scale is 1), halved until the check set's worst error is within
+  // half the stated bound (a margin for points the sample missed).
+  for (double h = 0.5;; h *= 0.5) {
+    std::size_t nodes = 1;
+    for (std::size_t k = 0; k < d; ++k) {
+      const double cells = std::max(1.0, std::ceil((zhi[k] - zlo_[k]) / h));
+      if (cells > static_cast<double>(kGridMaxNodes))
+        return fail(error, "grid variance: box too wide for the table");
+      grid_cells_[k] = static_cast<std::size_t>(cells);
+      grid_inv_h_[k] = cells / std::max(zhi[k] - zlo_[k], 1e-300);
+      nodes *= grid_cells_[k] + 3;
+    }
+    if (nodes > kGridMaxNodes)
+      return fail(error, "grid variance needs more than " + std::to_string(kGridMaxNodes) +
+                             " nodes per jaw to meet its bound (length scales short against the range): "
+                             "use exact or float32");
+    std::size_t stride = 1;
+    for (std::size_t k = d; k-- > 0;) {
+      grid_stride_[k] = stride;
+      stride *= grid_cells_[k] + 3;
+    }
+    grid_.assign(nodes, 0.0);
+    // Node coordinates in chunks, each chunk one TRSM.
+    constexpr std::size_t kChunk = 1024;
+    for (std::size_t g0 = 0; g0 < nodes; g0 += kChunk) {
+      const std::size_t gc = std::min(kChunk, nodes - g0);
+      Eigen::MatrixXd zn(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(gc));
+      for (std::size_t g = 0; g < gc; ++g) {
+        std::size_t rest = g0 + g;
+        for (std::size_t k = 0; k < d; ++k) {
+          const std::size_t idx = rest / grid_stride_[k];
+          rest %= grid_stride_[k];
+          zn(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(g)) =
+              zlo_[k] + (static_cast<double>(idx) - 1.0) / grid_inv_h_[k];
+        }
+      }
+      const Eigen::VectorXd v = exactVariances(lf, z_, np_, d, sf2_, zn);
+      std::copy(v.data(), v.data() + gc, grid_.begin() + static_cast<std::ptrdiff_t>(g0));
+    }
+    double worst = 0.0;
+    for (std::size_t p = 0; p < pts.size(); ++p) {
+      GpVector z{};
+      for (std::size_t c = 0; c < d; ++c)
+        z[c] = zq(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(p));
+      worst = std::max(worst,
+                       std::fabs(sigmaN(gridVariance(z)) - sigmaN(var_check(static_cast<Eigen::Index>(p)))));
+    }
+    if (!std::isfinite(worst)) return fail(error, "grid variance not finite");
+    if (worst <= 0.5 * tol_n) {
+      grid_h_ = h;
+      grid_err_n_ = worst;
+      (void)n;
+      return true;
+    }
+  }
+}
+
+double GpJawPredictor::gridVariance(const GpVector& z) const noexcept {
+  double w[kGpMaxDims][4];
+  std::size_t base = 0;
+  for (std::size_t k = 0; k < d_; ++k) {
+    const double cells = static_cast<double>(grid_cells_[k]);
+    const double t = std::clamp((z[k] - zlo_[k]) * grid_inv_h_[k], 0.0, cells);
+    const double cell = std::min(std::floor(t), cells - 1.0);
+    catmullRom(t - cell, w[k]);
+    base += static_cast<std::size_t>(cell) * grid_stride_[k];  // node index cell is position cell − 1
+  }
+  const double* g = grid_.data() + base;
+  double var = 0.0;
+  if (d_ == 2) {
+    const std::size_t s0 = grid_stride_[0];
+    for (int a = 0; a < 4; ++a) {
+      const double* r = g + static_cast<std::size_t>(a) * s0;
+      var += w[0][a] * (w[1][0] * r[0] + w[1][1] * r[1] + w[1][2] * r[2] + w[1][3] * r[3]);
+    }
+  } else if (d_ == 3) {
+    const std::size_t s0 = grid_stride_[0], s1 = grid_stride_[1];
+    for (int a = 0; a < 4; ++a) {
+      double pa = 0.0;
+      for (int b = 0; b < 4; ++b) {
+        const double* r = g + static_cast<std::size_t>(a) * s0 + static_cast<std::size_t>(b) * s1;
+        pa += w[1][b] * (w[2][0] * r[0] + w[2][1] * r[1] + w[2][2] * r[2] + w[2][3] * r[3]);
+      }
+      var += w[0][a] * pa;
+    }
+  } else {
+    for (int a = 0; a < 4; ++a) var += w[0][a] * g[a];
+  }
+  return var;
+}
+
 std::size_t GpJawPredictor::factorBytes() const {
-  return mode_ == GpVarianceMode::kExact ? l_off_.size() * sizeof(double) + l_rdiag_.size() * sizeof(double)
-                                         : linv_f32_.size() * sizeof(float);
+  switch (mode_) {
+    case GpVarianceMode::kExact:
+      return l_off_.size() * sizeof(double) + l_rdiag_.size() * sizeof(double);
+    case GpVarianceMode::kFloat32:
+      return linv_f32_.size() * sizeof(float);
+    case GpVarianceMode::kGrid:
+      return grid_.size() * sizeof(double);
+  }
+  return 0;
 }
 
 double GpJawPredictor::predictMean(const GpVector& x_raw) noexcept {
@@ -286,6 +506,16 @@ void GpJawPredictor::predict(const GpVector& x_raw, GpPrediction& out) noexcept 
   }
   // k*_i and the mean k*ᵀα (Alg. 2.1 line 4). Padded points get k = 0 so they add nothing below.
   const double mean_s = kKernelRow(z_.data(), np_, d, z.data(), sf2_, alpha_.data(), k_.data());
+  if (mode_ == GpVarianceMode::kGrid) {
+    // Inside the box the table; outside it (OOD already) the prior σ_f², the honest maximum.
+    const double var_s = out_of_range ? sf2_ : std::clamp(gridVariance(z), 0.0, sf2_);
+    out.mean_n = y_mean_n_ + y_scale_n_ * mean_s;
+    out.latent_sd_n = y_scale_n_ * std::sqrt(var_s);
+    out.sigma_n = y_scale_n_ * std::sqrt(var_s + sn2_);
+    out.out_of_range = out_of_range;
+    out.out_of_distribution = out_of_range || out.latent_sd_n > ood_sd_n_;
+    return;
+  }
   for (std::size_t i = n; i < np_; ++i) k_[i] = 0.0;
   // vᵀv with v = L⁻¹k* (line 5).
   double vtv = 0.0;

@@ -20,8 +20,17 @@
 //               per cycle. Its error is bounded a priori at load (Higham §3.1, u = 2⁻²⁴):
 //               |δv_i| ≤ ε_i = u (T_i + 4)·1.01·σ_f²·Σ_j |(L⁻¹)_ij|, so |δ(vᵀv)| ≤ 2‖v‖‖ε‖ + ‖ε‖² with
 //               ‖v‖ ≤ σ_f (vᵀv ≤ k** = σ_f²); latentVarianceBound() returns that bound in N², load() checks
-//               it at every training input and the tests check it on random inputs.
+//               it at a deterministic sample of training inputs and box points (O(N²) each, 64 in all)
+//               and the tests check it on random inputs.
+//   kGrid     — constant time: var_f tabulated at load on a regular grid over the training box (range with
+//               margin) in z space and interpolated by tensor-product Catmull-Rom cubics (16 nodes for D = 2,
+//               64 for D = 3; D = 4 is refused). The spacing starts at 0.5 in z (the SE kernel varies on the
+//               scale 1) and is halved until |σ_grid − σ_exact| ≤ kGridSigmaTolerance·σ_n·s_y / 2 on a dense
+//               check set; outside the box σ is the prior s_y·√(σ_f² + σ_n²) (the point is OOD already).
+//               docs/gp.md gives the design and its costs.
+#include <array>
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -29,7 +38,17 @@
 
 namespace gripforce::est {
 
-enum class GpVarianceMode : std::uint8_t { kExact, kFloat32 };
+enum class GpVarianceMode : std::uint8_t { kExact, kFloat32, kGrid };
+
+/// The variance modes' names in configuration and on the command line: "exact", "float32", "grid".
+[[nodiscard]] const char* toString(GpVarianceMode mode) noexcept;
+/// Parses a name of toString(); false (and `mode` untouched) for any other string.
+[[nodiscard]] bool parseVarianceMode(const std::string& name, GpVarianceMode& mode) noexcept;
+
+/// kGrid's stated error bound: |σ_grid − σ_exact| ≤ this fraction of the measured-force noise σ_n·s_y.
+inline constexpr double kGridSigmaTolerance = 0.01;
+/// kGrid's largest table per jaw [nodes]; a model that needs more to meet the bound is refused in kGrid.
+inline constexpr std::size_t kGridMaxNodes = std::size_t{1} << 18;
 
 struct GpPrediction {
   double mean_n = 0.0;               ///< predictive mean of the grip force [N]
@@ -51,7 +70,12 @@ class GpJawPredictor {
   [[nodiscard]] GpVarianceMode mode() const { return mode_; }
   /// A priori bound on |var_f(float32) − var_f(exact)| [N²] (0 in kExact mode).
   [[nodiscard]] double latentVarianceBound() const { return var_bound_n2_; }
-  /// Bytes of variance factor streamed per prediction.
+  /// kGrid: worst |σ_grid − σ_exact| [N] seen on the check set at load (0 in the other modes).
+  [[nodiscard]] double gridCheckedErrorN() const { return grid_err_n_; }
+  /// kGrid: grid spacing in z units (scaled inputs) and nodes of the table (0 in the other modes).
+  [[nodiscard]] double gridSpacing() const { return grid_h_; }
+  [[nodiscard]] std::size_t gridNodes() const { return grid_.size(); }
+  /// Bytes of variance factor streamed per prediction (kGrid: the whole table, of which 4^D are read).
   [[nodiscard]] std::size_t factorBytes() const;
 
   /// One prediction of a raw input (first dims() entries used). Real-time safe: no allocation.
@@ -86,6 +110,17 @@ class GpJawPredictor {
   std::vector<double> k_;         ///< scratch k*, padded
   std::vector<float> k32_;        ///< kFloat32: scratch k* rounded to float32
   std::vector<double> v_;         ///< scratch v, padded
+  // kGrid: var_f (standardised) at nodes zlo_ + (i − 1)·h_ per dimension, i = 0..cells + 2, last dim fastest.
+  std::vector<double> grid_;
+  GpVector zlo_{};                                     ///< kGrid: scaled lower corner of the box
+  GpVector grid_inv_h_{};                              ///< kGrid: 1 / spacing per dimension
+  std::array<std::size_t, kGpMaxDims> grid_cells_{};   ///< kGrid: cells per dimension
+  std::array<std::size_t, kGpMaxDims> grid_stride_{};  ///< kGrid: node stride per dimension
+  double grid_h_ = 0.0;
+  double grid_err_n_ = 0.0;
+
+  bool buildGrid(const GpJawModel& m, std::string& error);
+  [[nodiscard]] double gridVariance(const GpVector& z) const noexcept;
 };
 
 }  // namespace gripforce::est

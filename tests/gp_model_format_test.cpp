@@ -217,6 +217,44 @@ TEST(GpModelFormat, nonFiniteOrInconsistentNumbersAreRejected) {
   EXPECT_FALSE(parses(c));
 }
 
+TEST(GpModelFormat, randomisedFactorCheckRejectsEveryPerturbedEntryAndPassesIllConditionedModels) {
+  const est::GpModel m = makeModel(est::EstimatorKind::kGp2, 40);
+  const auto b = est::serialiseGpModel(m);
+  const std::size_t d = m.features.dims();
+  const std::size_t n = m.jaws[0].size();
+  const std::size_t chol0 = jawOffset(m) + 8 + 8 * (5 * d + 8) + 8 * (n * d + 2 * n);
+  for (std::size_t e = 0; e < n * (n + 1) / 2; ++e) {
+    auto c = b;
+    const double v = m.jaws[0].chol[e];
+    putF64(c, chol0 + 8 * e, v + 1e-7 * std::max(1.0, std::fabs(v)));
+    resealCrc(c);
+    std::string why;
+    ASSERT_FALSE(parses(c, &why)) << e;
+    EXPECT_NE(why.find("Cholesky factor does not reproduce"), std::string::npos) << e << ": " << why;
+  }
+  // An ill-conditioned K (small noise, long length scales, N = 400) still passes: the tolerance is
+  // rounding's.
+  est::GpModel big = makeModel(est::EstimatorKind::kGp2, 400);
+  est::GpTrainConfig c;
+  c.optimize = false;
+  c.initial = est::paperHyper(2);
+  c.initial.noise_sd = 0.01;
+  c.initial.length_scale = {2.0, 2.0, 0, 0};
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (auto& jaw : big.jaws) {
+    std::vector<double> x, y;
+    for (std::size_t i = 0; i < 400; ++i) {
+      x.push_back(u(rng));
+      x.push_back(u(rng));
+      y.push_back(std::sin(3.0 * x[2 * i]) + x[2 * i + 1]);
+    }
+    jaw = est::trainJaw(x, y, 2, c);
+  }
+  std::string why;
+  EXPECT_TRUE(parses(est::serialiseGpModel(big), &why)) << why;
+}
+
 // Fields the checksum does not make plausible: every one in the range the config and the trainer allow.
 TEST(GpModelFormat, fieldsBeyondTheirRangeAreRejectedEvenWithAValidChecksum) {
   const est::GpModel m = makeModel();

@@ -244,7 +244,7 @@ TEST(GpPredictor, predictDoesNotAllocateInEitherMode) {
   std::vector<double> x, y;
   synthetic(300, 11, x, y);
   const GpJawModel m = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
-  for (GpVarianceMode mode : {GpVarianceMode::kExact, GpVarianceMode::kFloat32}) {
+  for (GpVarianceMode mode : {GpVarianceMode::kExact, GpVarianceMode::kFloat32, GpVarianceMode::kGrid}) {
     GpJawPredictor p;
     std::string err;
     ASSERT_TRUE(p.load(m, mode, err)) << err;
@@ -259,7 +259,7 @@ TEST(GpPredictor, meanOnlyEqualsPredictsMeanBitForBitWithoutAllocating) {
   std::vector<double> x, y;
   synthetic(300, 13, x, y);
   const GpJawModel m = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
-  for (GpVarianceMode mode : {GpVarianceMode::kExact, GpVarianceMode::kFloat32}) {
+  for (GpVarianceMode mode : {GpVarianceMode::kExact, GpVarianceMode::kFloat32, GpVarianceMode::kGrid}) {
     GpJawPredictor p;
     std::string err;
     ASSERT_TRUE(p.load(m, mode, err)) << err;
@@ -310,6 +310,119 @@ TEST(GpPredictor, float32FactorStaysWithinItsStatedBound) {
   }
   RecordProperty("worst_var_err_n2", std::to_string(worst));
   RecordProperty("bound_n2", std::to_string(bound));
+}
+
+/// A smooth 3-D (GP3-like) data set: q, τ, q̇.
+void synthetic3(std::size_t n, std::uint64_t seed, std::vector<double>& x, std::vector<double>& y) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> q(-0.4, 0.6), tau(-0.05, 0.05), qd(-2.0, 2.0);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  x.clear();
+  y.clear();
+  for (std::size_t i = 0; i < n; ++i) {
+    const double qi = q(rng), ti = tau(rng), vi = qd(rng);
+    x.insert(x.end(), {qi, ti, vi});
+    y.push_back(20.0 * std::max(0.0, qi - 0.1) + 30.0 * ti + 0.3 * vi + noise(rng));
+  }
+}
+
+TEST(GpPredictor, gridSigmaStaysWithinOnePercentOfNoiseSigmaInsideTheBox) {
+  struct Case {
+    std::size_t d;
+    std::size_t n;
+    GpHyper h;
+  };
+  GpHyper short2;
+  short2.length_scale = {0.3, 0.5, 0, 0};
+  short2.signal_sd = 0.9;
+  short2.noise_sd = 0.1;  // small noise: the tightest bound
+  GpHyper h3;
+  h3.length_scale = {0.6, 0.8, 1.0, 0};
+  h3.signal_sd = 0.5;
+  h3.noise_sd = 0.2;
+  for (const Case& c : {Case{2, 400, est::paperHyper(2)}, Case{2, 500, short2}, Case{3, 400, h3}}) {
+    std::vector<double> x, y;
+    if (c.d == 2)
+      synthetic(c.n, 31, x, y);
+    else
+      synthetic3(c.n, 32, x, y);
+    const GpJawModel m = est::trainJaw(x, y, c.d, fixedConfig(c.h));
+    GpJawPredictor exact, grid;
+    std::string err;
+    ASSERT_TRUE(exact.load(m, GpVarianceMode::kExact, err)) << err;
+    ASSERT_TRUE(grid.load(m, GpVarianceMode::kGrid, err)) << err;
+    EXPECT_GT(grid.gridNodes(), 0u);
+    const double tol_n = est::kGridSigmaTolerance * c.h.noise_sd * m.norm.output_scale_n;
+    EXPECT_LE(grid.gridCheckedErrorN(), 0.5 * tol_n);
+    // Random points in the box (range plus margin), drawn independently of the loader's check set.
+    std::mt19937_64 rng(77 + c.d);
+    std::uniform_real_distribution<double> u01(0.0, 1.0);
+    double worst = 0.0;
+    for (int i = 0; i < 5000; ++i) {
+      GpVector xi{};
+      for (std::size_t k = 0; k < c.d; ++k) {
+        const double w = m.range_max[k] - m.range_min[k];
+        const double lo = m.range_min[k] - m.range_margin * w;
+        xi[k] = lo + (w * (1.0 + 2.0 * m.range_margin)) * u01(rng);
+      }
+      GpPrediction a, b;
+      exact.predict(xi, a);
+      grid.predict(xi, b);
+      ASSERT_FALSE(b.out_of_range) << i;
+      EXPECT_EQ(a.mean_n, b.mean_n);  // the mean is computed, never tabulated
+      const double e = std::fabs(a.sigma_n - b.sigma_n);
+      worst = std::max(worst, e);
+      ASSERT_LE(e, tol_n) << "D=" << c.d << " point " << i;
+    }
+    RecordProperty("worst_sigma_err_over_tol_d" + std::to_string(c.d), std::to_string(worst / tol_n));
+  }
+}
+
+TEST(GpPredictor, gridSendsThePriorSigmaAndOodOutsideTheBox) {
+  std::vector<double> x, y;
+  synthetic(300, 33, x, y);
+  const GpJawModel m = est::trainJaw(x, y, 2, fixedConfig(est::paperHyper(2)));
+  GpJawPredictor grid;
+  std::string err;
+  ASSERT_TRUE(grid.load(m, GpVarianceMode::kGrid, err)) << err;
+  const GpHyper& h = m.hyper;
+  const double sy = m.norm.output_scale_n;
+  const double w = m.range_max[0] - m.range_min[0];
+  for (const GpVector& xi : {GpVector{m.range_max[0] + 0.2 * w, 0.0, 0, 0}, GpVector{0.1, 1.0, 0, 0},
+                             GpVector{std::nan(""), 0.0, 0, 0}}) {
+    GpPrediction out;
+    grid.predict(xi, out);
+    EXPECT_TRUE(out.out_of_range);
+    EXPECT_TRUE(out.out_of_distribution);
+    EXPECT_DOUBLE_EQ(out.latent_sd_n, sy * h.signal_sd);
+    EXPECT_DOUBLE_EQ(out.sigma_n, sy * std::sqrt(h.signal_sd * h.signal_sd + h.noise_sd * h.noise_sd));
+  }
+}
+
+TEST(GpPredictor, gridRefusesFourInputsWithAClearError) {
+  std::vector<double> x3, y;
+  synthetic3(100, 34, x3, y);
+  std::vector<double> x;
+  for (std::size_t i = 0; i < y.size(); ++i) {
+    x.insert(x.end(), {x3[3 * i], x3[3 * i + 1], x3[3 * i + 2], 0.01 * static_cast<double>(i % 7)});
+  }
+  const GpJawModel m = est::trainJaw(x, y, 4, fixedConfig(est::paperHyper(4)));
+  GpJawPredictor grid;
+  std::string err;
+  EXPECT_FALSE(grid.load(m, GpVarianceMode::kGrid, err));
+  EXPECT_NE(err.find("4 (wrist input)"), std::string::npos) << err;
+  EXPECT_FALSE(grid.loaded());
+}
+
+TEST(GpPredictor, varianceModeNamesRoundTrip) {
+  for (GpVarianceMode m : {GpVarianceMode::kExact, GpVarianceMode::kFloat32, GpVarianceMode::kGrid}) {
+    GpVarianceMode back = GpVarianceMode::kExact;
+    EXPECT_TRUE(est::parseVarianceMode(est::toString(m), back));
+    EXPECT_EQ(back, m);
+  }
+  GpVarianceMode untouched = GpVarianceMode::kFloat32;
+  EXPECT_FALSE(est::parseVarianceMode("Grid", untouched));
+  EXPECT_EQ(untouched, GpVarianceMode::kFloat32);
 }
 
 TEST(GpPredictor, flagsInputsOutsideTrainingRangeOrWithLargeLatentSigma) {
