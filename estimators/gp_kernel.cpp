@@ -61,23 +61,29 @@ GpStandardisation computeStandardisation(const std::vector<double>& inputs,
   return s;
 }
 
-double seKernelRowGeneric(const double* z, std::size_t np, std::size_t d, const double* zq, double signal_var,
-                          const double* alpha, double* k) noexcept {
+double seKernelRowPrefixGeneric(const double* z, std::size_t np, std::size_t count, std::size_t d,
+                                const double* zq, double signal_var, const double* alpha, double* k) noexcept {
   double mean = 0.0;
-  for (std::size_t i = 0; i < np; ++i) {
+  for (std::size_t i = 0; i < count; ++i) {
     k[i] = seKernel(seScaledSquaredDistance(zq, z + i, d, 1, np), signal_var);
     mean += k[i] * alpha[i];
   }
   return mean;
 }
 
-__attribute__((target("avx2,fma"))) double seKernelRowAvx2(const double* z, std::size_t np, std::size_t d,
-                                                           const double* zq, double signal_var,
-                                                           const double* alpha, double* k) noexcept {
+double seKernelRowGeneric(const double* z, std::size_t np, std::size_t d, const double* zq, double signal_var,
+                          const double* alpha, double* k) noexcept {
+  return seKernelRowPrefixGeneric(z, np, np, d, zq, signal_var, alpha, k);
+}
+
+__attribute__((target("avx2,fma"))) double seKernelRowPrefixAvx2(const double* z, std::size_t np,
+                                                                 std::size_t count, std::size_t d,
+                                                                 const double* zq, double signal_var,
+                                                                 const double* alpha, double* k) noexcept {
   const __m256d vsf2 = _mm256_set1_pd(signal_var);
   const __m256d exponent = _mm256_set1_pd(kSeExponent);
   __m256d mean = _mm256_setzero_pd();
-  for (std::size_t i = 0; i < np; i += 4) {
+  for (std::size_t i = 0; i < count; i += 4) {
     __m256d r2 = _mm256_setzero_pd();  // seScaledSquaredDistance, four points at a time
     for (std::size_t c = 0; c < d; ++c) {
       const __m256d dz = _mm256_sub_pd(_mm256_set1_pd(zq[c]), _mm256_loadu_pd(z + c * np + i));
@@ -90,11 +96,21 @@ __attribute__((target("avx2,fma"))) double seKernelRowAvx2(const double* z, std:
   return hsum(mean);
 }
 
+__attribute__((target("avx2,fma"))) double seKernelRowAvx2(const double* z, std::size_t np, std::size_t d,
+                                                           const double* zq, double signal_var,
+                                                           const double* alpha, double* k) noexcept {
+  return seKernelRowPrefixAvx2(z, np, np, d, zq, signal_var, alpha, k);
+}
+
 bool cpuHasAvx2Fma() noexcept {
   static const bool have = detectAvx2Fma();
   return have;
 }
 
 SeKernelRowFn seKernelRow() noexcept { return cpuHasAvx2Fma() ? seKernelRowAvx2 : seKernelRowGeneric; }
+
+SeKernelRowPrefixFn seKernelRowPrefix() noexcept {
+  return cpuHasAvx2Fma() ? seKernelRowPrefixAvx2 : seKernelRowPrefixGeneric;
+}
 
 }  // namespace gripforce::est

@@ -117,10 +117,22 @@ double seKernelRowGeneric(const double* z, std::size_t np, std::size_t d, const 
 double seKernelRowAvx2(const double* z, std::size_t np, std::size_t d, const double* zq, double signal_var,
                        const double* alpha, double* k) noexcept;
 
+/// The same row over the first `count` points only (count ≤ np, a multiple of 4; np stays the dimension
+/// stride of z): what a triangle of K needs (the model loader's factor check).
+using SeKernelRowPrefixFn = double (*)(const double* z, std::size_t np, std::size_t count, std::size_t d,
+                                       const double* zq, double signal_var, const double* alpha,
+                                       double* k) noexcept;
+double seKernelRowPrefixGeneric(const double* z, std::size_t np, std::size_t count, std::size_t d,
+                                const double* zq, double signal_var, const double* alpha, double* k) noexcept;
+double seKernelRowPrefixAvx2(const double* z, std::size_t np, std::size_t count, std::size_t d,
+                             const double* zq, double signal_var, const double* alpha, double* k) noexcept;
+
 /// Whether this CPU runs AVX2 and FMA (determined once).
 [[nodiscard]] bool cpuHasAvx2Fma() noexcept;
 
 /// The row kernel the predictor uses on this CPU: seKernelRowAvx2 where it runs, else seKernelRowGeneric.
 [[nodiscard]] SeKernelRowFn seKernelRow() noexcept;
+/// The prefix row kernel of this CPU (as seKernelRow()).
+[[nodiscard]] SeKernelRowPrefixFn seKernelRowPrefix() noexcept;
 
 }  // namespace gripforce::est

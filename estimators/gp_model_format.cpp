@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: MIT
 #include "estimators/gp_model_format.hpp"
 
+#include <immintrin.h>
+
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -82,7 +84,13 @@ class Reader {
   bool f64s(std::vector<double>& v, std::size_t count) {
     if (!ok_ || count > remaining() / 8) return ok_ = false;
     v.resize(count);
-    for (auto& x : v) x = f64();
+    if constexpr (std::endian::native == std::endian::little) {
+      // The file is little-endian IEEE 754 as this host: one copy (an N = 1000 factor is 4 MB).
+      std::memcpy(v.data(), p_ + off_, count * 8);
+      off_ += count * 8;
+    } else {
+      for (auto& x : v) x = f64();
+    }
     return ok_;
   }
 
@@ -112,77 +120,187 @@ bool fail(std::string& error, const std::string& what) {
 
 bool finite(double v) { return std::isfinite(v); }
 
+/// Vectors the symmetric kernel products run over at once: α, the three probes and a vector of ones (|K|·1;
+/// k ≥ 0, so |K| = K).
+constexpr std::size_t kFactorProbes = 3;
+constexpr std::size_t kSymVectors = kFactorProbes + 2;
+
+/// The lower part (j < i) of row i of K, k[0..i), against kSymVectors vectors w[c]: dots[c] = Σ_j k_j w_c[j]
+/// (row i's own sums) and acc_c[j] += k_j w_c[i] (the mirrored upper part, columns' sums): half the
+/// multiply-adds of full rows.
+void symRowGeneric(const double* k, std::size_t i, const double* const* w, double* const* acc,
+                   double* dots) noexcept {
+  for (std::size_t c = 0; c < kSymVectors; ++c) {
+    double s = 0.0;
+    const double wi = w[c][i];
+    for (std::size_t j = 0; j < i; ++j) {
+      s += k[j] * w[c][j];
+      acc[c][j] += k[j] * wi;
+    }
+    dots[c] = s;
+  }
+}
+
+__attribute__((target("avx2,fma"))) void symRowAvx2(const double* k, std::size_t i, const double* const* w,
+                                                    double* const* acc, double* dots) noexcept {
+  __m256d s[kSymVectors];
+  __m256d wi[kSymVectors];
+  for (std::size_t c = 0; c < kSymVectors; ++c) {
+    s[c] = _mm256_setzero_pd();
+    wi[c] = _mm256_set1_pd(w[c][i]);
+  }
+  std::size_t j = 0;
+  for (; j + 4 <= i; j += 4) {
+    const __m256d kj = _mm256_loadu_pd(k + j);
+#pragma GCC unroll 5
+    for (std::size_t c = 0; c < kSymVectors; ++c) {
+      s[c] = _mm256_fmadd_pd(kj, _mm256_loadu_pd(w[c] + j), s[c]);
+      _mm256_storeu_pd(acc[c] + j, _mm256_fmadd_pd(kj, wi[c], _mm256_loadu_pd(acc[c] + j)));
+    }
+  }
+  for (std::size_t c = 0; c < kSymVectors; ++c) {
+    alignas(32) double lane[4];
+    _mm256_store_pd(lane, s[c]);
+    double t = (lane[0] + lane[1]) + (lane[2] + lane[3]);
+    for (std::size_t q = j; q < i; ++q) {
+      t += k[q] * w[c][q];
+      acc[c][q] += k[q] * w[c][i];
+    }
+    dots[c] = t;
+  }
+}
+
+/// Row i of the packed factor, l[0..len), into t = Lᵀw: t_p[j] += l_j·w_p[i] for the probes p = 1..3, and
+/// t_ones[j] += |l_j| (so that L·t_ones = |L||Lᵀ|·1).
+void ltRowGeneric(const double* l, std::size_t len, const double* const* w, std::size_t i,
+                  double* const* t) noexcept {
+  for (std::size_t p = 1; p <= kFactorProbes; ++p)
+    for (std::size_t j = 0; j < len; ++j) t[p][j] += l[j] * w[p][i];
+  for (std::size_t j = 0; j < len; ++j) t[kSymVectors - 1][j] += std::fabs(l[j]);
+}
+
+__attribute__((target("avx2,fma"))) void ltRowAvx2(const double* l, std::size_t len, const double* const* w,
+                                                   std::size_t i, double* const* t) noexcept {
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  const __m256d w1 = _mm256_set1_pd(w[1][i]), w2 = _mm256_set1_pd(w[2][i]), w3 = _mm256_set1_pd(w[3][i]);
+  std::size_t j = 0;
+  for (; j + 4 <= len; j += 4) {
+    const __m256d lj = _mm256_loadu_pd(l + j);
+    _mm256_storeu_pd(t[1] + j, _mm256_fmadd_pd(lj, w1, _mm256_loadu_pd(t[1] + j)));
+    _mm256_storeu_pd(t[2] + j, _mm256_fmadd_pd(lj, w2, _mm256_loadu_pd(t[2] + j)));
+    _mm256_storeu_pd(t[3] + j, _mm256_fmadd_pd(lj, w3, _mm256_loadu_pd(t[3] + j)));
+    _mm256_storeu_pd(t[4] + j, _mm256_add_pd(_mm256_andnot_pd(sign, lj), _mm256_loadu_pd(t[4] + j)));
+  }
+  for (; j < len; ++j) {
+    for (std::size_t p = 1; p <= kFactorProbes; ++p) t[p][j] += l[j] * w[p][i];
+    t[kSymVectors - 1][j] += std::fabs(l[j]);
+  }
+}
+static_assert(kSymVectors == 5, "ltRowAvx2 and lRowAvx2 are written for three probes");
+
+/// Row i of L·t: dots[p] = l·t_p for the probes and dots[ones] = |l|·t_ones.
+void lRowGeneric(const double* l, std::size_t len, double* const* t, double* dots) noexcept {
+  for (std::size_t p = 1; p < kSymVectors; ++p) {
+    double s = 0.0;
+    for (std::size_t j = 0; j < len; ++j) s += (p + 1 == kSymVectors ? std::fabs(l[j]) : l[j]) * t[p][j];
+    dots[p] = s;
+  }
+}
+
+__attribute__((target("avx2,fma"))) void lRowAvx2(const double* l, std::size_t len, double* const* t,
+                                                  double* dots) noexcept {
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  __m256d s1 = _mm256_setzero_pd(), s2 = s1, s3 = s1, s4 = s1;
+  std::size_t j = 0;
+  for (; j + 4 <= len; j += 4) {
+    const __m256d lj = _mm256_loadu_pd(l + j);
+    s1 = _mm256_fmadd_pd(lj, _mm256_loadu_pd(t[1] + j), s1);
+    s2 = _mm256_fmadd_pd(lj, _mm256_loadu_pd(t[2] + j), s2);
+    s3 = _mm256_fmadd_pd(lj, _mm256_loadu_pd(t[3] + j), s3);
+    s4 = _mm256_fmadd_pd(_mm256_andnot_pd(sign, lj), _mm256_loadu_pd(t[4] + j), s4);
+  }
+  const __m256d acc[4] = {s1, s2, s3, s4};
+  for (std::size_t p = 1; p < kSymVectors; ++p) {
+    alignas(32) double lane[4];
+    _mm256_store_pd(lane, acc[p - 1]);
+    double s = (lane[0] + lane[1]) + (lane[2] + lane[3]);
+    for (std::size_t q = j; q < len; ++q) s += (p + 1 == kSymVectors ? std::fabs(l[q]) : l[q]) * t[p][q];
+    dots[p] = s;
+  }
+}
+
 /// Checks L·Lᵀ = K and K·α = y_s in O(N²·D) without forming K or L·Lᵀ (Freivalds' randomised check): for
-/// kFactorProbes random ±1 vectors r, K·r against L·(Lᵀr). K is recomputed one row at a time from the stored
-/// inputs and hyperparameters by the run-time row kernel (gp_kernel.hpp), which differs from training's K by
-/// rounding only. A wrong L passes a probe only if its error E = L·Lᵀ − K has E·r ≈ 0; for any E with an
-/// entry above the tolerance a single ±1 vector exposes it with probability ≥ 1/2, so three miss it with
-/// probability ≤ 1/8 per bad row — and each bad row is tested independently.
+/// kFactorProbes random ±1 vectors r, K·r against L·(Lᵀr). K is recomputed from the stored inputs and
+/// hyperparameters by the run-time row kernel (gp_kernel.hpp; it differs from training's K by rounding only),
+/// its lower triangle used one row at a time, mirrored for the upper one. A wrong L passes a probe only if
+/// its error E = L·Lᵀ − K has (E·r)_i ≈ 0 in every row; for a row of E with an entry above the tolerance a
+/// ±1 vector exposes it with probability ≥ 1/2, so all three miss it with probability ≤ 1/8.
 /// Tolerance per row i, from rounding analysis (Higham Thm 10.3 and §3.1, u = 2⁻⁵³): the stored factor
 /// satisfies L·Lᵀ = K + ΔK with |ΔK| ≤ γ_{N+1}|L||Lᵀ|, and the two products err by γ_N|K||r| and
-/// 2γ_N|L||Lᵀ||r|, so |K·r − L(Lᵀr)|_i ≤ 4(N+2)u·((|K||r|)_i + (|L||Lᵀ||r|)_i) with a factor of ≥ 1.3 spare
-/// for the kernel's own rounding (≤ 4u·σ_f² per entry).
+/// 2γ_N|L||Lᵀ||r|, so |K·r − L(Lᵀr)|_i ≤ 4(N+2)u·((|K||r|)_i + (|L||Lᵀ||r|)_i), with room to spare for
+/// the kernel's own rounding (≤ 4u·σ_f² per entry).
 bool checkFactor(const GpJawModel& m, std::string& error) {
-  constexpr std::size_t kFactorProbes = 3;
   const std::size_t n = m.size();
   const std::size_t d = m.dims;
   const std::size_t np = (n + 7) / 8 * 8;
   const double sf2 = m.hyper.signal_sd * m.hyper.signal_sd;
   const double sn2 = m.hyper.noise_sd * m.hyper.noise_sd;
   std::vector<double> z(d * np, 0.0);  // scaled inputs, dim-major (the predictor's layout)
-  std::vector<double> ys(n);
-  double y_max = 0.0;
   for (std::size_t k = 0; k < d; ++k) {
     const double f = scaledInputFactor(m.norm, m.hyper, k);
     for (std::size_t i = 0; i < n; ++i)
       z[k * np + i] = scaledInput(m.inputs[i * d + k], m.norm.input_mean[k], f);
   }
-  for (std::size_t i = 0; i < n; ++i) {
-    ys[i] = standardisedTarget(m.targets[i], m.norm);
-    y_max = std::max(y_max, std::fabs(ys[i]));
-  }
-  // Probe vectors, seeded by the factor's bits so a given file is always checked the same way.
+  double y_max = 0.0;
+  for (std::size_t i = 0; i < n; ++i) y_max = std::max(y_max, std::fabs(standardisedTarget(m.targets[i], m.norm)));
+  // w: α, the probes (seeded by the factor's bits, so a given file is always checked the same way), ones.
   std::uint64_t seed = 0x243F6A8885A308D3ull ^ n;
   for (std::size_t i = 0; i < n; ++i)
     seed = (seed ^ std::bit_cast<std::uint64_t>(m.chol[i * (i + 1) / 2])) * 0x100000001B3ull;
   std::mt19937_64 rng(seed);
-  std::vector<double> r(kFactorProbes * np, 0.0);  // probe-major
-  for (std::size_t p = 0; p < kFactorProbes; ++p)
-    for (std::size_t i = 0; i < n; ++i) r[p * np + i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
-  // t = Lᵀr and ta = |L|ᵀ·1 (|r| = 1), then L·t and |L|·ta, by rows of the packed factor.
-  std::vector<double> t(kFactorProbes * n, 0.0), ta(n, 0.0);
-  for (std::size_t i = 0; i < n; ++i) {
-    const double* li = &m.chol[i * (i + 1) / 2];
-    for (std::size_t j = 0; j <= i; ++j) {
-      ta[j] += std::fabs(li[j]);
-      for (std::size_t p = 0; p < kFactorProbes; ++p) t[p * n + j] += li[j] * r[p * np + i];
-    }
+  std::vector<double> w(kSymVectors * np, 0.0), kw(kSymVectors * np, 0.0);
+  std::copy(m.alpha.begin(), m.alpha.end(), w.begin());
+  for (std::size_t p = 1; p <= kFactorProbes; ++p)
+    for (std::size_t i = 0; i < n; ++i) w[p * np + i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
+  std::fill(w.begin() + static_cast<std::ptrdiff_t>((kSymVectors - 1) * np), w.end(), 1.0);
+  const double* wv[kSymVectors];
+  double* kwv[kSymVectors];
+  for (std::size_t c = 0; c < kSymVectors; ++c) {
+    wv[c] = &w[c * np];
+    kwv[c] = &kw[c * np];
   }
-  const SeKernelRowFn row_kernel = seKernelRow();
-  std::vector<double> alpha(np, 0.0), krow(np, 0.0);
-  std::copy(m.alpha.begin(), m.alpha.end(), alpha.begin());
-  const double u = std::ldexp(1.0, -53);
-  const double tol_k_alpha = 1e-7 * std::max(1.0, y_max);
+  // K·w: the lower triangle row by row (row i's dots) plus the mirrored columns (kw accumulators).
+  const SeKernelRowPrefixFn row_kernel = seKernelRowPrefix();
+  const auto sym_row = cpuHasAvx2Fma() ? symRowAvx2 : symRowGeneric;
+  std::vector<double> zero(np, 0.0), krow(np, 0.0);
   for (std::size_t i = 0; i < n; ++i) {
     GpVector zi{};
     for (std::size_t k = 0; k < d; ++k) zi[k] = z[k * np + i];
-    // Row i of K (the noise on the diagonal added below) and (K·α)_i.
-    const double k_alpha =
-        row_kernel(z.data(), np, d, zi.data(), sf2, alpha.data(), krow.data()) + sn2 * m.alpha[i];
-    if (!(std::fabs(k_alpha - ys[i]) <= tol_k_alpha)) return fail(error, "α does not solve K·α = y");
-    double abs_k = sn2;
-    for (std::size_t j = 0; j < n; ++j) abs_k += std::fabs(krow[j]);
-    const double* li = &m.chol[i * (i + 1) / 2];
-    double abs_llt = 0.0;
-    for (std::size_t j = 0; j <= i; ++j) abs_llt += std::fabs(li[j]) * ta[j];
-    const double tol = 4.0 * static_cast<double>(n + 2) * u * (abs_k + abs_llt);
-    for (std::size_t p = 0; p < kFactorProbes; ++p) {
-      const double* rp = &r[p * np];
-      double kr = sn2 * rp[i];
-      for (std::size_t j = 0; j < n; ++j) kr += krow[j] * rp[j];
-      double llr = 0.0;
-      for (std::size_t j = 0; j <= i; ++j) llr += li[j] * t[p * n + j];
-      if (!(std::fabs(kr - llr) <= tol))
+    (void)row_kernel(z.data(), np, (i + 4) / 4 * 4, d, zi.data(), sf2, zero.data(), krow.data());
+    double dots[kSymVectors];
+    sym_row(krow.data(), i, wv, kwv, dots);
+    for (std::size_t c = 0; c < kSymVectors; ++c) kwv[c][i] += dots[c] + (sf2 + sn2) * wv[c][i];
+  }
+  const double tol_k_alpha = 1e-7 * std::max(1.0, y_max);
+  for (std::size_t i = 0; i < n; ++i)
+    if (!(std::fabs(kwv[0][i] - standardisedTarget(m.targets[i], m.norm)) <= tol_k_alpha))
+      return fail(error, "α does not solve K·α = y");
+  // t = Lᵀw (probes and ones) by rows of the packed factor, with |L| for the ones; then L·t row by row.
+  std::vector<double> t(kSymVectors * n, 0.0);
+  double* tv[kSymVectors];
+  for (std::size_t c = 0; c < kSymVectors; ++c) tv[c] = &t[c * n];
+  const auto lt_row = cpuHasAvx2Fma() ? ltRowAvx2 : ltRowGeneric;
+  const auto l_row = cpuHasAvx2Fma() ? lRowAvx2 : lRowGeneric;
+  for (std::size_t i = 0; i < n; ++i) lt_row(&m.chol[i * (i + 1) / 2], i + 1, wv, i, tv);
+  const double u = std::ldexp(1.0, -53);
+  for (std::size_t i = 0; i < n; ++i) {
+    double dots[kSymVectors];
+    l_row(&m.chol[i * (i + 1) / 2], i + 1, tv, dots);
+    const double abs_llt = dots[kSymVectors - 1];
+    const double tol = 4.0 * static_cast<double>(n + 2) * u * (kwv[kSymVectors - 1][i] + abs_llt);
+    for (std::size_t p = 1; p <= kFactorProbes; ++p) {
+      const double llr = dots[p];
+      if (!(std::fabs(kwv[p][i] - llr) <= tol))
         return fail(error,
                     "Cholesky factor does not reproduce the kernel matrix (randomised check of L·Lᵀ·r = "
                     "K·r fails in row " +
@@ -194,9 +312,35 @@ bool checkFactor(const GpJawModel& m, std::string& error) {
 
 }  // namespace
 
-std::uint32_t crc32c(const std::uint8_t* data, std::size_t size) {
-  std::uint32_t c = 0xFFFFFFFFu;
+namespace {
+
+std::uint32_t crc32cTable(std::uint32_t c, const std::uint8_t* data, std::size_t size) {
   for (std::size_t i = 0; i < size; ++i) c = kCrcTable[(c ^ data[i]) & 0xFFu] ^ (c >> 8);
+  return c;
+}
+
+/// The same CRC with SSE4.2's crc32 instruction (it implements CRC-32C, reflected): 8 bytes per step,
+/// about 10× the table's speed (an N = 1000 model is 8 MB).
+__attribute__((target("sse4.2"))) std::uint32_t crc32cSse42(std::uint32_t c, const std::uint8_t* data,
+                                                            std::size_t size) {
+  std::uint64_t c64 = c;
+  std::size_t i = 0;
+  for (; i + 8 <= size; i += 8) {
+    std::uint64_t w;
+    std::memcpy(&w, data + i, 8);
+    c64 = _mm_crc32_u64(c64, w);
+  }
+  return crc32cTable(static_cast<std::uint32_t>(c64), data + i, size - i);
+}
+
+const bool kSse42 = __builtin_cpu_supports("sse4.2");
+
+}  // namespace
+
+std::uint32_t crc32c(const std::uint8_t* data, std::size_t size) {
+  const std::uint32_t c = kSse42 && std::endian::native == std::endian::little
+                              ? crc32cSse42(0xFFFFFFFFu, data, size)
+                              : crc32cTable(0xFFFFFFFFu, data, size);
   return c ^ 0xFFFFFFFFu;
 }
 

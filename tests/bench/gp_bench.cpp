@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "estimators/gp_model_format.hpp"
 #include "estimators/gp_predictor.hpp"
 #include "estimators/gp_train.hpp"
 
@@ -145,8 +146,123 @@ void BM_GpTrainOptimize5Restarts(benchmark::State& state) {
   }
 }
 
+// ---- issue 14: every variance mode at N = 250/500/1000, GP2 and GP3, and parse + load ----------------
+
+/// GP2 (d = 2) as benchData; GP3 (d = 3) adds a golden-ratio velocity in [−2, 2] rad/s.
+est::GpModel benchModel(std::size_t n, std::size_t d) {
+  est::GpModel model;
+  model.features.kind = d == 3 ? est::EstimatorKind::kGp3 : est::EstimatorKind::kGp2;
+  est::GpTrainConfig c;
+  c.optimize = false;
+  c.initial = benchHyper();
+  if (d == 3) c.initial.length_scale[2] = 0.8;
+  for (std::size_t k = 0; k < 2; ++k) {
+    std::vector<double> x2, y;
+    benchData(n, k, x2, y);
+    std::vector<double> x;
+    for (std::size_t i = 0; i < n; ++i) {
+      x.push_back(x2[2 * i]);
+      x.push_back(x2[2 * i + 1]);
+      if (d == 3) {
+        const double v = -2.0 + 4.0 * std::fmod(static_cast<double>(i + 1 + 1000 * k) * 0.5698402909980532, 1.0);
+        x.push_back(v);
+        y[i] += 0.3 * v;
+      }
+    }
+    model.jaws[k] = est::trainJaw(x, y, d, c);
+  }
+  return model;
+}
+
+/// Both jaws' predict (mean + σ) in one mode; range(0) = N, range(1) = D, range(2) = mode.
+void BM_GpPredictBothJaws(benchmark::State& state) {
+  const auto n = static_cast<std::size_t>(state.range(0));
+  const auto d = static_cast<std::size_t>(state.range(1));
+  const auto mode = static_cast<est::GpVarianceMode>(state.range(2));
+  const est::GpModel model = benchModel(n, d);
+  est::GpJawPredictor jaw[2];
+  for (std::size_t k = 0; k < 2; ++k) {
+    std::string err;
+    if (!jaw[k].load(model.jaws[k], mode, err)) {
+      state.SkipWithError(err.c_str());
+      return;
+    }
+  }
+  std::vector<est::GpVector> queries;
+  for (int i = 0; i < 64; ++i) queries.push_back({-0.35 + 0.013 * i, -0.04 + 0.0012 * i, -1.9 + 0.06 * i, 0.0});
+  est::GpPrediction p[2];
+  std::size_t q = 0;
+  for (auto _ : state) {
+    const est::GpVector& x = queries[q++ & 63];
+    jaw[0].predict(x, p[0]);
+    jaw[1].predict(x, p[1]);
+    benchmark::DoNotOptimize(p);
+  }
+  state.SetLabel(std::string("GP") + std::to_string(d) + " " + est::toString(mode));
+  state.counters["factor_bytes"] = static_cast<double>(jaw[0].factorBytes() + jaw[1].factorBytes());
+  if (mode == est::GpVarianceMode::kGrid) {
+    state.counters["grid_nodes"] = static_cast<double>(jaw[0].gridNodes());
+    state.counters["grid_h"] = jaw[0].gridSpacing();
+    state.counters["grid_err_over_tol"] =
+        jaw[0].gridCheckedErrorN() / (est::kGridSigmaTolerance * model.jaws[0].hyper.noise_sd *
+                                      model.jaws[0].norm.output_scale_n);
+  }
+}
+
+/// The mean alone, both jaws (what the O(N·D) part costs).
+void BM_GpPredictMeanBothJaws(benchmark::State& state) {
+  const auto n = static_cast<std::size_t>(state.range(0));
+  const auto d = static_cast<std::size_t>(state.range(1));
+  const est::GpModel model = benchModel(n, d);
+  est::GpJawPredictor jaw[2];
+  for (std::size_t k = 0; k < 2; ++k) {
+    std::string err;
+    if (!jaw[k].load(model.jaws[k], est::GpVarianceMode::kExact, err)) throw std::runtime_error(err);
+  }
+  std::size_t q = 0;
+  for (auto _ : state) {
+    const double i = static_cast<double>(q++ & 63);
+    const est::GpVector x{-0.35 + 0.013 * i, -0.04 + 0.0012 * i, -1.9 + 0.06 * i, 0.0};
+    benchmark::DoNotOptimize(jaw[0].predictMean(x) + jaw[1].predictMean(x));
+  }
+}
+
+/// parseGpModel (all checks: factor, K·α = y, probes) plus both jaws' load in one mode.
+void BM_GpParseAndLoad(benchmark::State& state) {
+  const auto n = static_cast<std::size_t>(state.range(0));
+  const auto d = static_cast<std::size_t>(state.range(1));
+  const auto mode = static_cast<est::GpVarianceMode>(state.range(2));
+  const std::vector<std::uint8_t> bytes = est::serialiseGpModel(benchModel(n, d));
+  for (auto _ : state) {
+    est::GpModel m;
+    std::string err;
+    if (!est::parseGpModel(bytes.data(), bytes.size(), m, err)) {
+      state.SkipWithError(err.c_str());
+      return;
+    }
+    est::GpJawPredictor jaw[2];
+    for (std::size_t k = 0; k < 2; ++k) {
+      if (!jaw[k].load(m.jaws[k], mode, err)) {
+        state.SkipWithError(err.c_str());
+        return;
+      }
+    }
+    benchmark::DoNotOptimize(jaw);
+  }
+  state.SetLabel(std::string("GP") + std::to_string(d) + " " + est::toString(mode));
+}
+
+void modeArgs(benchmark::internal::Benchmark* b) {
+  for (long d : {2, 3})
+    for (long n : {250, 500, 1000})
+      for (long mode : {0, 1, 2}) b->Args({n, d, mode});
+}
+
 }  // namespace
 
+BENCHMARK(BM_GpPredictBothJaws)->Apply(modeArgs)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_GpPredictMeanBothJaws)->ArgsProduct({{250, 500, 1000}, {2, 3}})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_GpParseAndLoad)->Apply(modeArgs)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_GpPredictBothJawsExactF64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StreamReadFloorExactF64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_GpPredictBothJawsFloat32)->Unit(benchmark::kMicrosecond);
