@@ -37,7 +37,15 @@ DaemonConfig fromTable(drv::ConfigTable root) {
     }
     c.estimator.kind = est::kEstimatorKinds[t.readChoice("kind", names, current)];
     t.read("model_path", c.estimator.model_path);
-    t.read("float32_variance", c.estimator.float32_variance);
+    if (t.has("float32_variance"))
+      throw drv::ConfigError(t.where("float32_variance") +
+                             ": replaced by variance_mode = \"float32\" (or \"exact\", \"grid\")");
+    const std::vector<std::string_view> modes = {est::toString(est::GpVarianceMode::kExact),
+                                                 est::toString(est::GpVarianceMode::kFloat32),
+                                                 est::toString(est::GpVarianceMode::kGrid)};
+    const std::size_t mode = t.readChoice("variance_mode", modes, 0);
+    if (!est::parseVarianceMode(std::string(modes[mode]), c.estimator.variance_mode))
+      throw drv::ConfigError(t.where("variance_mode") + ": unknown variance mode");
   }
   {
     // One set of physical parameters for both jaws (the instrument is symmetric), keys as the struct fields.

@@ -8,6 +8,7 @@
 
 #include "drivers/protocol.hpp"
 #include "estimators/dynamic_ukf.hpp"
+#include "estimators/gp_predictor.hpp"
 #include "estimators/gp_ukf.hpp"
 
 namespace gripforce::daemon {
@@ -20,7 +21,8 @@ struct CanConfig {
 struct EstimatorConfig {
   est::EstimatorKind kind = est::EstimatorKind::kGp2;   ///< which estimator runs (est::toString names)
   std::string model_path = "/etc/gripforce/model.gpm";  ///< frozen GP model (all GP-based estimators)
-  bool float32_variance = false;  ///< float32 variance factor: half the memory traffic, bounded error
+  /// How σ is computed (est::toString names: "exact", "float32", "grid"; docs/gp.md "Variance modes").
+  est::GpVarianceMode variance_mode = est::GpVarianceMode::kExact;
 };
 
 struct LoopConfig {

@@ -34,9 +34,7 @@ bool loadGpModel(const DaemonConfig& config, const std::string& path, est::GpMod
   return true;
 }
 
-est::GpVarianceMode varianceMode(const DaemonConfig& config) {
-  return config.estimator.float32_variance ? est::GpVarianceMode::kFloat32 : est::GpVarianceMode::kExact;
-}
+est::GpVarianceMode varianceMode(const DaemonConfig& config) { return config.estimator.variance_mode; }
 
 }  // namespace
 

@@ -62,7 +62,8 @@ GpStandardisation computeStandardisation(const std::vector<double>& inputs,
 }
 
 double seKernelRowPrefixGeneric(const double* z, std::size_t np, std::size_t count, std::size_t d,
-                                const double* zq, double signal_var, const double* alpha, double* k) noexcept {
+                                const double* zq, double signal_var, const double* alpha,
+                                double* k) noexcept {
   double mean = 0.0;
   for (std::size_t i = 0; i < count; ++i) {
     k[i] = seKernel(seScaledSquaredDistance(zq, z + i, d, 1, np), signal_var);

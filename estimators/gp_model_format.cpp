@@ -252,7 +252,8 @@ bool checkFactor(const GpJawModel& m, std::string& error) {
       z[k * np + i] = scaledInput(m.inputs[i * d + k], m.norm.input_mean[k], f);
   }
   double y_max = 0.0;
-  for (std::size_t i = 0; i < n; ++i) y_max = std::max(y_max, std::fabs(standardisedTarget(m.targets[i], m.norm)));
+  for (std::size_t i = 0; i < n; ++i)
+    y_max = std::max(y_max, std::fabs(standardisedTarget(m.targets[i], m.norm)));
   // w: α, the probes (seeded by the factor's bits, so a given file is always checked the same way), ones.
   std::uint64_t seed = 0x243F6A8885A308D3ull ^ n;
   for (std::size_t i = 0; i < n; ++i)

@@ -21,6 +21,7 @@ TEST(DaemonConfig, shippedConfigParsesToTheDefaults) {
   EXPECT_EQ(c.can.interface, d.can.interface);
   EXPECT_EQ(c.estimator.kind, d.estimator.kind);
   EXPECT_EQ(c.estimator.model_path, d.estimator.model_path);
+  EXPECT_EQ(c.estimator.variance_mode, d.estimator.variance_mode);
   EXPECT_EQ(c.loop.control_period_us, d.loop.control_period_us);
   EXPECT_EQ(c.loop.deadline_periods, d.loop.deadline_periods);
   EXPECT_EQ(c.realtime.priority, d.realtime.priority);
@@ -48,7 +49,7 @@ interface = "vcan1"
 [estimator]
 kind = "gp3"
 model_path = "/tmp/m.gpm"
-float32_variance = true
+variance_mode = "grid"
 [loop]
 control_period_us = 500
 deadline_periods = 2.0
@@ -68,7 +69,7 @@ max_total_mib = 30
                                            "t.toml");
   EXPECT_EQ(c.can.interface, "vcan1");
   EXPECT_EQ(c.estimator.kind, est::EstimatorKind::kGp3);
-  EXPECT_TRUE(c.estimator.float32_variance);
+  EXPECT_EQ(c.estimator.variance_mode, est::GpVarianceMode::kGrid);
   EXPECT_EQ(c.loop.control_period_us, 500);
   EXPECT_EQ(c.realtime.cpu, 1);
   EXPECT_TRUE(c.realtime.required);
@@ -124,6 +125,14 @@ TEST(DaemonConfig, errorsNameFileLineAndKey) {
   EXPECT_NE(configErrorOf([] {
               (void)parseDaemonConfig("[estimator]\nkind = \"gp4\"\n", "d.toml");
             }).find("\"gp4\" is not one of"),
+            std::string::npos);
+  EXPECT_NE(configErrorOf([] {
+              (void)parseDaemonConfig("[estimator]\nvariance_mode = \"float64\"\n", "d.toml");
+            }).find("\"float64\" is not one of"),
+            std::string::npos);
+  EXPECT_NE(configErrorOf([] {
+              (void)parseDaemonConfig("[estimator]\nfloat32_variance = true\n", "d.toml");
+            }).find("replaced by variance_mode = \"float32\""),
             std::string::npos);
   EXPECT_NE(configErrorOf([] {
               (void)parseDaemonConfig("[can]\ninterface = \"a_very_long_interface_name\"\n", "d.toml");

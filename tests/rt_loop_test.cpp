@@ -8,16 +8,26 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <random>
 #include <thread>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Dense>
+#include <chrono>
 
 #include "daemon/estimator_factory.hpp"
 #include "daemon/realtime.hpp"
 #include "drivers/candump_log.hpp"
+#include "drivers/model_file.hpp"
+#include "estimators/gp_kernel.hpp"
+#include "estimators/gp_model_format.hpp"
 #include "support/alloc_counter.hpp"
 
 using namespace gripforce;
@@ -54,6 +64,67 @@ Fault faultOf(std::uint64_t k, std::uint64_t cycles) {
   if (k % 79 == 13) return Fault::kStrayFarAhead;
   if (k % 73 == 17) return Fault::kJawDriveDisabled;
   return Fault::kNone;
+}
+/// A GP2 model with N training points per jaw, factorised here (this test links no training code): its load
+/// is what a SIGHUP reload of a large model costs.
+est::GpModel largeGp2Model(const est::InstrumentMap& instrument, std::size_t n) {
+  est::GpModel model;
+  model.features.kind = est::EstimatorKind::kGp2;
+  model.features.instrument = instrument;
+  model.provenance.tool_version = "rt_loop_test";
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> q(-1.0, 1.0), tau(-0.1, 0.1);
+  for (est::GpJawModel& m : model.jaws) {
+    m.dims = 2;
+    m.hyper.length_scale = {1.2, 1.2, 0.0, 0.0};
+    for (std::size_t i = 0; i < n; ++i) {
+      m.inputs.push_back(q(rng));
+      m.inputs.push_back(tau(rng));
+      m.targets.push_back(10.0 * m.inputs[2 * i] + 50.0 * m.inputs[2 * i + 1]);
+    }
+    for (std::size_t k = 0; k < 2; ++k) {
+      double mean = 0.0, var = 0.0;
+      for (std::size_t i = 0; i < n; ++i) mean += m.inputs[2 * i + k] / static_cast<double>(n);
+      for (std::size_t i = 0; i < n; ++i)
+        var += std::pow(m.inputs[2 * i + k] - mean, 2) / static_cast<double>(n);
+      m.norm.input_mean[k] = mean;
+      m.norm.input_scale[k] = std::sqrt(var);
+      m.range_min[k] = m.range_max[k] = m.inputs[k];
+      for (std::size_t i = 0; i < n; ++i) {
+        m.range_min[k] = std::min(m.range_min[k], m.inputs[2 * i + k]);
+        m.range_max[k] = std::max(m.range_max[k], m.inputs[2 * i + k]);
+      }
+    }
+    double ym = 0.0, yv = 0.0;
+    for (double y : m.targets) ym += y / static_cast<double>(n);
+    for (double y : m.targets) yv += (y - ym) * (y - ym) / static_cast<double>(n);
+    m.norm.output_mean_n = ym;
+    m.norm.output_scale_n = std::sqrt(yv);
+    m.ood_latent_sd_n = 1e9;
+    const auto ni = static_cast<Eigen::Index>(n);
+    Eigen::MatrixXd k(ni, ni);
+    Eigen::VectorXd ys(ni);
+    const double sf2 = m.hyper.signal_sd * m.hyper.signal_sd, sn2 = m.hyper.noise_sd * m.hyper.noise_sd;
+    for (std::size_t i = 0; i < n; ++i) {
+      ys(static_cast<Eigen::Index>(i)) = est::standardisedTarget(m.targets[i], m.norm);
+      for (std::size_t j = 0; j < n; ++j) {
+        double r2 = 0.0;
+        for (std::size_t c = 0; c < 2; ++c)
+          r2 += est::seDistanceTerm(est::standardisedInput(m.inputs[2 * i + c], m.norm, c) -
+                                        est::standardisedInput(m.inputs[2 * j + c], m.norm, c),
+                                    est::inverseSquaredLength(m.hyper.length_scale[c]));
+        k(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) =
+            est::seKernel(r2, sf2) + (i == j ? sn2 : 0.0);
+      }
+    }
+    const Eigen::LLT<Eigen::MatrixXd> llt(k);
+    const Eigen::VectorXd alpha = llt.solve(ys);
+    m.alpha.assign(alpha.data(), alpha.data() + ni);
+    const Eigen::MatrixXd l = llt.matrixL();
+    for (Eigen::Index i = 0; i < ni; ++i)
+      for (Eigen::Index j = 0; j <= i; ++j) m.chol.push_back(l(i, j));
+  }
+  return model;
 }
 }  // namespace
 
@@ -197,4 +268,126 @@ TEST(Loop, soakWithMixedFaultsCountsEachExactlyAllocatesNothingAndStaysFlat) {
   EXPECT_EQ(c.complete, kCycles - n(Fault::kLostFrame) - n(Fault::kConflict));
   EXPECT_EQ(c.late + c.missed + c.resyncs + c.resyncs_evidence + c.abandoned, 0u);
   EXPECT_GT(n(Fault::kJawDriveDisabled), 0u);
+}
+
+// A SIGHUP reload as daemon/main.cpp's housekeeping does it (buildEstimator into the spare slot, then offer,
+// then wake), here of an N = 1000 float32 model, repeatedly while the loop runs. Proved with counts: the loop
+// thread allocates nothing and takes no page fault after warm-up (a load on the loop thread would do both, it
+// allocates megabytes), the loop answers cycles *during* every load (cycles counted at each load's start and
+// end), every reload is swapped in exactly once, and no cycle goes stale, is missed or late.
+TEST(Loop, hotReloadsLoadOffTheLoopThreadAndNeverStallACycle) {
+  constexpr int kReloads = 3;
+  daemon::DaemonConfig config;
+  config.can.interface = "vcan0";
+  config.realtime.priority = 0;
+  config.loop.deadline_periods =
+      5000.0;  // only a loop that stopped for a load could miss deadlines this long
+  config.loop.resync_s = 30.0;
+  config.estimator.variance_mode = est::GpVarianceMode::kFloat32;  // the costliest load but grid's
+  const std::string model_path = testing::TempDir() + "rt_loop_reload_n1000.gpm";
+  {
+    const std::vector<std::uint8_t> bytes =
+        est::serialiseGpModel(largeGp2Model(config.protocol.instrument, 1000));
+    std::ofstream out(model_path, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+    ASSERT_TRUE(out.good());
+  }
+  std::string error;
+  std::unique_ptr<est::Estimator> slots[2];
+  slots[0] = daemon::buildEstimator(config, model_path, error);
+  ASSERT_TRUE(slots[0]) << error;
+  daemon::EstimatorExchange exchange;
+  exchange.setInitial(slots[0].get());
+
+  drv::CanSocketConfig can;
+  can.interface = config.can.interface;
+  for (std::uint32_t i = 0; i < 4; ++i) can.rx_ids.push_back(config.protocol.motor_base_id + i);
+  drv::CanSocket socket;
+  ASSERT_EQ(socket.open(can), drv::CanStatus::kOk)
+      << socket.describeLastError() << " (run in tools/with-vcan)";
+  daemon::FlightRecorder recorder(60'000);
+  daemon::LoopStatus status;
+  daemon::LatencyHistogram latency(10'000), compute(10'000);
+  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, status, latency, compute, exchange});
+  ASSERT_TRUE(loop.init(error)) << error;
+  std::vector<drv::MotorFeedback> motors;
+  const drv::Codec codec;
+  for (const auto& r : drv::readCandumpLog(kData + "/replay.log")) {
+    drv::MotorFeedback m;
+    if (codec.decodeMotor(r.frame, m) == drv::DecodeStatus::kOk) motors.push_back(m);
+  }
+  ASSERT_GE(motors.size(), 400u);
+
+  std::atomic<bool> reloads_done{false};
+  std::array<std::uint64_t, kReloads> cycles_at_start{}, cycles_at_end{};
+  int reload_failures = 0;
+  std::thread housekeeping([&] {
+    while (status.read().cycles < 2000) std::this_thread::sleep_for(std::chrono::milliseconds(5));  // warm-up
+    for (int r = 0; r < kReloads; ++r) {
+      while (exchange.offerPending()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      const int spare = exchange.inUse() == slots[0].get() ? 1 : 0;
+      cycles_at_start[static_cast<std::size_t>(r)] = status.read().cycles;
+      std::string why;
+      auto next = daemon::buildEstimator(config, model_path, why);
+      cycles_at_end[static_cast<std::size_t>(r)] = status.read().cycles;
+      if (!next) {
+        ++reload_failures;
+        continue;
+      }
+      slots[spare] = std::move(next);
+      if (!exchange.offer(slots[spare].get())) ++reload_failures;
+      loop.wake();
+    }
+    while (exchange.offerPending()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    reloads_done = true;
+  });
+  std::uint64_t sent = 0;
+  std::thread sender([&] {
+    drv::CanSocket tx;
+    if (tx.open("vcan0") != drv::CanStatus::kOk) {
+      loop.requestStop();
+      return;
+    }
+    std::uint64_t extra = 0;
+    for (std::uint64_t k = 0; extra < 1000; ++k) {
+      if (reloads_done) ++extra;  // 1000 more cycles after the last swap
+      while (status.read().cycles + 16 < k) std::this_thread::sleep_for(std::chrono::microseconds(200));
+      for (std::size_t i = 0; i < 4; ++i) {
+        drv::MotorFeedback m = motors[(k * 4 + i) % (motors.size() / 4 * 4)];
+        m.sequence = static_cast<std::uint8_t>(k);
+        drv::CanFrame f;
+        (void)codec.encodeMotor(m, f);
+        while (drv::rt::send(tx, f) == drv::CanStatus::kWouldBlock) std::this_thread::yield();
+      }
+      sent = k + 1;
+    }
+    for (daemon::LoopSnapshot c = status.read(); c.cycles < sent && c.wakeups < 50 * sent; c = status.read())
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    loop.requestStop();
+  });
+  test::AllocationScope scope;
+  const std::uint64_t cycles = loop.run();
+  const std::size_t allocations = scope.count();
+  sender.join();
+  housekeeping.join();
+  const daemon::LoopSnapshot c = status.read();
+  std::printf("cycles %llu, model swaps %llu, stale %llu; cycles answered during each load:",
+              static_cast<unsigned long long>(cycles), static_cast<unsigned long long>(c.model_swaps),
+              static_cast<unsigned long long>(c.stale));
+  for (int r = 0; r < kReloads; ++r)
+    std::printf(" %llu", static_cast<unsigned long long>(cycles_at_end[static_cast<std::size_t>(r)] -
+                                                         cycles_at_start[static_cast<std::size_t>(r)]));
+  std::printf("\n");
+  EXPECT_EQ(reload_failures, 0);
+  EXPECT_EQ(c.model_swaps, static_cast<std::uint64_t>(kReloads));
+  EXPECT_EQ(allocations, 0u) << "the loop thread allocated: a load ran on it";
+  EXPECT_EQ(loop.minorFaultsAfterWarmup(), 0) << "the loop page-faulted after warm-up";
+  for (int r = 0; r < kReloads; ++r)
+    EXPECT_GT(cycles_at_end[static_cast<std::size_t>(r)], cycles_at_start[static_cast<std::size_t>(r)])
+        << "no cycle was answered while reload " << r << " loaded: the loop waited for it";
+  ASSERT_EQ(c.rx_dropped_kernel, 0u);
+  EXPECT_EQ(c.cycles, sent);
+  EXPECT_EQ(c.complete, sent);
+  EXPECT_EQ(c.stale + c.late + c.missed + c.resyncs + c.resyncs_evidence + c.abandoned, 0u);
+  std::remove(model_path.c_str());
 }

@@ -20,6 +20,7 @@ namespace {
 struct PredictOptions {
   std::string model;
   bool float32 = false;
+  std::string variance = "exact";
   bool flags = false;
   bool header = false;
 };
@@ -59,11 +60,16 @@ int runPredict(const PredictOptions& o) {
   const bool needs_wrist = f.coupling_compensation || f.wrist_input;
   const std::size_t per_jaw = gp3 ? 3 : 2;
   const std::size_t columns = 2 * per_jaw + (needs_wrist ? 1 : 0);
+  est::GpVarianceMode mode = est::GpVarianceMode::kExact;
+  if (!est::parseVarianceMode(o.variance, mode)) {
+    std::fprintf(stderr, "predict: --variance %s: not one of exact, float32, grid\n", o.variance.c_str());
+    return kExitBadInput;
+  }
+  if (o.float32) mode = est::GpVarianceMode::kFloat32;
   std::array<est::GpJawPredictor, est::kJaws> jaws;
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     std::string err;
-    if (!jaws[j].load(model.jaws[j], o.float32 ? est::GpVarianceMode::kFloat32 : est::GpVarianceMode::kExact,
-                      err)) {
+    if (!jaws[j].load(model.jaws[j], mode, err)) {
       std::fprintf(stderr, "predict: %s: %s\n", o.model.c_str(), err.c_str());
       return kExitBadInput;
     }
@@ -133,8 +139,14 @@ void addPredictCommand(CLI::App& app) {
   cmd->add_option("model", opts->model, "model file written by 'gripforce train'")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd->add_flag("--float32", opts->float32,
-                "variance from the float32 inverse factor (its error bound: inspect)");
+  auto* variance =
+      cmd->add_option("--variance", opts->variance,
+                      "how sigma is computed: exact (float64 factor), float32 (float32 inverse factor, "
+                      "its error bound: inspect) or grid (constant-time table, |sigma error| <= 1 % "
+                      "of sigma_n, GP2/GP3 only; prior sigma outside the training box)")
+          ->check(CLI::IsMember({"exact", "float32", "grid"}))
+          ->capture_default_str();
+  cmd->add_flag("--float32", opts->float32, "the same as --variance float32")->excludes(variance);
   cmd->add_flag("--header", opts->header, "write a header line first");
   cmd->add_flag("--flags", opts->flags, "append ood_left,ood_right columns (1 = out of distribution)");
   cmd->callback([opts] {

@@ -164,7 +164,8 @@ est::GpModel benchModel(std::size_t n, std::size_t d) {
       x.push_back(x2[2 * i]);
       x.push_back(x2[2 * i + 1]);
       if (d == 3) {
-        const double v = -2.0 + 4.0 * std::fmod(static_cast<double>(i + 1 + 1000 * k) * 0.5698402909980532, 1.0);
+        const double v =
+            -2.0 + 4.0 * std::fmod(static_cast<double>(i + 1 + 1000 * k) * 0.5698402909980532, 1.0);
         x.push_back(v);
         y[i] += 0.3 * v;
       }
@@ -189,7 +190,8 @@ void BM_GpPredictBothJaws(benchmark::State& state) {
     }
   }
   std::vector<est::GpVector> queries;
-  for (int i = 0; i < 64; ++i) queries.push_back({-0.35 + 0.013 * i, -0.04 + 0.0012 * i, -1.9 + 0.06 * i, 0.0});
+  for (int i = 0; i < 64; ++i)
+    queries.push_back({-0.35 + 0.013 * i, -0.04 + 0.0012 * i, -1.9 + 0.06 * i, 0.0});
   est::GpPrediction p[2];
   std::size_t q = 0;
   for (auto _ : state) {
@@ -204,8 +206,8 @@ void BM_GpPredictBothJaws(benchmark::State& state) {
     state.counters["grid_nodes"] = static_cast<double>(jaw[0].gridNodes());
     state.counters["grid_h"] = jaw[0].gridSpacing();
     state.counters["grid_err_over_tol"] =
-        jaw[0].gridCheckedErrorN() / (est::kGridSigmaTolerance * model.jaws[0].hyper.noise_sd *
-                                      model.jaws[0].norm.output_scale_n);
+        jaw[0].gridCheckedErrorN() /
+        (est::kGridSigmaTolerance * model.jaws[0].hyper.noise_sd * model.jaws[0].norm.output_scale_n);
   }
 }
 
