@@ -22,4 +22,17 @@ for row in '1e400,0,0,0' 'abc,0,0,0' '0,0,0'; do
   [ "$rc" -eq 2 ] || bad "'$row': exit $rc, want 2"
   case $err in *"stdin:2: expected 4 comma-separated finite numbers"*) ;; *) bad "'$row': message: $err" ;; esac
 done
+# Every variance mode gives the same means; grid's σ is within 1 % of σ_n of the exact one (here a loose
+# 1e-2 N check of the printed values; the bound itself is tests/gp_test.cpp's); a mode name not known is exit 2.
+rows='0.1,0.01,0.1,0.01\n0.3,-0.02,0.2,0.03\n'
+exact=$(printf "$rows" | "$gripforce" predict "$work/m.gpm" --variance exact 2>&1) || bad "--variance exact: $exact"
+for mode in float32 grid; do
+  got=$(printf "$rows" | "$gripforce" predict "$work/m.gpm" --variance "$mode" 2>&1) || bad "--variance $mode: $got"
+  paste -d, <(printf '%s\n' "$exact") <(printf '%s\n' "$got") | awk -F, -v m="$mode" '
+    { for (c = 1; c <= 4; c += 2) if ($c != $(c + 4)) { print m ": mean differs: " $0; bad = 1 }
+      for (c = 2; c <= 4; c += 2) { d = $c - $(c + 4); if (d < 0) d = -d; if (d > 1e-2) { print m ": sigma: " $0; bad = 1 } } }
+    END { exit bad }' || bad "--variance $mode differs from exact"
+done
+"$gripforce" predict "$work/m.gpm" --variance float64 </dev/null >/dev/null 2>&1
+[ $? -eq 2 ] || bad "--variance float64: want exit 2"
 finish "predict inputs"
