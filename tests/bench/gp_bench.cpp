@@ -252,7 +252,8 @@ void modeArgs(benchmark::internal::Benchmark* b) {
 
 }  // namespace
 
-// Sizes of the issue-14 peer table (tools/bench-peers, which finds the modes by these names): N = 250, 500, 1000.
+// Sizes of the issue-14 peer table (tools/bench-peers, which finds the modes by these names): N = 250, 500,
+// 1000.
 BENCHMARK(BM_GpPredictBothJawsExactF64)->Arg(250)->Arg(500)->Arg(1000)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StreamReadFloorExactF64)->Arg(250)->Arg(500)->Arg(1000)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_GpPredictBothJawsFloat32)->Arg(250)->Arg(500)->Arg(1000)->Unit(benchmark::kMicrosecond);
