@@ -193,3 +193,118 @@ TEST(ReadTruthCsv, readsTheSimulatorColumnsAndNamesBadLines) {
   EXPECT_TRUE(std::isnan(rows[1].force_n[0]));
   std::remove(path.c_str());
 }
+
+namespace {
+// A reference replay of `n` cycles whose left force follows `force(i)` (rounded to the frame's 1e-3 N), the
+// right one a slower wave; sequence numbers wrap at 256, log times 1 ms apart.
+template <typename Force>
+std::vector<EstimateRow> replayOf(int n, Force force) {
+  std::vector<EstimateRow> rows;
+  for (int i = 0; i < n; ++i) {
+    EstimateRow r = output(static_cast<std::uint8_t>(i), std::round(force(i) * 1e3) * 1e-3,
+                           std::round(2.0 * std::sin(0.0011 * i) * 1e3) * 1e-3);
+    r.time_us = 1'700'000'000'000'000 + std::int64_t{1000} * i;
+    rows.push_back(r);
+  }
+  return rows;
+}
+double grip(int i) { return 3.0 * std::sin(0.0137 * i) + 0.7 * std::sin(0.0523 * i + 1.0); }
+
+// Rows [begin, end) of `reference` as a capture would have them: another clock, 4 times slower (a paced
+// replay), starting at `start_us`.
+void appendCaptured(std::vector<EstimateRow>& capture, const std::vector<EstimateRow>& reference,
+                    std::size_t begin, std::size_t end, std::int64_t start_us = 5'000'000) {
+  for (std::size_t k = begin; k < end; ++k) {
+    EstimateRow r = reference[k];
+    r.time_us = start_us + 4 * (reference[k].time_us - reference.front().time_us);
+    capture.push_back(r);
+  }
+}
+}  // namespace
+
+TEST(AlignCapture, lateStartIsPlacedByItsForcesAndScoredAsThoseCycles) {
+  const auto reference = replayOf(3000, grip);
+  std::vector<EstimateRow> capture;
+  appendCaptured(capture, reference, 1000, 3000);
+  const cli::CaptureAlignment a = cli::alignCapture(capture, reference);
+  ASSERT_EQ(a.error, "");
+  EXPECT_EQ(a.first_index, 1000);
+  EXPECT_EQ(a.segments, 1u);
+  EXPECT_EQ(a.agreeing, a.compared);
+  EXPECT_EQ(a.compared, 4000u);
+  EXPECT_LT(a.runner_up, 0.5);
+  EXPECT_NEAR(a.capture_period_us, 4000.0, 1e-9);
+  for (std::size_t i = 0; i < capture.size(); ++i)
+    ASSERT_EQ(a.reference_index[i], static_cast<long>(1000 + i));
+
+  // Scored through the alignment, the capture gets the figures of cycles 1000..2999 of the offline replay.
+  std::vector<TruthRow> truth;
+  for (int i = 0; i < 3000; ++i)
+    truth.push_back(
+        TruthRow{static_cast<std::uint8_t>(i), {grip(i) + 0.001 * (i % 97), 0.5 * std::cos(0.003 * i)}});
+  const std::vector<long> ref_placed = cli::matchTruth(reference, truth, 1000.0);
+  std::vector<long> via;
+  for (const long k : a.reference_index) via.push_back(ref_placed[static_cast<std::size_t>(k)]);
+  const cli::Evaluation got = cli::evaluatePlaced(capture, via, truth);
+  const std::vector<EstimateRow> tail(reference.begin() + 1000, reference.end());
+  const cli::Evaluation want =
+      cli::evaluatePlaced(tail, std::vector<long>(ref_placed.begin() + 1000, ref_placed.end()), truth);
+  EXPECT_EQ(got.matched, 2000u);
+  for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+    EXPECT_EQ(got.jaw[j].valid, 2000u);
+    EXPECT_EQ(got.jaw[j].mean_n, want.jaw[j].mean_n);
+    EXPECT_EQ(got.jaw[j].max_n, want.jaw[j].max_n);
+    EXPECT_EQ(got.jaw[j].p99_n, want.jaw[j].p99_n);
+  }
+  // What the capture was scored as before: anchored at the first cycle with its sequence number (cycle 232).
+  const cli::Evaluation naive = cli::evaluate(capture, truth, 4000.0);
+  EXPECT_GT(std::abs(naive.jaw[0].mean_n - want.jaw[0].mean_n), 0.1);
+}
+
+TEST(AlignCapture, missingMiddleChunksArePlacedSegmentBySegment) {
+  const auto reference = replayOf(4000, grip);
+  std::vector<EstimateRow> capture;
+  appendCaptured(capture, reference, 300, 900);
+  appendCaptured(capture, reference, 1900, 2500);  // 1000 cycles lost
+  appendCaptured(capture, reference, 2756, 3900);  // 256 lost: sequence step 1, only the time tells
+  const cli::CaptureAlignment a = cli::alignCapture(capture, reference);
+  ASSERT_EQ(a.error, "");
+  EXPECT_EQ(a.segments, 3u);
+  EXPECT_EQ(a.placed_segments, 3u);
+  EXPECT_EQ(a.agreeing, a.compared);
+  EXPECT_EQ(a.reference_index[0], 300);
+  EXPECT_EQ(a.reference_index[599], 899);
+  EXPECT_EQ(a.reference_index[600], 1900);
+  EXPECT_EQ(a.reference_index[1200], 2756);
+  EXPECT_EQ(a.reference_index.back(), 3899);
+}
+
+TEST(AlignCapture, captureOfAnotherModelOrLogIsRefused) {
+  const auto reference = replayOf(3000, grip);
+  const auto other = replayOf(3000, [](int i) { return grip(i) + 0.05 * std::sin(0.2 * i); });
+  std::vector<EstimateRow> capture;
+  appendCaptured(capture, other, 700, 2000);
+  const cli::CaptureAlignment a = cli::alignCapture(capture, reference);
+  EXPECT_NE(a.error.find("do not match the offline replay"), std::string::npos) << a.error;
+  for (const long k : a.reference_index) ASSERT_EQ(k, -1);
+}
+
+TEST(AlignCapture, forcesRepeatingEvery256CyclesAreAmbiguous) {
+  // The same force every lap of the sequence: any lap fits equally well.
+  const auto reference = replayOf(3000, [](int i) { return std::sin(2.0 * M_PI * (i % 256) / 256.0); });
+  std::vector<EstimateRow> capture;
+  appendCaptured(capture, reference, 1024, 1500);
+  for (auto& r : capture) r.jaw[1].flags = 0;  // right jaw invalid: only the repeating left one compared
+  const cli::CaptureAlignment a = cli::alignCapture(capture, reference);
+  EXPECT_NE(a.error.find("ambiguous"), std::string::npos) << a.error;
+}
+
+TEST(AlignCapture, tooFewValidOutputsToCompareIsRefused) {
+  const auto reference = replayOf(3000, grip);
+  std::vector<EstimateRow> capture;
+  appendCaptured(capture, reference, 500, 2500);
+  for (auto& r : capture)
+    for (auto& j : r.jaw) j.flags = drv::force_flags::kStale;  // a daemon without a model: all degraded
+  const cli::CaptureAlignment a = cli::alignCapture(capture, reference);
+  EXPECT_NE(a.error.find("nothing to align"), std::string::npos) << a.error;
+}

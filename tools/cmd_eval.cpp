@@ -42,42 +42,7 @@ int runEval(const EvalOptions& o) {
   if (!o.config.empty()) config = daemon::loadDaemonConfig(o.config);
   const std::vector<drv::CandumpRecord> records = drv::readCandumpLog(o.log);
 
-  std::vector<EstimateRow> outputs;
-  std::unique_ptr<est::Estimator> estimator;
-  if (!o.forces.empty()) {
-    std::uint64_t unpaired = 0;
-    outputs = readCapturedForces(drv::readCandumpLog(o.forces), config.protocol, unpaired);
-    std::printf("capture %s: %zu force-frame pairs, %llu unpaired frames\n", o.forces.c_str(), outputs.size(),
-                static_cast<unsigned long long>(unpaired));
-  } else {
-    if (o.model.empty() && o.estimator != "dynamic_ukf") {
-      std::fprintf(stderr, "eval: give --model MODEL (or --forces CAPTURE to score a daemon's output)\n");
-      return kExitBadInput;
-    }
-    if (!o.model.empty()) config.estimator.model_path = o.model;
-    if (o.estimator == "auto") {
-      const est::GpModel m = readModelOrThrow(config.estimator.model_path);
-      config.estimator.kind = m.features.kind;
-    } else {
-      const std::optional<est::EstimatorKind> kind = est::estimatorKindFromString(o.estimator);
-      if (kind) config.estimator.kind = *kind;
-      if (!kind) {
-        std::fprintf(stderr, "eval: --estimator %s: expected auto, gp2, gp3, gp2ukf, gp3ukf or dynamic_ukf\n",
-                     o.estimator.c_str());
-        return kExitBadInput;
-      }
-    }
-    std::string error;
-    estimator = daemon::buildEstimator(config, config.estimator.model_path, error);
-    if (!estimator) {
-      std::fprintf(stderr, "eval: %s\n", error.c_str());
-      return kExitBadInput;
-    }
-    outputs = replayOffline(records, config, estimator.get());
-    std::printf("offline %s over %s: %zu output cycles\n", est::toString(config.estimator.kind),
-                o.log.c_str(), outputs.size());
-  }
-
+  // The truth first: without it there is nothing to score, whatever the estimator.
   std::vector<TruthRow> truth;
   std::string truth_name = o.truth;
   if (truth_name.empty() && !o.sensor_truth && std::filesystem::exists(o.log + ".truth.csv")) {
@@ -85,15 +50,133 @@ int runEval(const EvalOptions& o) {
   }
   if (!truth_name.empty()) {
     truth = readTruthCsv(truth_name);
+    if (truth.empty()) {
+      std::fprintf(stderr, "eval: %s: no rows: nothing to score against\n", truth_name.c_str());
+      return kExitBadInput;
+    }
     std::printf(
         "truth: %s (the recording's truth CSV: noise-free if simulated, a reference sensor if imported)\n",
         truth_name.c_str());
   } else {
     truth = truthFromSensorFrames(records, config.protocol);
+    if (truth.empty()) {
+      std::fprintf(
+          stderr,
+          "eval: %s has no force-sensor frames (ID 0x%X) and no truth CSV (%s.truth.csv): nothing to "
+          "score against; record with the instrumented gripper on the bus (candump filter "
+          "%X:7FF, docs/robot.md), or pass --truth CSV\n",
+          o.log.c_str(), config.protocol.sensor_id, o.log.c_str(), config.protocol.sensor_id);
+      return kExitBadInput;
+    }
     std::printf("truth: the force-sensor frames (0x%X) of %s (measured, with sensor noise)\n",
                 config.protocol.sensor_id, o.log.c_str());
   }
-  const Evaluation e = evaluate(outputs, truth, static_cast<double>(config.loop.control_period_us));
+
+  // The offline replay: scored itself, or the reference a capture is aligned to.
+  const bool capture = !o.forces.empty();
+  if (o.model.empty() && o.estimator != "dynamic_ukf" && !(capture && !o.config.empty())) {
+    if (capture) {
+      std::fprintf(stderr,
+                   "eval: --forces: give the model gripforced ran (--model MODEL, or -c with its [estimator] "
+                   "model_path): the capture is placed on LOG's cycles by comparing its forces with the "
+                   "offline replay's\n");
+    } else {
+      std::fprintf(stderr, "eval: give --model MODEL (or --forces CAPTURE to score a daemon's output)\n");
+    }
+    return kExitBadInput;
+  }
+  if (!o.model.empty()) config.estimator.model_path = o.model;
+  if (o.estimator == "auto") {
+    if (!o.model.empty() || config.estimator.kind != est::EstimatorKind::kDynamicUkf) {
+      const est::GpModel m = readModelOrThrow(config.estimator.model_path);
+      config.estimator.kind = m.features.kind;
+    }
+  } else {
+    const std::optional<est::EstimatorKind> kind = est::estimatorKindFromString(o.estimator);
+    if (kind) config.estimator.kind = *kind;
+    if (!kind) {
+      std::fprintf(stderr, "eval: --estimator %s: expected auto, gp2, gp3, gp2ukf, gp3ukf or dynamic_ukf\n",
+                   o.estimator.c_str());
+      return kExitBadInput;
+    }
+  }
+  std::string error;
+  std::unique_ptr<est::Estimator> estimator =
+      daemon::buildEstimator(config, config.estimator.model_path, error);
+  if (!estimator) {
+    std::fprintf(stderr, "eval: %s\n", error.c_str());
+    return kExitBadInput;
+  }
+  const double period_us = static_cast<double>(config.loop.control_period_us);
+  std::vector<EstimateRow> outputs = replayOffline(records, config, estimator.get());
+  if (outputs.empty()) {
+    std::fprintf(stderr, "eval: %s has no motor cycles (IDs 0x%X..0x%X): nothing to estimate\n",
+                 o.log.c_str(), config.protocol.motor_base_id,
+                 config.protocol.motor_base_id + static_cast<std::uint32_t>(drv::kMotorCount) - 1);
+    return kExitBadInput;
+  }
+  std::vector<long> placed = matchTruth(outputs, truth, period_us);
+  if (!capture) {
+    std::printf("offline %s over %s: %zu output cycles\n", est::toString(config.estimator.kind),
+                o.log.c_str(), outputs.size());
+  } else {
+    std::uint64_t unpaired = 0;
+    std::vector<EstimateRow> captured =
+        readCapturedForces(drv::readCandumpLog(o.forces), config.protocol, unpaired);
+    if (captured.empty()) {
+      std::fprintf(stderr,
+                   "eval: %s has no force frames (IDs 0x%X, 0x%X, left then right of one sequence; %llu "
+                   "unpaired): not a capture of gripforced's output; capture it with candump -l "
+                   "IFACE,%X:7FF,%X:7FF\n",
+                   o.forces.c_str(), config.protocol.force_left_id, config.protocol.force_right_id,
+                   static_cast<unsigned long long>(unpaired), config.protocol.force_left_id,
+                   config.protocol.force_right_id);
+      return kExitBadInput;
+    }
+    std::printf("capture %s: %zu force-frame pairs, %llu unpaired frames\n", o.forces.c_str(),
+                captured.size(), static_cast<unsigned long long>(unpaired));
+    const CaptureAlignment a = alignCapture(captured, outputs);
+    if (!a.error.empty()) {
+      std::fflush(stdout);  // the capture line above, then why it is refused
+      std::fprintf(stderr, "eval: %s not aligned to the offline %s replay of %s: %s\n", o.forces.c_str(),
+                   est::toString(config.estimator.kind), o.log.c_str(), a.error.c_str());
+      return kExitBadInput;
+    }
+    std::uint64_t rows_placed = 0;
+    for (const long k : a.reference_index) {
+      if (k >= 0) ++rows_placed;
+    }
+    std::printf(
+        "aligned to the offline %s replay: first placed captured cycle = cycle %ld of %s (offset %ld "
+        "cycles); "
+        "%zu of %zu runs placed, %llu of %zu rows (runs of < %llu valid jaw outputs are left unmatched); "
+        "%.1f %% of %llu valid jaw outputs agree within %.3f N (best rejected placement %.1f %%); capture "
+        "period %.0f us\n",
+        est::toString(config.estimator.kind), a.first_index, o.log.c_str(), a.first_index, a.placed_segments,
+        a.segments, static_cast<unsigned long long>(rows_placed), captured.size(),
+        static_cast<unsigned long long>(kAlignMinCompared),
+        100.0 * static_cast<double>(a.agreeing) / static_cast<double>(a.compared),
+        static_cast<unsigned long long>(a.compared), kAlignToleranceN, 100.0 * a.runner_up,
+        a.capture_period_us);
+    std::vector<long> via(captured.size(), -1);  // capture row -> offline row -> its truth row
+    for (std::size_t i = 0; i < captured.size(); ++i) {
+      if (a.reference_index[i] >= 0) via[i] = placed[static_cast<std::size_t>(a.reference_index[i])];
+    }
+    outputs = std::move(captured);
+    placed = std::move(via);
+  }
+  const Evaluation e = evaluatePlaced(outputs, placed, truth);
+  if (e.jaw[0].valid + e.jaw[1].valid == 0) {  // never a table of zeros
+    std::fprintf(
+        stderr,
+        "eval: nothing scored: of %llu outputs %llu matched a truth row (of %llu); of those, jaw "
+        "outputs not valid: left %llu, right %llu; valid but without truth (NaN): left %llu, right %llu\n",
+        static_cast<unsigned long long>(e.outputs), static_cast<unsigned long long>(e.matched),
+        static_cast<unsigned long long>(e.truth_rows), static_cast<unsigned long long>(e.jaw[0].invalid),
+        static_cast<unsigned long long>(e.jaw[1].invalid), static_cast<unsigned long long>(e.jaw[0].no_truth),
+        static_cast<unsigned long long>(e.jaw[1].no_truth));
+    return kExitBadInput;
+  }
   std::printf("%s", formatEvaluation(e).c_str());
 
   if (!o.write_forces.empty()) {
@@ -108,10 +191,8 @@ int runEval(const EvalOptions& o) {
     }
     if (!out.commit()) throw std::runtime_error(out.error());
   }
-  if (!o.write_csv.empty()) {
-    writeEstimateCsv(o.write_csv, outputs, truth, static_cast<double>(config.loop.control_period_us));
-  }
-  return (e.jaw[0].valid + e.jaw[1].valid) > 0 ? 0 : 1;
+  if (!o.write_csv.empty()) writeEstimateCsv(o.write_csv, outputs, placed, truth);
+  return 0;
 }
 
 }  // namespace
@@ -133,7 +214,11 @@ void addEvalCommand(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--estimator", o->estimator, "auto (from the model), gp2, gp3, gp2ukf, gp3ukf, dynamic_ukf")
       ->capture_default_str();
-  cmd->add_option("--forces", o->forces, "Score this capture of gripforced's force frames instead of running")
+  cmd->add_option(
+         "--forces", o->forces,
+         "Score this capture of gripforced's force frames (candump -l) instead: placed on LOG's cycles "
+         "by comparing its forces with the offline replay's (the daemon's model: -m, or -c), refused "
+         "when that is ambiguous or they disagree")
       ->check(CLI::ExistingFile);
   cmd->add_option("--truth", o->truth, "Truth CSV (columns seq, force_true_l_n, force_true_r_n)")
       ->check(CLI::ExistingFile);

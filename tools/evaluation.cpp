@@ -195,16 +195,20 @@ std::vector<long> matchTruth(const std::vector<EstimateRow>& outputs, const std:
 
 Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth,
                     double period_us) {
+  return evaluatePlaced(outputs, matchTruth(outputs, truth, period_us), truth);
+}
+
+Evaluation evaluatePlaced(const std::vector<EstimateRow>& outputs, const std::vector<long>& placed,
+                          const std::vector<TruthRow>& truth) {
   Evaluation e;
   e.outputs = outputs.size();
   e.truth_rows = truth.size();
   std::array<std::vector<double>, drv::kJawCount> errors;
   std::array<std::uint64_t, drv::kJawCount> within{};
   std::array<std::uint64_t, drv::kJawCount> with_sigma{};
-  const std::vector<long> placed = matchTruth(outputs, truth, period_us);
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     const EstimateRow& row = outputs[i];
-    if (placed[i] < 0) {
+    if (i >= placed.size() || placed[i] < 0) {
       ++e.unmatched;
       continue;
     }
@@ -254,6 +258,163 @@ Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<T
   return e;
 }
 
+namespace {
+
+// Consecutive captured rows this many cycles apart or more, by sequence number or by capture time, start a
+// new segment: below half the 256-cycle wrap, the sequence step is the number of cycles between them.
+constexpr std::uint8_t kSegmentBreakCycles = 128;
+
+struct SegmentScore {
+  bool fits = false;           ///< every row found a reference row
+  std::uint64_t compared = 0;  ///< valid captured jaw outputs
+  std::uint64_t agreeing = 0;  ///< of which within kAlignToleranceN of a valid reference output
+  long last = -1;              ///< reference index of the last row
+  [[nodiscard]] double share() const {
+    return compared > 0 ? static_cast<double>(agreeing) / static_cast<double>(compared) : 0.0;
+  }
+};
+
+// Places captured rows [begin, end) from reference row `anchor` (the first row's) on: each next row at the
+// first reference row after the previous one with its sequence number. `out`, if given, gets the indices.
+SegmentScore walkSegment(const std::vector<EstimateRow>& captured, const std::vector<EstimateRow>& reference,
+                         std::size_t begin, std::size_t end, std::size_t anchor, std::vector<long>* out) {
+  SegmentScore s;
+  std::size_t m = anchor;
+  for (std::size_t i = begin; i < end; ++i) {
+    if (i > begin) {
+      const std::size_t limit = std::min(reference.size(), m + 1 + 256);
+      std::size_t k = m + 1;
+      while (k < limit && reference[k].sequence != captured[i].sequence) ++k;
+      if (k >= limit) return s;
+      m = k;
+    }
+    if (out != nullptr) (*out)[i] = static_cast<long>(m);
+    for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+      const drv::ForceEstimate& c = captured[i].jaw[j];
+      const drv::ForceEstimate& r = reference[m].jaw[j];
+      if ((c.flags & drv::force_flags::kValid) == 0) continue;
+      ++s.compared;
+      if ((r.flags & drv::force_flags::kValid) != 0 && std::abs(c.force_n - r.force_n) <= kAlignToleranceN)
+        ++s.agreeing;
+    }
+  }
+  s.fits = true;
+  s.last = static_cast<long>(m);
+  return s;
+}
+
+double medianCyclePeriodUs(const std::vector<EstimateRow>& captured) {
+  std::vector<std::int64_t> steps;
+  for (std::size_t i = 1; i < captured.size(); ++i) {
+    const std::int64_t dt = captured[i].time_us - captured[i - 1].time_us;
+    if (static_cast<std::uint8_t>(captured[i].sequence - captured[i - 1].sequence) == 1 && dt >= 0)
+      steps.push_back(dt);
+  }
+  if (steps.empty()) return 0.0;
+  std::nth_element(steps.begin(), steps.begin() + static_cast<long>(steps.size() / 2), steps.end());
+  return static_cast<double>(steps[steps.size() / 2]);
+}
+
+}  // namespace
+
+CaptureAlignment alignCapture(const std::vector<EstimateRow>& captured,
+                              const std::vector<EstimateRow>& reference) {
+  CaptureAlignment a;
+  a.reference_index.assign(captured.size(), -1);
+  a.capture_period_us = medianCyclePeriodUs(captured);
+  const auto seconds = [&](std::size_t i) {
+    return static_cast<double>(captured[i].time_us - captured.front().time_us) * 1e-6;
+  };
+  std::size_t lower = 0;  // segments are placed in order: the next one after the previous one's last row
+  for (std::size_t begin = 0; begin < captured.size();) {
+    std::size_t end = begin + 1;
+    for (; end < captured.size(); ++end) {
+      const auto step = static_cast<std::uint8_t>(captured[end].sequence - captured[end - 1].sequence);
+      const std::int64_t dt_us = captured[end].time_us - captured[end - 1].time_us;
+      const bool far_in_time =
+          dt_us < 0 || (a.capture_period_us > 0.0 &&
+                        static_cast<double>(dt_us) >= kSegmentBreakCycles * a.capture_period_us);
+      if (step == 0 || step >= kSegmentBreakCycles || far_in_time) break;
+    }
+    ++a.segments;
+    const std::size_t window_end = std::min(end, begin + kAlignScoreRows);
+    SegmentScore best, second;
+    std::size_t best_anchor = 0, second_anchor = 0;
+    for (std::size_t k = lower; k < reference.size(); ++k) {
+      if (reference[k].sequence != captured[begin].sequence) continue;
+      const SegmentScore s = walkSegment(captured, reference, begin, window_end, k, nullptr);
+      if (!s.fits) continue;
+      if (!best.fits || s.agreeing > best.agreeing) {
+        second = best;
+        second_anchor = best_anchor;
+        best = s;
+        best_anchor = k;
+      } else if (!second.fits || s.agreeing > second.agreeing) {
+        second = s;
+        second_anchor = k;
+      }
+    }
+    const std::string where = fmt::format("capture rows {}..{} ({:.3f} s to {:.3f} s after its first)", begin,
+                                          end - 1, seconds(begin), seconds(end - 1));
+    if (!best.fits) {
+      a.error = fmt::format(
+          "{}: no place among the {} cycles of the offline replay (after cycle {}) fits their sequence "
+          "numbers: "
+          "a capture of another, or a longer, log",
+          where, reference.size(), lower);
+      std::fill(a.reference_index.begin(), a.reference_index.end(), -1);  // all or nothing
+      return a;
+    }
+    if (best.compared < kAlignMinCompared) {  // too short to tell its place: left unmatched
+      begin = end;
+      continue;
+    }
+    if (best.share() < kAlignMinAgreement) {
+      a.error = fmt::format(
+          "{}: their forces do not match the offline replay of the log: at best {:.1f} % of {} valid jaw "
+          "outputs agree within {} N (at cycle {}), need {:.0f} %: a capture of another log, or gripforced "
+          "ran "
+          "another model or configuration",
+          where, 100.0 * best.share(), best.compared, kAlignToleranceN, best_anchor,
+          100.0 * kAlignMinAgreement);
+      std::fill(a.reference_index.begin(), a.reference_index.end(), -1);  // all or nothing
+      return a;
+    }
+    if (second.fits && second.share() > best.share() - kAlignMinSeparation) {
+      a.error = fmt::format(
+          "{}: ambiguous: placed at cycle {} of the log, {:.1f} % of {} valid jaw outputs agree; at cycle "
+          "{}, "
+          "{:.1f} %",
+          where, best_anchor, 100.0 * best.share(), best.compared, second_anchor, 100.0 * second.share());
+      std::fill(a.reference_index.begin(), a.reference_index.end(), -1);  // all or nothing
+      return a;
+    }
+    if (second.fits) a.runner_up = std::max(a.runner_up, second.share());
+    const SegmentScore full = walkSegment(captured, reference, begin, end, best_anchor, &a.reference_index);
+    if (a.first_index < 0) a.first_index = static_cast<long>(best_anchor);
+    a.compared += full.compared;
+    a.agreeing += full.agreeing;
+    ++a.placed_segments;
+    lower = static_cast<std::size_t>(full.last) + 1;
+    begin = end;
+  }
+  if (a.placed_segments == 0) {
+    a.error = fmt::format(
+        "no run of the capture has {} valid jaw outputs to compare with the offline replay (of {} rows in {} "
+        "runs): nothing to align",
+        kAlignMinCompared, captured.size(), a.segments);
+  } else if (static_cast<double>(a.agreeing) < kAlignMinAgreement * static_cast<double>(a.compared)) {
+    a.error = fmt::format(
+        "only {:.1f} % of the capture's {} valid jaw outputs agree with the offline replay where placed, "
+        "need "
+        "{:.0f} %: gripforced ran another model or configuration",
+        100.0 * static_cast<double>(a.agreeing) / static_cast<double>(a.compared), a.compared,
+        100.0 * kAlignMinAgreement);
+  }
+  if (!a.error.empty()) std::fill(a.reference_index.begin(), a.reference_index.end(), -1);
+  return a;
+}
+
 std::string formatEvaluation(const Evaluation& e) {
   std::string s = fmt::format("outputs {} matched {} unmatched {} (truth rows {})\n", e.outputs, e.matched,
                               e.unmatched, e.truth_rows);
@@ -271,9 +432,13 @@ std::string formatEvaluation(const Evaluation& e) {
 
 void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& outputs,
                       const std::vector<TruthRow>& truth, double period_us) {
+  writeEstimateCsv(path, outputs, matchTruth(outputs, truth, period_us), truth);
+}
+
+void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& outputs,
+                      const std::vector<long>& placed, const std::vector<TruthRow>& truth) {
   drv::OutputFile f;  // an old file stays as it was unless the whole CSV is written
   if (!f.open(path)) throw std::runtime_error(f.error());
-  const std::vector<long> placed = matchTruth(outputs, truth, period_us);
   bool ok = f.write(
       "time_us,seq,force_l_n,sigma_l_n,flags_l,force_r_n,sigma_r_n,flags_r,truth_l_n,"
       "truth_r_n\n");
@@ -281,7 +446,8 @@ void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& o
     const EstimateRow& row = outputs[i];
     std::array<std::string, drv::kJawCount> truth_cell;
     for (std::size_t j = 0; j < drv::kJawCount; ++j) {
-      const double t = placed[i] < 0 ? std::nan("") : truth[static_cast<std::size_t>(placed[i])].force_n[j];
+      const bool none = i >= placed.size() || placed[i] < 0;
+      const double t = none ? std::nan("") : truth[static_cast<std::size_t>(placed[i])].force_n[j];
       if (std::isfinite(t)) truth_cell[j] = fmt::format("{:.9g}", t);
     }
     ok = f.print("%lld,%u,%.3f,%.3f,%u,%.3f,%.3f,%u,%s,%s\n", static_cast<long long>(row.time_us),

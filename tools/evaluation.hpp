@@ -85,9 +85,51 @@ struct Evaluation {
 [[nodiscard]] std::vector<long> matchTruth(const std::vector<EstimateRow>& outputs,
                                            const std::vector<TruthRow>& truth, double period_us);
 
+/// Scores each jaw of the outputs placed on truth rows (`placed[i]`: index into `truth`, or -1 = unmatched).
+[[nodiscard]] Evaluation evaluatePlaced(const std::vector<EstimateRow>& outputs,
+                                        const std::vector<long>& placed, const std::vector<TruthRow>& truth);
 /// Matches outputs to truth rows (matchTruth) and scores each jaw.
 [[nodiscard]] Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<TruthRow>& truth,
                                   double period_us = 1000.0);
+
+/// Alignment of a capture of gripforced's force frames: a captured valid jaw output agrees with the offline
+/// replay's when their forces differ by at most this. The daemon's forces equal the offline ones bit for bit
+/// (docs/daemon.md); 5 steps of 1e-3 N leave room for a UKF whose state moved after a cycle the live daemon
+/// saw stale [N].
+inline constexpr double kAlignToleranceN = 0.005;
+/// The chosen placement of every segment must agree on at least this share of its valid jaw outputs.
+inline constexpr double kAlignMinAgreement = 0.9;
+/// ... and every other placement of the segment on at most the chosen one's share minus this.
+inline constexpr double kAlignMinSeparation = 0.5;
+/// A segment with fewer valid jaw outputs than this is too short to place by its forces: left unmatched.
+inline constexpr std::uint64_t kAlignMinCompared = 64;
+/// Candidate placements of a segment are scored on its first rows only (the chosen one on all of them).
+inline constexpr std::size_t kAlignScoreRows = 2048;
+
+/// Where each row of a capture sits among the rows of the offline replay of the same log (alignCapture).
+struct CaptureAlignment {
+  std::vector<long> reference_index;  ///< per captured row: index of the reference row it answers, or -1
+  std::size_t segments = 0;           ///< runs of captured rows whose spacing the sequence numbers fix
+  std::size_t placed_segments = 0;    ///< of which placed (the others were too short: rows unmatched)
+  long first_index = -1;              ///< reference index of the first placed captured row
+  std::uint64_t compared = 0;         ///< valid captured jaw outputs compared with the reference
+  std::uint64_t agreeing = 0;         ///< of which within kAlignToleranceN of it
+  double runner_up = 0.0;  ///< highest agreement of any rejected placement of any placed segment (0..1)
+  double capture_period_us = 0.0;  ///< median capture-time spacing of consecutive cycles (0 = unknown) [µs]
+  std::string error;               ///< non-empty: no trustworthy alignment, and why
+};
+
+/// Places a capture's rows on the reference (the offline replay of the log the daemon was fed, same model
+/// and configuration), on evidence rather than by assuming the capture began with the log. The capture splits
+/// into segments where consecutive rows are < 128 cycles apart by sequence number and by capture time (its
+/// clock may be offset or stretched: only its own spacing is used). Within a segment the sequence numbers
+/// fix every row relative to the first; the segment's place is chosen among every reference row with the
+/// first row's sequence number (after the previous segment) by the share of valid captured jaw outputs
+/// whose force agrees with the reference's. Refused (`error`) when the best share is below
+/// kAlignMinAgreement (another log, model or configuration) or another placement comes within
+/// kAlignMinSeparation (ambiguous), or when nothing could be compared.
+[[nodiscard]] CaptureAlignment alignCapture(const std::vector<EstimateRow>& captured,
+                                            const std::vector<EstimateRow>& reference);
 
 /// The Table II rows as text (one line per jaw).
 [[nodiscard]] std::string formatEvaluation(const Evaluation& e);
@@ -98,5 +140,8 @@ struct Evaluation {
 /// ...").
 void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& outputs,
                       const std::vector<TruthRow>& truth, double period_us);
+/// The same with the outputs already placed on truth rows (evaluatePlaced).
+void writeEstimateCsv(const std::string& path, const std::vector<EstimateRow>& outputs,
+                      const std::vector<long>& placed, const std::vector<TruthRow>& truth);
 
 }  // namespace gripforce::cli
