@@ -82,6 +82,7 @@ gripforce_unit_test(loop_stats LIBS gripforce_daemon_rt)
 gripforce_unit_test(flight_recorder LIBS gripforce_daemon_rt)
 gripforce_unit_test(instance_lock LIBS gripforce_daemon_rt)
 gripforce_unit_test(realtime LIBS gripforce_daemon_rt)
+gripforce_unit_test(logging LIBS gripforce_daemon_log)
 gripforce_unit_test(daemon_config LIBS gripforce_daemon_core)
 gripforce_unit_test(evaluation LIBS gripforce_cli)
 gripforce_unit_test(estimator_factory LIBS gripforce_daemon_core FIXTURES daemon_data)
@@ -123,9 +124,14 @@ add_test(NAME systemd_unit COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test
 set_tests_properties(systemd_unit PROPERTIES LABELS unit)
 
 # --- the Debian package: built by the test itself (cpack), unpacked into a scratch root and checked -------------
-add_test(NAME package COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}
-                              ${PROJECT_VERSION} ${CMAKE_BINARY_DIR}/test-data/daemon/gp2.gpm)
-set_tests_properties(package PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED daemon_data RESOURCE_LOCK package)
+# Not in sanitizer builds: their binaries need the sanitizer runtimes (a .deb of them would depend on libasan),
+# and no package is ever made from one. The default preset, which CI runs first, has it.
+if(NOT GRIPFORCE_SANITIZE AND NOT GRIPFORCE_TSAN)
+  add_test(NAME package COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}
+                                ${PROJECT_VERSION} ${CMAKE_BINARY_DIR}/test-data/daemon/gp2.gpm)
+  set_tests_properties(package PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED daemon_data
+                                          RESOURCE_LOCK package)
+endif()
 
 # --- gripforced end to end --------------------------------------------------------------------------------------
 add_test(NAME daemon_test_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_daemon_test_data.sh $<TARGET_FILE:gripforce>
@@ -145,6 +151,9 @@ add_test(NAME cli_output_files COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_output_fi
 set_tests_properties(cli_output_files PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME predict_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/predict_cli_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(predict_cli PROPERTIES LABELS unit TIMEOUT 120)
+add_test(NAME cli_commands COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_commands_test.sh $<TARGET_FILE:gripforce>
+                                   $<TARGET_FILE:gripforced>)
+set_tests_properties(cli_commands PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME inspect_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inspect_cli_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(inspect_cli PROPERTIES LABELS unit TIMEOUT 120)
 

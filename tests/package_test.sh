@@ -101,7 +101,12 @@ grep -q 'Subcommands:' "$work/help" || bad "gripforce --help lists no sub-comman
 "$root/usr/bin/gripforce" train --help >/dev/null || bad "gripforce train --help failed"
 "$root/usr/sbin/gripforced" --help >"$work/dhelp" || bad "gripforced --help failed"
 grep -q 'Exit codes' "$work/dhelp" || bad "gripforced --help lacks the exit codes"
-[ "$("$root/usr/sbin/gripforced" --version)" = "gripforced $version" ] || bad "gripforced --version is not $version"
+case $("$root/usr/sbin/gripforced" --version) in "gripforced $version (commit "*")") ;;
+  *) bad "gripforced --version is not '$version (commit ...)': $("$root/usr/sbin/gripforced" --version)" ;;
+esac
+case $("$root/usr/bin/gripforce" --version) in "gripforce $version (commit "*")") ;;
+  *) bad "gripforce --version is not '$version (commit ...)'" ;;
+esac
 
 # The man pages: gzip'd, a .TH header naming the program and version, rendered by man without a warning.
 for page in gripforce:1 gripforced:8; do

@@ -3,9 +3,12 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
+#include "gripforce/version.hpp"
 #include "tools/cli.hpp"
 
 namespace {
@@ -22,6 +25,40 @@ int withStdoutChecked(int rc) {
   return rc;
 }
 
+/// The names of a level's commands, "a, b, c" ("" for a command without sub-commands).
+std::string commandNames(const CLI::App& level) {
+  std::string names;
+  for (const CLI::App* sub : level.get_subcommands([](const CLI::App*) { return true; }))
+    names += (names.empty() ? "" : ", ") + sub->get_name();
+  return names;
+}
+
+/// A message naming what is wrong with the command words of argv, with the commands there are: "unknown
+/// command 'x'" (at any level: `gripforce x`, `gripforce import x`), "no command given", or an option before
+/// the command; "" if a command is named (its options are CLI11's to check) or for --help/--version. CLI11
+/// alone would say "A subcommand is required" or "The following argument was not expected".
+std::string commandProblem(const CLI::App& app, int argc, char** argv) {
+  const CLI::App* level = &app;
+  std::string path = "gripforce";
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    const std::string names = commandNames(*level);
+    if (names.empty()) return "";  // a command's own arguments
+    if (arg == "-h" || arg == "--help" || (level == &app && arg == "--version")) return "";
+    if (!arg.empty() && arg[0] == '-')
+      return path + ": option '" + arg + "' before a command; commands: " + names + " (" + path + " --help)";
+    const CLI::App* found = nullptr;
+    for (const CLI::App* sub : level->get_subcommands([](const CLI::App*) { return true; }))
+      if (sub->get_name() == arg) found = sub;
+    if (found == nullptr)
+      return path + ": unknown command '" + arg + "'; commands: " + names + " (" + path + " --help)";
+    level = found;
+    path += " " + arg;
+  }
+  const std::string names = commandNames(*level);
+  return names.empty() ? "" : path + ": no command given; commands: " + names + " (" + path + " --help)";
+}
+
 int run(int argc, char** argv) {
   CLI::App app{
       "gripforce: offline tools for sensorless grip force estimation of cable-driven surgical instruments.\n"
@@ -35,6 +72,12 @@ int run(int argc, char** argv) {
   gripforce::cli::addInspectCommand(app);
   gripforce::cli::addEvalCommand(app);
   gripforce::cli::addRetimeCommand(app);
+  app.set_version_flag("--version", std::string("gripforce ") + gripforce::kVersion + " (commit " +
+                                        gripforce::kGitCommit + ")");
+  if (const std::string problem = commandProblem(app, argc, argv); !problem.empty()) {
+    std::fprintf(stderr, "%s\n", problem.c_str());
+    return gripforce::cli::kExitBadInput;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {
