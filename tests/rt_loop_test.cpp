@@ -53,6 +53,52 @@ std::uint64_t cyclesToRun() {
   return *end == '\0' && n >= 2000 ? n : 0;
 }
 
+// Deadlines far beyond any stall of a guest, so that a cycle goes stale only by a fault injected (then the
+// next cycle overtakes it) and the counts are exact; no RT kernel here, and the counts do not depend on it.
+daemon::DaemonConfig soakConfig() {
+  daemon::DaemonConfig config;
+  config.can.interface = "vcan0";
+  config.realtime.priority = 0;
+  config.loop.deadline_periods = 5000.0;
+  config.loop.resync_s = 30.0;
+  return config;
+}
+
+/// What a Loop runs on over vcan0: a socket for the motor IDs, recorder, status, histograms, and the loop.
+struct LoopParts {
+  LoopParts(const daemon::DaemonConfig& config, daemon::EstimatorExchange& exchange,
+            std::size_t recorder_frames)
+      : recorder(recorder_frames),
+        loop(config, daemon::Loop::Parts{socket, recorder, status, latency, compute, exchange}) {}
+  /// Opens the socket and initialises the loop; false with the reason.
+  bool open(const daemon::DaemonConfig& config, std::string& error) {
+    drv::CanSocketConfig can;
+    can.interface = config.can.interface;
+    for (std::uint32_t i = 0; i < 4; ++i) can.rx_ids.push_back(config.protocol.motor_base_id + i);
+    if (socket.open(can) != drv::CanStatus::kOk) {
+      error = socket.describeLastError() + " (run in tools/with-vcan)";
+      return false;
+    }
+    return loop.init(error);
+  }
+  drv::CanSocket socket;
+  daemon::FlightRecorder recorder;
+  daemon::LoopStatus status;
+  daemon::LatencyHistogram latency{10'000};
+  daemon::LatencyHistogram compute{10'000};
+  daemon::Loop loop;
+};
+
+/// The motor frames of the daemon test data's replay log.
+std::vector<drv::MotorFeedback> replayMotors(const drv::Codec& codec) {
+  std::vector<drv::MotorFeedback> motors;
+  for (const auto& r : drv::readCandumpLog(kData + "/replay.log")) {
+    drv::MotorFeedback m;
+    if (codec.decodeMotor(r.frame, m) == drv::DecodeStatus::kOk) motors.push_back(m);
+  }
+  return motors;
+}
+
 // Resident set size [pages] of this process.
 long residentPages() {
   std::ifstream statm("/proc/self/statm");
@@ -173,39 +219,21 @@ TEST(Loop, soakWithMixedFaultsCountsEachExactlyAllocatesNothingAndStaysFlat) {
   ASSERT_GT(kCycles, 0u) << "GRIPFORCE_RT_LOOP_CYCLES must be a whole number >= 2000";
   if (kCycles != 100'000)
     std::printf("GRIPFORCE_RT_LOOP_CYCLES: %llu cycles\n", static_cast<unsigned long long>(kCycles));
-  daemon::DaemonConfig config;
-  config.can.interface = "vcan0";
-  config.realtime.priority = 0;  // no RT kernel here; the counts do not depend on it
-  // Deadlines far beyond any stall of a guest, so that a cycle goes stale only by a fault injected (then the
-  // next cycle overtakes it) and the counts are exact.
-  config.loop.deadline_periods = 5000.0;
-  config.loop.resync_s = 30.0;
+  const daemon::DaemonConfig config = soakConfig();
   std::string error;
   auto estimator = daemon::buildEstimator(config, kData + "/gp2.gpm", error);
   ASSERT_TRUE(estimator) << error;
   daemon::EstimatorExchange exchange;
   exchange.setInitial(estimator.get());
 
-  drv::CanSocketConfig can;
-  can.interface = config.can.interface;
-  for (std::uint32_t i = 0; i < 4; ++i) can.rx_ids.push_back(config.protocol.motor_base_id + i);
-  drv::CanSocket socket;
-  ASSERT_EQ(socket.open(can), drv::CanStatus::kOk)
-      << socket.describeLastError() << " (run in tools/with-vcan)";
-
-  daemon::FlightRecorder recorder(60'000);
-  daemon::LoopStatus status;
-  daemon::LatencyHistogram latency(10'000), compute(10'000);
-  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, status, latency, compute, exchange});
-  ASSERT_TRUE(loop.init(error)) << error;
+  LoopParts parts(config, exchange, 60'000);
+  ASSERT_TRUE(parts.open(config, error)) << error;
+  daemon::Loop& loop = parts.loop;
+  daemon::LoopStatus& status = parts.status;
 
   // Motor frames of a simulated recording, repeated with a running sequence number.
-  std::vector<drv::MotorFeedback> motors;
   const drv::Codec codec;
-  for (const auto& r : drv::readCandumpLog(kData + "/replay.log")) {
-    drv::MotorFeedback m;
-    if (codec.decodeMotor(r.frame, m) == drv::DecodeStatus::kOk) motors.push_back(m);
-  }
+  const std::vector<drv::MotorFeedback> motors = replayMotors(codec);
   ASSERT_GE(motors.size(), 400u);
 
   long rss_warm = -1;
@@ -278,7 +306,7 @@ TEST(Loop, soakWithMixedFaultsCountsEachExactlyAllocatesNothingAndStaysFlat) {
       static_cast<unsigned long long>(c.conflicts), static_cast<unsigned long long>(c.out_of_window),
       static_cast<unsigned long long>(c.late), static_cast<unsigned long long>(c.rx_dropped_kernel),
       static_cast<unsigned long long>(c.frames_tx), allocations, loop.minorFaultsAfterWarmup(), rss_warm,
-      rss_end, static_cast<long long>(compute.summary().p50_us));
+      rss_end, static_cast<long long>(parts.compute.summary().p50_us));
   EXPECT_GE(cycles, kCycles);
   EXPECT_EQ(allocations, 0u) << "the loop allocated";
 #if defined(__SANITIZE_THREAD__)
@@ -319,33 +347,18 @@ TEST(Loop, soakWithMixedFaultsCountsEachExactlyAllocatesNothingAndStaysFlat) {
 TEST(Loop, steadyCycleCostsAtMostFourSystemCallsAndTwoClockReads) {
   constexpr std::uint64_t kWarm = 1100;  // past the engine's warm-up (its page-fault sample)
   constexpr std::uint64_t kSteady = 1000;
-  daemon::DaemonConfig config;
-  config.can.interface = "vcan0";
-  config.realtime.priority = 0;
-  config.loop.deadline_periods = 5000.0;
-  config.loop.resync_s = 30.0;
+  const daemon::DaemonConfig config = soakConfig();
   std::string error;
   auto estimator = daemon::buildEstimator(config, kData + "/gp2.gpm", error);
   ASSERT_TRUE(estimator) << error;
   daemon::EstimatorExchange exchange;
   exchange.setInitial(estimator.get());
-  drv::CanSocketConfig can;
-  can.interface = config.can.interface;
-  for (std::uint32_t i = 0; i < 4; ++i) can.rx_ids.push_back(config.protocol.motor_base_id + i);
-  drv::CanSocket socket;
-  ASSERT_EQ(socket.open(can), drv::CanStatus::kOk)
-      << socket.describeLastError() << " (run in tools/with-vcan)";
-  daemon::FlightRecorder recorder(1000);
-  daemon::LoopStatus status;
-  daemon::LatencyHistogram latency(10'000), compute(10'000);
-  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, status, latency, compute, exchange});
-  ASSERT_TRUE(loop.init(error)) << error;
+  LoopParts parts(config, exchange, 1000);
+  ASSERT_TRUE(parts.open(config, error)) << error;
+  daemon::Loop& loop = parts.loop;
+  daemon::LoopStatus& status = parts.status;
   const drv::Codec codec;
-  std::vector<drv::MotorFeedback> motors;
-  for (const auto& r : drv::readCandumpLog(kData + "/replay.log")) {
-    drv::MotorFeedback m;
-    if (codec.decodeMotor(r.frame, m) == drv::DecodeStatus::kOk) motors.push_back(m);
-  }
+  const std::vector<drv::MotorFeedback> motors = replayMotors(codec);
   ASSERT_GE(motors.size(), 400u);
   ASSERT_TRUE(pinToCpu0());
   const pid_t loop_tid = gettid();
@@ -454,12 +467,7 @@ TEST(Loop, steadyCycleCostsAtMostFourSystemCallsAndTwoClockReads) {
 // end), every reload is swapped in exactly once, and no cycle goes stale, is missed or late.
 TEST(Loop, hotReloadsLoadOffTheLoopThreadAndNeverStallACycle) {
   constexpr int kReloads = 3;
-  daemon::DaemonConfig config;
-  config.can.interface = "vcan0";
-  config.realtime.priority = 0;
-  config.loop.deadline_periods =
-      5000.0;  // only a loop that stopped for a load could miss deadlines this long
-  config.loop.resync_s = 30.0;
+  daemon::DaemonConfig config = soakConfig();  // only a loop stopped by a load could miss deadlines this long
   config.estimator.variance_mode = est::GpVarianceMode::kFloat32;  // the costliest load but grid's
   const std::string model_path = testing::TempDir() + "rt_loop_reload_n1000.gpm";
   {
@@ -476,23 +484,13 @@ TEST(Loop, hotReloadsLoadOffTheLoopThreadAndNeverStallACycle) {
   daemon::EstimatorExchange exchange;
   exchange.setInitial(slots[0].get());
 
-  drv::CanSocketConfig can;
-  can.interface = config.can.interface;
-  for (std::uint32_t i = 0; i < 4; ++i) can.rx_ids.push_back(config.protocol.motor_base_id + i);
-  drv::CanSocket socket;
-  ASSERT_EQ(socket.open(can), drv::CanStatus::kOk)
-      << socket.describeLastError() << " (run in tools/with-vcan)";
-  daemon::FlightRecorder recorder(60'000);
-  daemon::LoopStatus status;
-  daemon::LatencyHistogram latency(10'000), compute(10'000);
-  daemon::Loop loop(config, daemon::Loop::Parts{socket, recorder, status, latency, compute, exchange});
-  ASSERT_TRUE(loop.init(error)) << error;
-  std::vector<drv::MotorFeedback> motors;
+  LoopParts parts(config, exchange, 60'000);
+  ASSERT_TRUE(parts.open(config, error)) << error;
+  daemon::Loop& loop = parts.loop;
+  daemon::LoopStatus& status = parts.status;
+  // Motor frames of a simulated recording, repeated with a running sequence number.
   const drv::Codec codec;
-  for (const auto& r : drv::readCandumpLog(kData + "/replay.log")) {
-    drv::MotorFeedback m;
-    if (codec.decodeMotor(r.frame, m) == drv::DecodeStatus::kOk) motors.push_back(m);
-  }
+  const std::vector<drv::MotorFeedback> motors = replayMotors(codec);
   ASSERT_GE(motors.size(), 400u);
 
   std::atomic<bool> reloads_done{false};
