@@ -54,6 +54,19 @@ inline constexpr std::uint8_t kClamped = 1u << 3;   ///< bounded by a filter or 
 inline constexpr std::uint8_t kDegraded = 1u << 4;  ///< no model, a drive not ready, or a failed step
 inline constexpr std::uint8_t kOverrun = 1u << 5;   ///< the previous cycle overran its deadline (the loop)
 inline constexpr std::uint8_t kInconsistent = 1u << 6;  ///< a motor sent two different frames for the cycle
+/// A bit and its name, as reports and CSV columns spell it.
+struct FlagName {
+  std::uint8_t bit;
+  const char* name;
+};
+/// Every bit above, in bit order.
+inline constexpr std::array<FlagName, 7> kNames{{{kValid, "valid"},
+                                                 {kStale, "stale"},
+                                                 {kOutOfDistribution, "ood"},
+                                                 {kClamped, "clamped"},
+                                                 {kDegraded, "degraded"},
+                                                 {kOverrun, "overrun"},
+                                                 {kInconsistent, "inconsistent"}}};
 }  // namespace est_flags
 
 /// One control cycle of motor feedback, in SI units, with motors indexed as in the protocol.

@@ -161,3 +161,5 @@ set_tests_properties(inspect_cli PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimators_test.sh $<TARGET_FILE:gripforce>
                                       ${CMAKE_SOURCE_DIR})
 set_tests_properties(eval_estimators PROPERTIES LABELS eval TIMEOUT 120)
+add_test(NAME eval_report_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_report_cli_test.sh $<TARGET_FILE:gripforce>)
+set_tests_properties(eval_report_cli PROPERTIES LABELS eval TIMEOUT 180)

@@ -17,6 +17,7 @@ add_library(gripforce_cli STATIC
   log_cycles.cpp
   gp_dataset.cpp
   evaluation.cpp
+  eval_report.cpp
   import/mrdlab.cpp
   model_writer.cpp
   sha256.cpp

@@ -10,6 +10,13 @@ namespace gripforce::cli {
 /// that is not a regular file, standard output closed or full); the message names the file, line or option.
 inline constexpr int kExitBadInput = 2;
 
+/// The command line gripforce was started with, each word shell-quoted where needed (main() sets it;
+/// reports record it).
+[[nodiscard]] inline std::string& invokedCommandLine() {
+  static std::string line;
+  return line;
+}
+
 /// What `gripforce version` prints: version, commit, compiler, library versions (one per line).
 [[nodiscard]] std::string versionText();
 

@@ -1,11 +1,16 @@
 // SPDX-License-Identifier: MIT
 // gripforce eval: accuracy of an estimator on a recording (the seed's Table II), either run offline through
 // the daemon's own cycle code, or read from the force frames gripforced wrote into a capture.
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <limits>
 #include <string>
+#include <vector>
+
+#include <fmt/format.h>
 
 #include "daemon/daemon_config.hpp"
 #include "daemon/estimator_factory.hpp"
@@ -14,7 +19,9 @@
 #include "drivers/output_file.hpp"
 #include "estimators/gp_model.hpp"
 #include "tools/cli.hpp"
+#include "tools/eval_report.hpp"
 #include "tools/evaluation.hpp"
+#include "tools/sha256.hpp"
 #include "tools/model_writer.hpp"
 
 namespace gripforce::cli {
@@ -22,7 +29,7 @@ namespace {
 
 struct EvalOptions {
   std::string log;
-  std::string model;
+  std::vector<std::string> models;
   std::string config;
   std::string estimator = "auto";
   std::string forces;
@@ -30,13 +37,111 @@ struct EvalOptions {
   bool sensor_truth = false;
   std::string write_forces;
   std::string write_csv;
+  std::string out;
+  bool force = false;
 };
+
+/// One estimator of the run, with the model it runs on ("" = none).
+struct Planned {
+  est::EstimatorKind kind = est::EstimatorKind::kNone;
+  std::string model;
+};
+
+std::vector<std::string> splitList(const std::string& s) {
+  std::vector<std::string> out;
+  std::size_t begin = 0;
+  while (begin <= s.size()) {
+    const std::size_t comma = std::min(s.find(',', begin), s.size());
+    out.push_back(s.substr(begin, comma - begin));
+    begin = comma + 1;
+  }
+  return out;
+}
+
+/// The estimators to run and their models; "" and an error message when they cannot be matched.
+std::vector<Planned> planEstimators(const EvalOptions& o, const daemon::DaemonConfig& config, std::string& error) {
+  std::vector<Planned> plan;
+  // The models' kinds, read once.
+  std::vector<est::EstimatorKind> model_kind;
+  for (const std::string& m : o.models) model_kind.push_back(readModelOrThrow(m).features.kind);
+  if (o.estimator == "auto") {
+    if (!o.models.empty()) {
+      for (std::size_t i = 0; i < o.models.size(); ++i) plan.push_back({model_kind[i], o.models[i]});
+    } else {
+      plan.push_back({config.estimator.kind, config.estimator.model_path});
+      if (config.estimator.kind != est::EstimatorKind::kDynamicUkf)
+        plan.back().kind = readModelOrThrow(config.estimator.model_path).features.kind;
+    }
+    return plan;
+  }
+  for (const std::string& name : splitList(o.estimator)) {
+    const std::optional<est::EstimatorKind> kind = est::estimatorKindFromString(name);
+    if (!kind) {
+      error = "--estimator " + name + ": expected auto, or a comma-separated list of gp2, gp3, gp2ukf, gp3ukf, "
+              "dynamic_ukf";
+      return {};
+    }
+    for (const Planned& p : plan) {
+      if (p.kind == *kind) {
+        error = "--estimator " + o.estimator + ": " + name + " named twice";
+        return {};
+      }
+    }
+    Planned p{*kind, ""};
+    const est::EstimatorKind wanted = est::gpModelKind(*kind);
+    if (wanted == est::EstimatorKind::kNone) {
+      // dynamic_ukf: physical parameters, no model
+    } else if (o.models.size() == 1) {
+      p.model = o.models[0];  // one model for every GP estimator: buildEstimator checks its kind
+    } else if (o.models.empty()) {
+      p.model = config.estimator.model_path;
+    } else {
+      std::string given;
+      for (std::size_t i = 0; i < o.models.size(); ++i) {
+        given += (i > 0 ? ", " : "") + o.models[i] + " (" + est::toString(model_kind[i]) + ")";
+        if (model_kind[i] != wanted) continue;
+        if (!p.model.empty()) {
+          error = name + ": two " + std::string(est::toString(wanted)) + " models given, " + p.model + " and " +
+                  o.models[i] + ": give one model per kind (run eval once per model to compare two)";
+          return {};
+        }
+        p.model = o.models[i];
+      }
+      if (p.model.empty()) {
+        error = name + " needs a " + std::string(est::toString(wanted)) + " model; the models given are " + given;
+        return {};
+      }
+    }
+    plan.push_back(p);
+  }
+  return plan;
+}
+
+/// Refuses an --out directory that holds anything, unless --force; with `create`, creates it.
+void prepareOutDir(const std::string& dir, bool force, bool create) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(dir, ec)) {
+    if (!fs::is_directory(dir, ec)) throw std::runtime_error("--out " + dir + ": exists and is not a directory");
+    if (!fs::is_empty(dir, ec) && !force)
+      throw std::runtime_error("--out " + dir +
+                               ": not empty; give an empty or new directory, or --force to replace the report's "
+                               "files in it (other files are left alone)");
+    return;
+  }
+  if (!create) return;
+  fs::create_directories(dir, ec);
+  if (ec) throw std::runtime_error("--out " + dir + ": " + ec.message());
+}
+
+std::string digest(const std::string& path) { return path.empty() ? std::string() : toHex(sha256File(path)); }
 
 int runEval(const EvalOptions& o) {
   // Refused before the replay, not after: a target that cannot be replaced, an input as output, or both
   // outputs on standard output.
   // LOG.truth.csv counts as an input whether or not it is read: it belongs to the recording.
-  const std::vector<std::string> inputs = {o.log, o.log + ".truth.csv", o.model, o.config, o.forces, o.truth};
+  std::vector<std::string> inputs = {o.log, o.log + ".truth.csv", o.config, o.forces, o.truth};
+  inputs.insert(inputs.end(), o.models.begin(), o.models.end());
   for (const std::string& path : {o.write_forces, o.write_csv}) {
     if (path.empty()) continue;
     if (const std::string problem = drv::outputProblem(path, inputs); !problem.empty())
@@ -56,6 +161,7 @@ int runEval(const EvalOptions& o) {
   // The truth first: without it there is nothing to score, whatever the estimator.
   std::vector<TruthRow> truth;
   std::string truth_name = o.truth;
+  std::string truth_source;
   if (truth_name.empty() && !o.sensor_truth && std::filesystem::exists(o.log + ".truth.csv")) {
     truth_name = o.log + ".truth.csv";
   }
@@ -65,10 +171,8 @@ int runEval(const EvalOptions& o) {
       std::fprintf(stderr, "eval: %s: no rows: nothing to score against\n", truth_name.c_str());
       return kExitBadInput;
     }
-    std::fprintf(
-        report,
-        "truth: %s (the recording's truth CSV: noise-free if simulated, a reference sensor if imported)\n",
-        truth_name.c_str());
+    truth_source = truth_name + " (the recording's truth CSV: noise-free if simulated, a reference sensor if "
+                                "imported)";
   } else {
     truth = truthFromSensorFrames(records, config.protocol);
     if (truth.empty()) {
@@ -80,61 +184,105 @@ int runEval(const EvalOptions& o) {
           o.log.c_str(), config.protocol.sensor_id, o.log.c_str(), config.protocol.sensor_id);
       return kExitBadInput;
     }
-    std::fprintf(report, "truth: the force-sensor frames (0x%X) of %s (measured, with sensor noise)\n",
-                 config.protocol.sensor_id, o.log.c_str());
+    truth_source = fmt::format("the force-sensor frames (0x{:X}) of {} (measured, with sensor noise)",
+                               config.protocol.sensor_id, o.log);
   }
+  std::fprintf(report, "truth: %s\n", truth_source.c_str());
 
-  // The offline replay: scored itself, or the reference a capture is aligned to.
+  // The offline replays: scored themselves, or the reference a capture is aligned to.
   const bool capture = !o.forces.empty();
-  if (o.model.empty() && o.estimator != "dynamic_ukf" && !(capture && !o.config.empty())) {
-    if (capture) {
-      std::fprintf(stderr,
-                   "eval: --forces: give the model gripforced ran (--model MODEL, or -c with its [estimator] "
-                   "model_path): the capture is placed on LOG's cycles by comparing its forces with the "
-                   "offline replay's\n");
-    } else {
-      std::fprintf(stderr, "eval: give --model MODEL (or --forces CAPTURE to score a daemon's output)\n");
+  if (o.models.empty() && o.estimator != "dynamic_ukf" && !(capture && !o.config.empty()) &&
+      !(o.estimator == "auto" && !o.config.empty() &&
+        config.estimator.kind == est::EstimatorKind::kDynamicUkf)) {
+    bool only_dynamic = o.estimator != "auto";
+    if (o.estimator != "auto") {
+      for (const std::string& name : splitList(o.estimator)) only_dynamic = only_dynamic && name == "dynamic_ukf";
     }
-    return kExitBadInput;
-  }
-  if (!o.model.empty()) config.estimator.model_path = o.model;
-  if (o.estimator == "auto") {
-    if (!o.model.empty() || config.estimator.kind != est::EstimatorKind::kDynamicUkf) {
-      const est::GpModel m = readModelOrThrow(config.estimator.model_path);
-      config.estimator.kind = m.features.kind;
-    }
-  } else {
-    const std::optional<est::EstimatorKind> kind = est::estimatorKindFromString(o.estimator);
-    if (kind) config.estimator.kind = *kind;
-    if (!kind) {
-      std::fprintf(stderr, "eval: --estimator %s: expected auto, gp2, gp3, gp2ukf, gp3ukf or dynamic_ukf\n",
-                   o.estimator.c_str());
+    if (!only_dynamic) {
+      if (capture) {
+        std::fprintf(stderr,
+                     "eval: --forces: give the model gripforced ran (--model MODEL, or -c with its [estimator] "
+                     "model_path): the capture is placed on LOG's cycles by comparing its forces with the "
+                     "offline replay's\n");
+      } else {
+        std::fprintf(stderr, "eval: give --model MODEL (or --forces CAPTURE to score a daemon's output)\n");
+      }
       return kExitBadInput;
     }
   }
   std::string error;
-  std::unique_ptr<est::Estimator> estimator =
-      daemon::buildEstimator(config, config.estimator.model_path, error);
-  if (!estimator) {
+  const std::vector<Planned> plan = planEstimators(o, config, error);
+  if (plan.empty()) {
     std::fprintf(stderr, "eval: %s\n", error.c_str());
     return kExitBadInput;
   }
-  const double period_us = static_cast<double>(config.loop.control_period_us);
-  std::vector<EstimateRow> outputs = replayOffline(records, config, estimator.get());
-  if (outputs.empty()) {
-    std::fprintf(stderr, "eval: %s has no motor cycles (IDs 0x%X..0x%X): nothing to estimate\n",
-                 o.log.c_str(), config.protocol.motor_base_id,
-                 config.protocol.motor_base_id + static_cast<std::uint32_t>(drv::kMotorCount) - 1);
+  if (plan.size() > 1 && (!o.write_forces.empty() || !o.write_csv.empty())) {
+    std::fprintf(stderr,
+                 "eval: --write-forces and --write-csv take one estimator; with several, --out DIR writes "
+                 "predictions.csv with all of them\n");
     return kExitBadInput;
   }
-  std::vector<long> placed = matchTruth(outputs, truth, period_us);
-  if (!capture) {
-    std::fprintf(report, "offline %s over %s: %zu output cycles\n", est::toString(config.estimator.kind),
-                 o.log.c_str(), outputs.size());
-  } else {
+  if (!o.out.empty()) prepareOutDir(o.out, o.force, false);  // refused before the replays; created after
+  std::vector<std::unique_ptr<est::Estimator>> estimators;
+  for (const Planned& p : plan) {
+    daemon::DaemonConfig c = config;
+    c.estimator.kind = p.kind;
+    c.estimator.model_path = p.model;
+    estimators.push_back(daemon::buildEstimator(c, p.model, error));
+    if (!estimators.back()) {
+      std::fprintf(stderr, "eval: %s\n", error.c_str());
+      return kExitBadInput;
+    }
+  }
+  const double period_us = static_cast<double>(config.loop.control_period_us);
+  std::vector<std::vector<EstimateRow>> offline;
+  std::vector<CycleInputRow> cycle_inputs;
+  const bool progress = plan.size() > 1 || !o.out.empty();
+  for (std::size_t s = 0; s < plan.size(); ++s) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (progress) {
+      std::fprintf(stderr, "eval: [%zu/%zu] %s over %s ...\n", s + 1, plan.size(), est::toString(plan[s].kind),
+                   o.log.c_str());
+    }
+    offline.push_back(replayOffline(records, config, estimators[s].get(), s == 0 ? &cycle_inputs : nullptr));
+    if (progress) {
+      std::fprintf(stderr, "eval: [%zu/%zu] %s: %zu cycles in %.1f s\n", s + 1, plan.size(),
+                   est::toString(plan[s].kind), offline.back().size(),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    }
+    if (offline.back().empty()) {
+      std::fprintf(stderr, "eval: %s has no motor cycles (IDs 0x%X..0x%X): nothing to estimate\n",
+                   o.log.c_str(), config.protocol.motor_base_id,
+                   config.protocol.motor_base_id + static_cast<std::uint32_t>(drv::kMotorCount) - 1);
+      return kExitBadInput;
+    }
+    // The cycles depend on the frames and their times only: every estimator sees the same ones.
+    bool same = offline.back().size() == offline.front().size();
+    for (std::size_t k = 0; same && k < offline.back().size(); ++k)
+      same = offline.back()[k].sequence == offline.front()[k].sequence;
+    if (!same) throw std::runtime_error("the offline replays of the estimators emitted different cycles");
+  }
+  const std::vector<long> placed = matchTruth(offline.front(), truth, period_us);
+  const auto nothingScored = [&](const Evaluation& e, const char* what) {
+    std::fprintf(
+        stderr,
+        "eval: %s: nothing scored: of %llu outputs %llu matched a truth row (of %llu); of those, jaw "
+        "outputs not valid: left %llu, right %llu; valid but without truth (NaN): left %llu, right %llu\n",
+        what, static_cast<unsigned long long>(e.outputs), static_cast<unsigned long long>(e.matched),
+        static_cast<unsigned long long>(e.truth_rows), static_cast<unsigned long long>(e.jaw[0].invalid),
+        static_cast<unsigned long long>(e.jaw[1].invalid), static_cast<unsigned long long>(e.jaw[0].no_truth),
+        static_cast<unsigned long long>(e.jaw[1].no_truth));
+    return kExitBadInput;
+  };
+
+  // The capture (--forces), placed on the offline cycles of its estimator.
+  std::vector<EstimateRow> captured;
+  std::vector<long> capture_index;  // per captured row: offline cycle, or -1
+  std::size_t reference = 0;        // the offline series the capture is aligned to
+  std::string alignment;
+  if (capture) {
     std::uint64_t unpaired = 0;
-    std::vector<EstimateRow> captured =
-        readCapturedForces(drv::readCandumpLog(o.forces), config.protocol, unpaired);
+    captured = readCapturedForces(drv::readCandumpLog(o.forces), config.protocol, unpaired);
     if (captured.empty()) {
       std::fprintf(stderr,
                    "eval: %s has no force frames (IDs 0x%X, 0x%X, left then right of one sequence; %llu "
@@ -147,55 +295,65 @@ int runEval(const EvalOptions& o) {
     }
     std::fprintf(report, "capture %s: %zu force-frame pairs, %llu unpaired frames\n", o.forces.c_str(),
                  captured.size(), static_cast<unsigned long long>(unpaired));
-    const CaptureAlignment a = alignCapture(captured, outputs);
+    if (plan.size() > 1) {  // the estimator the capture's frames name (byte 6)
+      std::size_t found = plan.size();
+      for (std::size_t s = 0; s < plan.size(); ++s) {
+        for (const EstimateRow& row : captured) {
+          if (row.jaw[0].estimator == plan[s].kind) found = s;
+          if (row.jaw[0].estimator != est::EstimatorKind::kNone) break;
+        }
+      }
+      if (found == plan.size()) {
+        std::fprintf(stderr, "eval: %s: its frames name an estimator not in --estimator %s\n", o.forces.c_str(),
+                     o.estimator.c_str());
+        return kExitBadInput;
+      }
+      reference = found;
+    }
+    const est::EstimatorKind kind = plan[reference].kind;
+    const CaptureAlignment a = alignCapture(captured, offline[reference]);
     if (!a.error.empty()) {
       std::fflush(report);  // the capture line above, then why it is refused
       std::fprintf(stderr, "eval: %s not aligned to the offline %s replay of %s: %s\n", o.forces.c_str(),
-                   est::toString(config.estimator.kind), o.log.c_str(), a.error.c_str());
+                   est::toString(kind), o.log.c_str(), a.error.c_str());
       return kExitBadInput;
     }
     std::uint64_t rows_placed = 0;
     for (const long k : a.reference_index) {
       if (k >= 0) ++rows_placed;
     }
-    std::fprintf(
-        report,
-        "aligned to the offline %s replay: first placed captured cycle = cycle %ld of %s (offset %ld "
-        "cycles); "
-        "%zu of %zu runs placed, %llu of %zu rows (runs of < %llu valid jaw outputs are left unmatched); "
-        "%.1f %% of %llu valid jaw outputs agree within %.3f N (best rejected placement %.1f %%); capture "
-        "period %.0f us\n",
-        est::toString(config.estimator.kind), a.first_index, o.log.c_str(), a.first_index, a.placed_segments,
-        a.segments, static_cast<unsigned long long>(rows_placed), captured.size(),
-        static_cast<unsigned long long>(kAlignMinCompared),
-        100.0 * static_cast<double>(a.agreeing) / static_cast<double>(a.compared),
-        static_cast<unsigned long long>(a.compared), kAlignToleranceN, 100.0 * a.runner_up,
-        a.capture_period_us);
+    alignment = fmt::format(
+        "aligned to the offline {} replay: first placed captured cycle = cycle {} of {} (offset {} cycles); {} of "
+        "{} runs placed, {} of {} rows (runs of < {} valid jaw outputs are left unmatched); {:.1f} % of {} valid "
+        "jaw outputs agree within {:.3f} N (best rejected placement {:.1f} %); capture period {:.0f} us",
+        est::toString(kind), a.first_index, o.log, a.first_index, a.placed_segments, a.segments, rows_placed,
+        captured.size(), kAlignMinCompared, 100.0 * static_cast<double>(a.agreeing) / static_cast<double>(a.compared),
+        a.compared, kAlignToleranceN, 100.0 * a.runner_up, a.capture_period_us);
+    std::fprintf(report, "%s\n", alignment.c_str());
+    capture_index = a.reference_index;
     std::vector<long> via(captured.size(), -1);  // capture row -> offline row -> its truth row
     for (std::size_t i = 0; i < captured.size(); ++i) {
-      if (a.reference_index[i] >= 0) via[i] = placed[static_cast<std::size_t>(a.reference_index[i])];
+      if (capture_index[i] >= 0) via[i] = placed[static_cast<std::size_t>(capture_index[i])];
     }
-    outputs = std::move(captured);
-    placed = std::move(via);
+    const Evaluation e = evaluatePlaced(captured, via, truth);
+    if (e.jaw[0].valid + e.jaw[1].valid == 0) return nothingScored(e, o.forces.c_str());  // never zeros
+    std::fprintf(report, "%s", formatEvaluation(e).c_str());
+    if (!o.write_csv.empty()) writeEstimateCsv(o.write_csv, captured, via, truth);
+  } else {
+    for (std::size_t s = 0; s < plan.size(); ++s) {
+      const Evaluation e = evaluatePlaced(offline[s], placed, truth);
+      if (e.jaw[0].valid + e.jaw[1].valid == 0) return nothingScored(e, est::toString(plan[s].kind));
+      std::fprintf(report, "offline %s over %s: %zu output cycles\n", est::toString(plan[s].kind), o.log.c_str(),
+                   offline[s].size());
+      std::fprintf(report, "%s", formatEvaluation(e).c_str());
+    }
+    if (!o.write_csv.empty()) writeEstimateCsv(o.write_csv, offline.front(), placed, truth);
   }
-  const Evaluation e = evaluatePlaced(outputs, placed, truth);
-  if (e.jaw[0].valid + e.jaw[1].valid == 0) {  // never a table of zeros
-    std::fprintf(
-        stderr,
-        "eval: nothing scored: of %llu outputs %llu matched a truth row (of %llu); of those, jaw "
-        "outputs not valid: left %llu, right %llu; valid but without truth (NaN): left %llu, right %llu\n",
-        static_cast<unsigned long long>(e.outputs), static_cast<unsigned long long>(e.matched),
-        static_cast<unsigned long long>(e.truth_rows), static_cast<unsigned long long>(e.jaw[0].invalid),
-        static_cast<unsigned long long>(e.jaw[1].invalid), static_cast<unsigned long long>(e.jaw[0].no_truth),
-        static_cast<unsigned long long>(e.jaw[1].no_truth));
-    return kExitBadInput;
-  }
-  std::fprintf(report, "%s", formatEvaluation(e).c_str());
 
   if (!o.write_forces.empty()) {
     drv::OutputFile out;  // an old file stays as it was unless the whole log is written
     if (!out.open(o.write_forces)) throw std::runtime_error(out.error());
-    for (const EstimateRow& row : outputs) {
+    for (const EstimateRow& row : capture ? captured : offline.front()) {
       for (const auto& f : row.frames) {
         drv::CanFrame stamped = f;
         stamped.time_us = row.time_us;
@@ -204,7 +362,68 @@ int runEval(const EvalOptions& o) {
     }
     if (!out.commit()) throw std::runtime_error(out.error());
   }
-  if (!o.write_csv.empty()) writeEstimateCsv(o.write_csv, outputs, placed, truth);
+  if (o.out.empty()) return 0;
+
+  // The report: every offline series on the offline cycles, and the capture on the cycles it holds.
+  ReportCycles cycles;
+  const std::vector<EstimateRow>& ref = offline.front();
+  cycles.start_us = records.front().frame.time_us;
+  cycles.period_s = period_us * 1e-6;
+  cycles.inputs = cycle_inputs;
+  const std::vector<TruthRow> sensor = truthFromSensorFrames(records, config.protocol);
+  const std::vector<long> sensor_placed = matchTruth(ref, sensor, period_us);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (std::size_t k = 0; k < ref.size(); ++k) {
+    cycles.time_us.push_back(ref[k].time_us);
+    cycles.sequence.push_back(ref[k].sequence);
+    cycles.truth_n.push_back(placed[k] >= 0 ? truth[static_cast<std::size_t>(placed[k])].force_n
+                                            : std::array<double, drv::kJawCount>{nan, nan});
+    cycles.sensor_n.push_back(sensor_placed[k] >= 0 ? sensor[static_cast<std::size_t>(sensor_placed[k])].force_n
+                                                    : std::array<double, drv::kJawCount>{nan, nan});
+  }
+  std::vector<ReportSeries> series;
+  for (std::size_t s = 0; s < plan.size(); ++s) {
+    ReportSeries S;
+    S.label = est::toString(plan[s].kind);
+    S.source = "offline";
+    S.kind = plan[s].kind;
+    S.model_path = est::gpModelKind(plan[s].kind) == est::EstimatorKind::kNone ? "" : plan[s].model;
+    S.model_sha256 = digest(S.model_path);
+    S.rows = std::move(offline[s]);
+    S.present.assign(S.rows.size(), true);
+    series.push_back(std::move(S));
+  }
+  ReportContext ctx;
+  if (capture) {
+    ReportSeries S;
+    S.kind = plan[reference].kind;
+    S.label = std::string(est::toString(S.kind)) + "_capture";
+    S.source = "capture " + o.forces;
+    S.model_path = series[reference].model_path;
+    S.model_sha256 = series[reference].model_sha256;
+    S.rows.resize(cycles.time_us.size());
+    S.present.assign(cycles.time_us.size(), false);
+    for (std::size_t i = 0; i < captured.size(); ++i) {
+      if (capture_index[i] < 0) continue;
+      S.rows[static_cast<std::size_t>(capture_index[i])] = captured[i];
+      S.present[static_cast<std::size_t>(capture_index[i])] = true;
+    }
+    series.push_back(std::move(S));
+    ctx.capture_path = o.forces;
+    ctx.capture_sha256 = digest(o.forces);
+    ctx.alignment = alignment;
+  }
+  ctx.command = invokedCommandLine();
+  ctx.log_path = o.log;
+  ctx.log_sha256 = digest(o.log);
+  ctx.truth_source = truth_source;
+  const Report r = buildReport(cycles, series);
+  prepareOutDir(o.out, o.force, true);
+  std::string figures_error;
+  std::fprintf(stderr, "eval: writing the report and drawing its figures into %s ...\n", o.out.c_str());
+  writeReport(o.out, ctx, cycles, series, r, figures_error);
+  if (!figures_error.empty()) std::fprintf(stderr, "eval: figures not drawn: %s\n", figures_error.c_str());
+  std::fprintf(report, "report: %s/report.md (summary.json, predictions.csv, figures/)\n", o.out.c_str());
   return 0;
 }
 
@@ -222,11 +441,20 @@ void addEvalCommand(CLI::App& app) {
   cmd->add_option("log", o->log, "Input recording (candump -l log with motor and force-sensor frames)")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd->add_option("-m,--model", o->model, "Frozen model (gripforce train)")->check(CLI::ExistingFile);
+  cmd->add_option("-m,--model", o->models,
+                  "Frozen model (gripforce train); repeat for several estimators: each GP estimator runs on "
+                  "the model of its kind (gp2, gp2ukf: the GP2 model; gp3, gp3ukf: the GP3 model)")
+      ->check(CLI::ExistingFile);
   cmd->add_option("-c,--config", o->config, "gripforced.toml for the protocol map and estimator settings")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--estimator", o->estimator, "auto (from the model), gp2, gp3, gp2ukf, gp3ukf, dynamic_ukf")
+  cmd->add_option("--estimator", o->estimator,
+                  "auto (one per model, of its kind), or a comma-separated list of gp2, gp3, gp2ukf, gp3ukf, "
+                  "dynamic_ukf (no model: the [dynamic_ukf] parameters)")
       ->capture_default_str();
+  cmd->add_option("--out", o->out,
+                  "Write the evaluation report into this directory (created; refused if not empty unless "
+                  "--force): report.md, summary.json, predictions.csv, chi2_hist.csv, figures/*.png (gnuplot)");
+  cmd->add_flag("--force", o->force, "With --out: replace the report's files in a directory that is not empty");
   cmd->add_option(
          "--forces", o->forces,
          "Score this capture of gripforced's force frames (candump -l) instead: placed on LOG's cycles "

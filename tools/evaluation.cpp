@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -32,12 +33,49 @@ EstimateRow rowOf(const daemon::rt::ForceFrames& frames, const drv::Codec& codec
 
 }  // namespace
 
+namespace {
+
+// Forwards every call to the estimator it wraps and keeps the input of the last step(): the outputs stay the
+// same, and the replay learns what each estimated cycle's input was.
+class InputRecorder final : public est::Estimator {
+ public:
+  explicit InputRecorder(est::Estimator& inner) : inner_(inner) {}
+  [[nodiscard]] est::EstimatorKind kind() const override { return inner_.kind(); }
+  void reset() override { inner_.reset(); }
+  void step(const est::CycleInput& in, est::CycleOutput& out) noexcept override {
+    last_.estimated = true;
+    last_.input = in;
+    inner_.step(in, out);
+  }
+  [[nodiscard]] est::JawFlags skip(double dt_s) noexcept override { return inner_.skip(dt_s); }
+  /// The input since the previous take(), then forgets it.
+  CycleInputRow take() {
+    const CycleInputRow r = last_;
+    last_ = CycleInputRow{};
+    return r;
+  }
+
+ private:
+  est::Estimator& inner_;
+  CycleInputRow last_{};
+};
+
+}  // namespace
+
 std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& records,
-                                       const daemon::DaemonConfig& config, est::Estimator* estimator) {
+                                       const daemon::DaemonConfig& config, est::Estimator* estimator,
+                                       std::vector<CycleInputRow>* inputs) {
   // The daemon's engine with the log's times for the clock; no send time, so no overrun (bit5) and latency 0.
   daemon::rt::CycleEngine engine(config);
-  engine.setEstimator(estimator);
+  std::optional<InputRecorder> recorder;
+  if (inputs != nullptr && estimator != nullptr) recorder.emplace(*estimator);
+  engine.setEstimator(recorder ? &*recorder : estimator);
+  if (inputs != nullptr) inputs->clear();
   std::vector<EstimateRow> out;
+  const auto emitted = [&](std::int64_t time_us) {
+    out.push_back(rowOf(engine.outbox().frames, engine.codec(), time_us));
+    if (inputs != nullptr) inputs->push_back(recorder ? recorder->take() : CycleInputRow{});
+  };
   std::int64_t now_ns = 0;
   for (const drv::CandumpRecord& r : records) {
     if (r.frame.time_us < 0 || r.frame.time_us > kMaxReplayTimeUs) {
@@ -48,17 +86,15 @@ std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& re
           static_cast<double>(r.frame.time_us) * 1e-6, static_cast<double>(kMaxReplayTimeUs) * 1e-6));
     }
     now_ns = r.frame.time_us * 1000;
-    if (engine.onFrame(r.frame, now_ns) != daemon::rt::CycleEvent::kNone)
-      out.push_back(rowOf(engine.outbox().frames, engine.codec(), r.frame.time_us));
+    if (engine.onFrame(r.frame, now_ns) != daemon::rt::CycleEvent::kNone) emitted(r.frame.time_us);
     // More cycles done at once (one overtaking others): the daemon's loop emits them before it sleeps.
     while (engine.nextDeadlineNs() <= now_ns && engine.onTick(now_ns) != daemon::rt::CycleEvent::kNone)
-      out.push_back(rowOf(engine.outbox().frames, engine.codec(), r.frame.time_us));
+      emitted(r.frame.time_us);
   }
   // The log ends: cycles still pending go stale at their deadlines.
   for (std::int64_t t = engine.nextDeadlineNs(); t != daemon::rt::kNoDeadline; t = engine.nextDeadlineNs()) {
     now_ns = std::max(now_ns, t);
-    if (engine.onTick(now_ns) != daemon::rt::CycleEvent::kNone)
-      out.push_back(rowOf(engine.outbox().frames, engine.codec(), now_ns / 1000));
+    if (engine.onTick(now_ns) != daemon::rt::CycleEvent::kNone) emitted(now_ns / 1000);
   }
   return out;
 }
@@ -198,6 +234,27 @@ Evaluation evaluate(const std::vector<EstimateRow>& outputs, const std::vector<T
   return evaluatePlaced(outputs, matchTruth(outputs, truth, period_us), truth);
 }
 
+AbsStats absStats(std::vector<double>& v) {
+  AbsStats a;
+  a.count = v.size();
+  if (v.empty()) return a;
+  double sum = 0.0, sum2 = 0.0;
+  for (double x : v) {
+    sum += x;
+    sum2 += x * x;
+  }
+  const double n = static_cast<double>(v.size());
+  a.mean = sum / n;
+  a.rms = std::sqrt(sum2 / n);
+  a.sd = std::sqrt(std::max(0.0, sum2 / n - a.mean * a.mean));
+  std::sort(v.begin(), v.end());
+  // 99th percentile: the value below which 99 % of the values lie (nearest rank).
+  const auto rank = static_cast<std::size_t>(std::ceil(0.99 * n));
+  a.p99 = v[std::min(v.size(), std::max<std::size_t>(rank, 1)) - 1];
+  a.max = v.back();
+  return a;
+}
+
 Evaluation evaluatePlaced(const std::vector<EstimateRow>& outputs, const std::vector<long>& placed,
                           const std::vector<TruthRow>& truth) {
   Evaluation e;
@@ -238,20 +295,12 @@ Evaluation evaluatePlaced(const std::vector<EstimateRow>& outputs, const std::ve
     std::vector<double>& v = errors[j];
     s.valid = v.size();
     if (v.empty()) continue;
-    double sum = 0.0, sum2 = 0.0;
-    for (double x : v) {
-      sum += x;
-      sum2 += x * x;
-    }
-    const double n = static_cast<double>(v.size());
-    s.mean_n = sum / n;
-    s.rmse_n = std::sqrt(sum2 / n);
-    s.sd_n = std::sqrt(std::max(0.0, sum2 / n - s.mean_n * s.mean_n));
-    std::sort(v.begin(), v.end());
-    // 99th percentile: the value below which 99 % of the errors lie (nearest rank).
-    const auto rank = static_cast<std::size_t>(std::ceil(0.99 * n));
-    s.p99_n = v[std::min(v.size(), std::max<std::size_t>(rank, 1)) - 1];
-    s.max_n = v.back();
+    const AbsStats a = absStats(v);
+    s.mean_n = a.mean;
+    s.rmse_n = a.rms;
+    s.sd_n = a.sd;
+    s.p99_n = a.p99;
+    s.max_n = a.max;
     s.within_3sigma =
         with_sigma[j] > 0 ? static_cast<double>(within[j]) / static_cast<double>(with_sigma[j]) : 0.0;
   }

@@ -28,12 +28,21 @@ struct EstimateRow {
 /// to an hour beyond the last frame (≈ 9.2e9 s since the epoch, the year 2262) [µs].
 inline constexpr std::int64_t kMaxReplayTimeUs = INT64_MAX / 1000 - std::int64_t{3'600'000'000};
 
+/// The estimator's input of one output cycle: what step() got, or nothing (a stale or inconsistent cycle,
+/// not estimated).
+struct CycleInputRow {
+  bool estimated = false;  ///< step() ran on `input` for this cycle
+  est::CycleInput input{};
+};
+
 /// Runs `estimator` (nullptr = none: degraded outputs) over the frames of `records` with the daemon's
 /// CycleEngine, the log's timestamps standing in for the clock. Byte 7 (latency) and flag bit5 (overrun) are
-/// 0. Throws std::runtime_error for a frame after kMaxReplayTimeUs.
+/// 0. `inputs`, if given, gets one row per output: the input the estimator stepped on. Throws
+/// std::runtime_error for a frame after kMaxReplayTimeUs.
 [[nodiscard]] std::vector<EstimateRow> replayOffline(const std::vector<drv::CandumpRecord>& records,
                                                      const daemon::DaemonConfig& config,
-                                                     est::Estimator* estimator);
+                                                     est::Estimator* estimator,
+                                                     std::vector<CycleInputRow>* inputs = nullptr);
 
 /// The force frames of a capture, paired by sequence number in order. Frames whose partner never came are
 /// counted in `unpaired`.
@@ -52,6 +61,14 @@ struct TruthRow {
 /// The force-sensor frames (0x300) of a log, one row per complete motor cycle that has one.
 [[nodiscard]] std::vector<TruthRow> truthFromSensorFrames(const std::vector<drv::CandumpRecord>& records,
                                                           const drv::ProtocolConfig& protocol);
+
+/// Mean, SD, 99th percentile (nearest rank), maximum and root mean square of a set of non-negative values.
+struct AbsStats {
+  std::uint64_t count = 0;
+  double mean = 0.0, sd = 0.0, p99 = 0.0, max = 0.0, rms = 0.0;
+};
+/// The statistics of `values` (sorted in place); all zero when empty.
+[[nodiscard]] AbsStats absStats(std::vector<double>& values);
 
 /// Table II statistics of |estimate − truth| over the valid outputs of one jaw.
 struct JawErrorStats {
