@@ -85,6 +85,7 @@ gripforce_unit_test(realtime LIBS gripforce_daemon_rt)
 gripforce_unit_test(logging LIBS gripforce_daemon_log)
 gripforce_unit_test(daemon_config LIBS gripforce_daemon_core)
 gripforce_unit_test(evaluation LIBS gripforce_cli)
+gripforce_unit_test(eval_report LIBS gripforce_cli)
 gripforce_unit_test(estimator_factory LIBS gripforce_daemon_core FIXTURES daemon_data)
 
 add_test(NAME format_check COMMAND ${CMAKE_SOURCE_DIR}/tools/check-format)
