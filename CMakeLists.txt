@@ -184,7 +184,7 @@ set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)  # gripforce_0.1.0_amd64.deb
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_DEPENDS "systemd")
-set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "can-utils, iproute2")
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "can-utils, iproute2, gnuplot-nox")
 set(CPACK_DEBIAN_PACKAGE_DESCRIPTION [[
 gripforced estimates the grip force of cable-driven surgical instruments from
 the motor drives' position and torque frames on SocketCAN, at 1 kHz, with a
