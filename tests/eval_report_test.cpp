@@ -30,8 +30,9 @@ struct Fixture {
       cycles.sensor_n.push_back({truth[k] + 0.01, std::numeric_limits<double>::quiet_NaN()});
       cli::EstimateRow row;
       row.sequence = static_cast<std::uint8_t>(k);
-      for (auto& jaw : row.jaw) jaw = drv::ForceEstimate{truth[k] + error[k], sigma, row.sequence,
-                                                         est::est_flags::kValid, est::EstimatorKind::kGp2, 0};
+      for (auto& jaw : row.jaw)
+        jaw = drv::ForceEstimate{truth[k] + error[k],      sigma, row.sequence, est::est_flags::kValid,
+                                 est::EstimatorKind::kGp2, 0};
       s.rows.push_back(row);
     }
     s.present.assign(n, true);
@@ -48,6 +49,9 @@ TEST(EvalReport, zeroForceCyclesKeepsOnlyLongRuns) {
   const std::vector<bool> zero = cli::zeroForceCycles(t, 3);
   const std::vector<bool> want = {true, true, true, false, true, true, true, true, true, false, false, false};
   EXPECT_EQ(zero, want);
+  // A higher threshold (a measured truth): the grip's 1 N is still not zero, 0.5 N noise would be.
+  const std::vector<double> noisy = {0.3, -0.4, 0.2, 1.0, 0.1};
+  EXPECT_EQ(cli::zeroForceCycles(noisy, 3, 0.5), (std::vector<bool>{true, true, true, false, false}));
 }
 
 TEST(EvalReport, chi2OneProbabilityMatchesTheNormalTails) {

@@ -4,9 +4,9 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <optional>
-#include <limits>
 #include <string>
 #include <vector>
 
@@ -21,8 +21,8 @@
 #include "tools/cli.hpp"
 #include "tools/eval_report.hpp"
 #include "tools/evaluation.hpp"
-#include "tools/sha256.hpp"
 #include "tools/model_writer.hpp"
+#include "tools/sha256.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -39,6 +39,7 @@ struct EvalOptions {
   std::string write_csv;
   std::string out;
   bool force = false;
+  double zero_force_n = kZeroForceN;
 };
 
 /// One estimator of the run, with the model it runs on ("" = none).
@@ -59,7 +60,8 @@ std::vector<std::string> splitList(const std::string& s) {
 }
 
 /// The estimators to run and their models; "" and an error message when they cannot be matched.
-std::vector<Planned> planEstimators(const EvalOptions& o, const daemon::DaemonConfig& config, std::string& error) {
+std::vector<Planned> planEstimators(const EvalOptions& o, const daemon::DaemonConfig& config,
+                                    std::string& error) {
   std::vector<Planned> plan;
   // The models' kinds, read once.
   std::vector<est::EstimatorKind> model_kind;
@@ -77,7 +79,8 @@ std::vector<Planned> planEstimators(const EvalOptions& o, const daemon::DaemonCo
   for (const std::string& name : splitList(o.estimator)) {
     const std::optional<est::EstimatorKind> kind = est::estimatorKindFromString(name);
     if (!kind) {
-      error = "--estimator " + name + ": expected auto, or a comma-separated list of gp2, gp3, gp2ukf, gp3ukf, "
+      error = "--estimator " + name +
+              ": expected auto, or a comma-separated list of gp2, gp3, gp2ukf, gp3ukf, "
               "dynamic_ukf";
       return {};
     }
@@ -101,14 +104,16 @@ std::vector<Planned> planEstimators(const EvalOptions& o, const daemon::DaemonCo
         given += (i > 0 ? ", " : "") + o.models[i] + " (" + est::toString(model_kind[i]) + ")";
         if (model_kind[i] != wanted) continue;
         if (!p.model.empty()) {
-          error = name + ": two " + std::string(est::toString(wanted)) + " models given, " + p.model + " and " +
-                  o.models[i] + ": give one model per kind (run eval once per model to compare two)";
+          error = name + ": two " + std::string(est::toString(wanted)) + " models given, " + p.model +
+                  " and " + o.models[i] +
+                  ": give one model per kind (run eval once per model to compare two)";
           return {};
         }
         p.model = o.models[i];
       }
       if (p.model.empty()) {
-        error = name + " needs a " + std::string(est::toString(wanted)) + " model; the models given are " + given;
+        error =
+            name + " needs a " + std::string(est::toString(wanted)) + " model; the models given are " + given;
         return {};
       }
     }
@@ -122,11 +127,13 @@ void prepareOutDir(const std::string& dir, bool force, bool create) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (fs::exists(dir, ec)) {
-    if (!fs::is_directory(dir, ec)) throw std::runtime_error("--out " + dir + ": exists and is not a directory");
+    if (!fs::is_directory(dir, ec))
+      throw std::runtime_error("--out " + dir + ": exists and is not a directory");
     if (!fs::is_empty(dir, ec) && !force)
-      throw std::runtime_error("--out " + dir +
-                               ": not empty; give an empty or new directory, or --force to replace the report's "
-                               "files in it (other files are left alone)");
+      throw std::runtime_error(
+          "--out " + dir +
+          ": not empty; give an empty or new directory, or --force to replace the report's "
+          "files in it (other files are left alone)");
     return;
   }
   if (!create) return;
@@ -171,8 +178,9 @@ int runEval(const EvalOptions& o) {
       std::fprintf(stderr, "eval: %s: no rows: nothing to score against\n", truth_name.c_str());
       return kExitBadInput;
     }
-    truth_source = truth_name + " (the recording's truth CSV: noise-free if simulated, a reference sensor if "
-                                "imported)";
+    truth_source = truth_name +
+                   " (the recording's truth CSV: noise-free if simulated, a reference sensor if "
+                   "imported)";
   } else {
     truth = truthFromSensorFrames(records, config.protocol);
     if (truth.empty()) {
@@ -196,14 +204,16 @@ int runEval(const EvalOptions& o) {
         config.estimator.kind == est::EstimatorKind::kDynamicUkf)) {
     bool only_dynamic = o.estimator != "auto";
     if (o.estimator != "auto") {
-      for (const std::string& name : splitList(o.estimator)) only_dynamic = only_dynamic && name == "dynamic_ukf";
+      for (const std::string& name : splitList(o.estimator))
+        only_dynamic = only_dynamic && name == "dynamic_ukf";
     }
     if (!only_dynamic) {
       if (capture) {
-        std::fprintf(stderr,
-                     "eval: --forces: give the model gripforced ran (--model MODEL, or -c with its [estimator] "
-                     "model_path): the capture is placed on LOG's cycles by comparing its forces with the "
-                     "offline replay's\n");
+        std::fprintf(
+            stderr,
+            "eval: --forces: give the model gripforced ran (--model MODEL, or -c with its [estimator] "
+            "model_path): the capture is placed on LOG's cycles by comparing its forces with the "
+            "offline replay's\n");
       } else {
         std::fprintf(stderr, "eval: give --model MODEL (or --forces CAPTURE to score a daemon's output)\n");
       }
@@ -241,8 +251,8 @@ int runEval(const EvalOptions& o) {
   for (std::size_t s = 0; s < plan.size(); ++s) {
     const auto t0 = std::chrono::steady_clock::now();
     if (progress) {
-      std::fprintf(stderr, "eval: [%zu/%zu] %s over %s ...\n", s + 1, plan.size(), est::toString(plan[s].kind),
-                   o.log.c_str());
+      std::fprintf(stderr, "eval: [%zu/%zu] %s over %s ...\n", s + 1, plan.size(),
+                   est::toString(plan[s].kind), o.log.c_str());
     }
     offline.push_back(replayOffline(records, config, estimators[s].get(), s == 0 ? &cycle_inputs : nullptr));
     if (progress) {
@@ -304,8 +314,8 @@ int runEval(const EvalOptions& o) {
         }
       }
       if (found == plan.size()) {
-        std::fprintf(stderr, "eval: %s: its frames name an estimator not in --estimator %s\n", o.forces.c_str(),
-                     o.estimator.c_str());
+        std::fprintf(stderr, "eval: %s: its frames name an estimator not in --estimator %s\n",
+                     o.forces.c_str(), o.estimator.c_str());
         return kExitBadInput;
       }
       reference = found;
@@ -323,12 +333,15 @@ int runEval(const EvalOptions& o) {
       if (k >= 0) ++rows_placed;
     }
     alignment = fmt::format(
-        "aligned to the offline {} replay: first placed captured cycle = cycle {} of {} (offset {} cycles); {} of "
-        "{} runs placed, {} of {} rows (runs of < {} valid jaw outputs are left unmatched); {:.1f} % of {} valid "
+        "aligned to the offline {} replay: first placed captured cycle = cycle {} of {} (offset {} cycles); "
+        "{} of "
+        "{} runs placed, {} of {} rows (runs of < {} valid jaw outputs are left unmatched); {:.1f} % of {} "
+        "valid "
         "jaw outputs agree within {:.3f} N (best rejected placement {:.1f} %); capture period {:.0f} us",
         est::toString(kind), a.first_index, o.log, a.first_index, a.placed_segments, a.segments, rows_placed,
-        captured.size(), kAlignMinCompared, 100.0 * static_cast<double>(a.agreeing) / static_cast<double>(a.compared),
-        a.compared, kAlignToleranceN, 100.0 * a.runner_up, a.capture_period_us);
+        captured.size(), kAlignMinCompared,
+        100.0 * static_cast<double>(a.agreeing) / static_cast<double>(a.compared), a.compared,
+        kAlignToleranceN, 100.0 * a.runner_up, a.capture_period_us);
     std::fprintf(report, "%s\n", alignment.c_str());
     capture_index = a.reference_index;
     std::vector<long> via(captured.size(), -1);  // capture row -> offline row -> its truth row
@@ -343,8 +356,8 @@ int runEval(const EvalOptions& o) {
     for (std::size_t s = 0; s < plan.size(); ++s) {
       const Evaluation e = evaluatePlaced(offline[s], placed, truth);
       if (e.jaw[0].valid + e.jaw[1].valid == 0) return nothingScored(e, est::toString(plan[s].kind));
-      std::fprintf(report, "offline %s over %s: %zu output cycles\n", est::toString(plan[s].kind), o.log.c_str(),
-                   offline[s].size());
+      std::fprintf(report, "offline %s over %s: %zu output cycles\n", est::toString(plan[s].kind),
+                   o.log.c_str(), offline[s].size());
       std::fprintf(report, "%s", formatEvaluation(e).c_str());
     }
     if (!o.write_csv.empty()) writeEstimateCsv(o.write_csv, offline.front(), placed, truth);
@@ -369,6 +382,7 @@ int runEval(const EvalOptions& o) {
   const std::vector<EstimateRow>& ref = offline.front();
   cycles.start_us = records.front().frame.time_us;
   cycles.period_s = period_us * 1e-6;
+  cycles.zero_force_n = o.zero_force_n;
   cycles.inputs = cycle_inputs;
   const std::vector<TruthRow> sensor = truthFromSensorFrames(records, config.protocol);
   const std::vector<long> sensor_placed = matchTruth(ref, sensor, period_us);
@@ -378,8 +392,9 @@ int runEval(const EvalOptions& o) {
     cycles.sequence.push_back(ref[k].sequence);
     cycles.truth_n.push_back(placed[k] >= 0 ? truth[static_cast<std::size_t>(placed[k])].force_n
                                             : std::array<double, drv::kJawCount>{nan, nan});
-    cycles.sensor_n.push_back(sensor_placed[k] >= 0 ? sensor[static_cast<std::size_t>(sensor_placed[k])].force_n
-                                                    : std::array<double, drv::kJawCount>{nan, nan});
+    cycles.sensor_n.push_back(sensor_placed[k] >= 0
+                                  ? sensor[static_cast<std::size_t>(sensor_placed[k])].force_n
+                                  : std::array<double, drv::kJawCount>{nan, nan});
   }
   std::vector<ReportSeries> series;
   for (std::size_t s = 0; s < plan.size(); ++s) {
@@ -451,10 +466,18 @@ void addEvalCommand(CLI::App& app) {
                   "auto (one per model, of its kind), or a comma-separated list of gp2, gp3, gp2ukf, gp3ukf, "
                   "dynamic_ukf (no model: the [dynamic_ukf] parameters)")
       ->capture_default_str();
-  cmd->add_option("--out", o->out,
-                  "Write the evaluation report into this directory (created; refused if not empty unless "
-                  "--force): report.md, summary.json, predictions.csv, chi2_hist.csv, figures/*.png (gnuplot)");
-  cmd->add_flag("--force", o->force, "With --out: replace the report's files in a directory that is not empty");
+  cmd->add_option(
+      "--out", o->out,
+      "Write the evaluation report into this directory (created; refused if not empty unless "
+      "--force): report.md, summary.json, predictions.csv, chi2_hist.csv, figures/*.png (gnuplot)");
+  cmd->add_option(
+         "--zero-force-n", o->zero_force_n,
+         "With --out: Table I scores the runs of at least 0.2 s where |truth| <= this [N] (a measured "
+         "truth needs a value above the sensor's noise)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_flag("--force", o->force,
+                "With --out: replace the report's files in a directory that is not empty");
   cmd->add_option(
          "--forces", o->forces,
          "Score this capture of gripforced's force frames (candump -l) instead: placed on LOG's cycles "

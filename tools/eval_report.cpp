@@ -41,7 +41,8 @@ std::string jsonString(const std::string& s) {
 }
 
 std::string statsJson(const AbsStats& a) {
-  if (a.count == 0) return "{\"count\": 0, \"mean_n\": null, \"sd_n\": null, \"p99_n\": null, \"max_n\": null}";
+  if (a.count == 0)
+    return "{\"count\": 0, \"mean_n\": null, \"sd_n\": null, \"p99_n\": null, \"max_n\": null}";
   return fmt::format("{{\"count\": {}, \"mean_n\": {}, \"sd_n\": {}, \"p99_n\": {}, \"max_n\": {}}}", a.count,
                      num(a.mean), num(a.sd), num(a.p99), num(a.max));
 }
@@ -71,7 +72,8 @@ std::string gpString(const std::string& s) {
   return out + "'";
 }
 
-void writePredictions(const std::string& path, const ReportCycles& c, const std::vector<ReportSeries>& series) {
+void writePredictions(const std::string& path, const ReportCycles& c,
+                      const std::vector<ReportSeries>& series) {
   drv::OutputFile f;
   if (!f.open(path)) throw std::runtime_error(f.error());
   std::string header = "cycle,time_s,seq";
@@ -91,8 +93,8 @@ void writePredictions(const std::string& path, const ReportCycles& c, const std:
   };
   std::string line;
   for (std::size_t k = 0; k < c.time_us.size(); ++k) {
-    line = fmt::format("{},{:.6f},{}", k, static_cast<double>(c.time_us[k] - c.start_us) * 1e-6,
-                       c.sequence[k]);
+    line =
+        fmt::format("{},{:.6f},{}", k, static_cast<double>(c.time_us[k] - c.start_us) * 1e-6, c.sequence[k]);
     const CycleInputRow& in = c.inputs[k];
     for (std::size_t m = 0; m < est::kMotors; ++m)
       line += in.estimated ? fmt::format(",{:.9g}", in.input.position_rad[m]) : std::string(",");
@@ -124,7 +126,8 @@ void writeChi2Hist(const std::string& path, const std::vector<ReportSeries>& ser
   if (!f.open(path)) throw std::runtime_error(f.error());
   std::string header = "bin_lo,bin_hi,chi2_1_share";
   for (const ReportSeries& s : series)
-    for (std::size_t j = 0; j < drv::kJawCount; ++j) header += fmt::format(",{}_{}_share", s.label, kJawSuffix[j]);
+    for (std::size_t j = 0; j < drv::kJawCount; ++j)
+      header += fmt::format(",{}_{}_share", s.label, kJawSuffix[j]);
   writeOrThrow(f, f.write(header + "\n"));
   for (std::size_t b = 0; b <= kChi2Bins; ++b) {
     const double lo = static_cast<double>(b) * kChi2BinWidth;
@@ -170,10 +173,12 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
         const std::string sg = fmt::format("{}_sigma_{}_n", L, kJawSuffix[j]);
         const std::string t = fmt::format("truth_{}_n", kJawSuffix[j]);
         const std::string ev = whole ? fmt::format("every {}", every) : std::string();
-        g += fmt::format("set title {}\n", gpString(fmt::format(
-                                               "{} jaw, {}", kJawName[j],
-                                               whole ? (every > 1 ? fmt::format("whole run (every {}th cycle)", every) : std::string("whole run"))
-                                                     : fmt::format("{:.1f} s to {:.1f} s", w0, w1))));
+        g += fmt::format(
+            "set title {}\n",
+            gpString(fmt::format("{} jaw, {}", kJawName[j],
+                                 whole ? (every > 1 ? fmt::format("whole run (every {}th cycle)", every)
+                                                    : std::string("whole run"))
+                                       : fmt::format("{:.1f} s to {:.1f} s", w0, w1))));
         g += "set xlabel 'time from the start [s]'\nset ylabel 'grip force [N]'\n";
         g += whole ? "set xrange [*:*]\n" : fmt::format("set xrange [{}:{}]\n", w0, w1);
         g += fmt::format(
@@ -196,7 +201,8 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
     std::string plot = "plot ";
     for (std::size_t s = 0; s < series.size(); ++s) {
       plot += fmt::format(
-          "{}'predictions.csv' every {} using 'truth_{}_n':(column('{}_valid_{}') > 0 ? column('{}_force_{}_n')-"
+          "{}'predictions.csv' every {} using 'truth_{}_n':(column('{}_valid_{}') > 0 ? "
+          "column('{}_force_{}_n')-"
           "column('truth_{}_n') : NaN) with points pt 7 ps 0.4 lc {} title '{}'",
           s > 0 ? ", \\\n  " : "", every, kJawSuffix[j], series[s].label, kJawSuffix[j], series[s].label,
           kJawSuffix[j], kJawSuffix[j], s + 1, series[s].label);
@@ -207,18 +213,20 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
   // The e²/σ² histogram against χ²(1) (seed Fig. 10/11), per jaw.
   g += "set output 'figures/chi2.png'\nset logscale y\nset xrange [0:6]\nset yrange [1e-3:20]\n";
   g += "set key top right\n";
-  g += fmt::format("set multiplot layout 1,2 title {}\n",
-                   gpString(fmt::format("histogram of e²/σ² (bins of {}) against the χ²(1) density",
-                                        kChi2BinWidth)));
+  g += fmt::format(
+      "set multiplot layout 1,2 title {}\n",
+      gpString(fmt::format("histogram of e²/σ² (bins of {}) against the χ²(1) density", kChi2BinWidth)));
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
     g += fmt::format("set title '{} jaw'\nset xlabel 'e²/σ²'\nset ylabel 'density'\n", kJawName[j]);
-    std::string plot = "plot x > 0 ? exp(-x/2)/sqrt(2*pi*x) : NaN with lines lw 3 lc rgb 'black' title 'χ²(1)'";
+    std::string plot =
+        "plot x > 0 ? exp(-x/2)/sqrt(2*pi*x) : NaN with lines lw 3 lc rgb 'black' title 'χ²(1)'";
     for (std::size_t s = 0; s < series.size(); ++s) {
       if (r.series[s][j].chi2_count == 0) continue;  // no σ (or no truth): nothing to draw
       plot += fmt::format(
           ", \\\n  'chi2_hist.csv' every ::0::{} using (column('bin_lo')+{}/2):(column('{}_{}_share')/{}) "
           "with histeps lw 2 lc {} title '{}'",
-          kChi2Bins - 1, kChi2BinWidth, series[s].label, kJawSuffix[j], kChi2BinWidth, s + 1, series[s].label);
+          kChi2Bins - 1, kChi2BinWidth, series[s].label, kJawSuffix[j], kChi2BinWidth, s + 1,
+          series[s].label);
     }
     g += plot + "\n";
   }
@@ -228,14 +236,15 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
 
 }  // namespace
 
-std::vector<bool> zeroForceCycles(const std::vector<double>& truth_n, std::size_t min_cycles) {
+std::vector<bool> zeroForceCycles(const std::vector<double>& truth_n, std::size_t min_cycles,
+                                  double threshold_n) {
   std::vector<bool> zero(truth_n.size(), false);
   std::size_t begin = 0;
   for (std::size_t k = 0; k <= truth_n.size(); ++k) {
-    const bool in = k < truth_n.size() && std::isfinite(truth_n[k]) && std::abs(truth_n[k]) <= kZeroForceN;
+    const bool in = k < truth_n.size() && std::isfinite(truth_n[k]) && std::abs(truth_n[k]) <= threshold_n;
     if (in) continue;
-    if (k - begin >= std::max<std::size_t>(min_cycles, 1)) std::fill(zero.begin() + static_cast<long>(begin),
-                                                                     zero.begin() + static_cast<long>(k), true);
+    if (k - begin >= std::max<std::size_t>(min_cycles, 1))
+      std::fill(zero.begin() + static_cast<long>(begin), zero.begin() + static_cast<long>(k), true);
     begin = k + 1;
   }
   return zero;
@@ -256,7 +265,7 @@ Report buildReport(const ReportCycles& c, const std::vector<ReportSeries>& serie
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
     std::vector<double> t(n);
     for (std::size_t k = 0; k < n; ++k) t[k] = c.truth_n[k][j];
-    r.zero[j] = zeroForceCycles(t, min_cycles);
+    r.zero[j] = zeroForceCycles(t, min_cycles, c.zero_force_n);
     std::vector<double> sensor;
     for (std::size_t k = 0; k < n; ++k) {
       if (!r.zero[j][k]) continue;
@@ -274,7 +283,7 @@ Report buildReport(const ReportCycles& c, const std::vector<ReportSeries>& serie
       if (!s.present[k]) continue;
       outputs.push_back(s.rows[k]);
       placed.push_back(std::isfinite(c.truth_n[k][0]) || std::isfinite(c.truth_n[k][1]) ? static_cast<long>(k)
-                                                                                         : -1);
+                                                                                        : -1);
     }
     const Evaluation e = evaluatePlaced(outputs, placed, truth);
     for (std::size_t j = 0; j < drv::kJawCount; ++j) {
@@ -337,13 +346,13 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
                             figureScript(c, series, r)));
     writeOrThrow(f, f.commit());
   }
-  const std::string run = "cd " + shellQuote(dir) + " && gnuplot figures/figures.gp >figures/gnuplot.log 2>&1";
+  const std::string run =
+      "cd " + shellQuote(dir) + " && gnuplot figures/figures.gp >figures/gnuplot.log 2>&1";
   const int rc = std::system(run.c_str());
   if (rc != 0) {
-    figures_error =
-        WIFEXITED(rc) && WEXITSTATUS(rc) == 127
-            ? std::string("gnuplot not found (install gnuplot-nox: tools/install-deps --runtime)")
-            : "gnuplot failed (" + dir + "/figures/gnuplot.log)";
+    figures_error = WIFEXITED(rc) && WEXITSTATUS(rc) == 127
+                        ? std::string("gnuplot not found (install gnuplot-nox: tools/install-deps --runtime)")
+                        : "gnuplot failed (" + dir + "/figures/gnuplot.log)";
   }
 
   // summary.json
@@ -355,16 +364,19 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
   j += ctx.capture_path.empty()
            ? std::string("  \"capture\": null,\n")
            : fmt::format("  \"capture\": {{\"path\": {}, \"sha256\": {}, \"alignment\": {}}},\n",
-                         jsonString(ctx.capture_path), jsonString(ctx.capture_sha256), jsonString(ctx.alignment));
+                         jsonString(ctx.capture_path), jsonString(ctx.capture_sha256),
+                         jsonString(ctx.alignment));
   j += fmt::format("  \"cycles\": {},\n  \"duration_s\": {},\n  \"period_s\": {},\n", n, num(duration_s),
                    num(c.period_s));
   j += fmt::format(
-      "  \"zero_force\": {{\"threshold_n\": {}, \"min_run_s\": {}, \"cycles\": {{\"left\": {}, \"right\": {}}}, "
+      "  \"zero_force\": {{\"threshold_n\": {}, \"min_run_s\": {}, \"cycles\": {{\"left\": {}, \"right\": "
+      "{}}}, "
       "\"sensor\": {{\"left\": {}, \"right\": {}}}}},\n",
-      num(kZeroForceN), num(kZeroForceMinS), r.zero_cycles[0], r.zero_cycles[1], statsJson(r.zero_sensor[0]),
-      statsJson(r.zero_sensor[1]));
+      num(c.zero_force_n), num(kZeroForceMinS), r.zero_cycles[0], r.zero_cycles[1],
+      statsJson(r.zero_sensor[0]), statsJson(r.zero_sensor[1]));
   j += fmt::format(
-      "  \"chi2\": {{\"bin_width\": {}, \"hist_max\": {}, \"distance\": \"total variation distance between the "
+      "  \"chi2\": {{\"bin_width\": {}, \"hist_max\": {}, \"distance\": \"total variation distance between "
+      "the "
       "e2/sigma2 histogram and chi2(1) on the bins (0 = identical, 1 = disjoint)\"}},\n",
       num(kChi2BinWidth), num(kChi2HistMax));
   j += "  \"flags\": [";
@@ -373,11 +385,12 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
   j += "],\n  \"estimators\": [\n";
   for (std::size_t s = 0; s < series.size(); ++s) {
     const ReportSeries& S = series[s];
-    j += fmt::format("    {{\"label\": {}, \"kind\": {}, \"source\": {}, \"model\": {},\n     \"jaws\": {{",
-                     jsonString(S.label), jsonString(est::toString(S.kind)), jsonString(S.source),
-                     S.model_path.empty() ? std::string("null")
-                                          : fmt::format("{{\"path\": {}, \"sha256\": {}}}", jsonString(S.model_path),
-                                                        jsonString(S.model_sha256)));
+    j +=
+        fmt::format("    {{\"label\": {}, \"kind\": {}, \"source\": {}, \"model\": {},\n     \"jaws\": {{",
+                    jsonString(S.label), jsonString(est::toString(S.kind)), jsonString(S.source),
+                    S.model_path.empty() ? std::string("null")
+                                         : fmt::format("{{\"path\": {}, \"sha256\": {}}}",
+                                                       jsonString(S.model_path), jsonString(S.model_sha256)));
     for (std::size_t jaw = 0; jaw < drv::kJawCount; ++jaw) {
       const JawReport& x = r.series[s][jaw];
       const JawErrorStats& e = x.error;
@@ -386,8 +399,10 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
       };
       const bool scored = e.valid > 0;
       j += fmt::format(
-          "{}\n      {}: {{\"outputs\": {}, \"valid\": {}, \"invalid\": {}, \"no_truth\": {}, \"stale_share\": {}, "
-          "\"ood_share\": {},\n        \"error\": {{\"mean_n\": {}, \"sd_n\": {}, \"p99_n\": {}, \"max_n\": {}, "
+          "{}\n      {}: {{\"outputs\": {}, \"valid\": {}, \"invalid\": {}, \"no_truth\": {}, "
+          "\"stale_share\": {}, "
+          "\"ood_share\": {},\n        \"error\": {{\"mean_n\": {}, \"sd_n\": {}, \"p99_n\": {}, \"max_n\": "
+          "{}, "
           "\"rmse_n\": {}, \"within_3sigma\": {}}},\n        \"zero_force\": {},\n        \"chi2\": "
           "{{\"count\": {}, \"mean\": {}, \"distance\": {}}}}}",
           jaw > 0 ? "," : "", jsonString(kJawName[jaw]), x.outputs, e.valid, e.invalid, e.no_truth,
@@ -410,11 +425,12 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
   // report.md
   std::string m = "# gripforce evaluation report\n\n";
   m += fmt::format("Command: `{}`\n\n", ctx.command);
-  m += fmt::format("- log: `{}` (SHA-256 `{}`): {} cycles, {:.3f} s at {:.0f} Hz\n", ctx.log_path, ctx.log_sha256,
-                   n, duration_s, 1.0 / c.period_s);
+  m += fmt::format("- log: `{}` (SHA-256 `{}`): {} cycles, {:.3f} s at {:.0f} Hz\n", ctx.log_path,
+                   ctx.log_sha256, n, duration_s, 1.0 / c.period_s);
   m += fmt::format("- truth: {}\n", ctx.truth_source);
   if (!ctx.capture_path.empty()) {
-    m += fmt::format("- capture: `{}` (SHA-256 `{}`): {}\n", ctx.capture_path, ctx.capture_sha256, ctx.alignment);
+    m += fmt::format("- capture: `{}` (SHA-256 `{}`): {}\n", ctx.capture_path, ctx.capture_sha256,
+                     ctx.alignment);
   }
   m += "\n| estimator | kind | source | model | model SHA-256 |\n|---|---|---|---|---|\n";
   for (const ReportSeries& S : series) {
@@ -426,21 +442,30 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
       "\n## Table I: zero grip force\n\nOn the zero-force cycles: runs of at least {} s where |truth| ≤ {} N "
       "(left {} cycles, right {}). Statistics of |estimate| over the valid outputs there, and of the force "
       "sensor's own |reading| (the log's sensor frames) [N].\n\n",
-      kZeroForceMinS, kZeroForceN, r.zero_cycles[0], r.zero_cycles[1]);
+      kZeroForceMinS, c.zero_force_n, r.zero_cycles[0], r.zero_cycles[1]);
+  if (r.zero_cycles[0] + r.zero_cycles[1] == 0) {
+    m += fmt::format(
+        "No zero-force run: the truth never stays within {} N for {} s. With a measured truth (sensor "
+        "noise), "
+        "give a threshold above the sensor's noise (--zero-force-n).\n\n",
+        c.zero_force_n, kZeroForceMinS);
+  }
   m += "| estimator | jaw | cycles | mean | SD | p99 | max |\n|---|---|--:|--:|--:|--:|--:|\n";
   for (std::size_t jaw = 0; jaw < drv::kJawCount; ++jaw) {
     const AbsStats& a = r.zero_sensor[jaw];
-    m += fmt::format("| sensor | {} | {} | {} | {} | {} | {} |\n", kJawName[jaw], a.count, cell(a.mean, a.count),
-                     cell(a.sd, a.count), cell(a.p99, a.count), cell(a.max, a.count));
+    m += fmt::format("| sensor | {} | {} | {} | {} | {} | {} |\n", kJawName[jaw], a.count,
+                     cell(a.mean, a.count), cell(a.sd, a.count), cell(a.p99, a.count), cell(a.max, a.count));
   }
   for (std::size_t s = 0; s < series.size(); ++s) {
     for (std::size_t jaw = 0; jaw < drv::kJawCount; ++jaw) {
       const AbsStats& a = r.series[s][jaw].zero_estimate;
-      m += fmt::format("| {} | {} | {} | {} | {} | {} | {} |\n", series[s].label, kJawName[jaw], a.count,
-                       cell(a.mean, a.count), cell(a.sd, a.count), cell(a.p99, a.count), cell(a.max, a.count));
+      m +=
+          fmt::format("| {} | {} | {} | {} | {} | {} | {} |\n", series[s].label, kJawName[jaw], a.count,
+                      cell(a.mean, a.count), cell(a.sd, a.count), cell(a.p99, a.count), cell(a.max, a.count));
     }
   }
-  m += "\n## Table II: estimation error\n\nStatistics of |estimate − truth| over the valid outputs with a truth "
+  m += "\n## Table II: estimation error\n\nStatistics of |estimate − truth| over the valid outputs with a "
+       "truth "
        "[N]; ±3σ: share of those with |error| ≤ 3σ; stale, OOD: share of all outputs flagged so.\n\n";
   m += "| estimator | jaw | valid | invalid | mean | SD | p99 | max | RMSE | ±3σ | stale | OOD |\n"
        "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|\n";
@@ -456,10 +481,14 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
     }
   }
   m += fmt::format(
-      "\n## Table III: χ² calibration\n\nTotal variation distance between the histogram of e²/σ² (e = estimate − "
-      "truth, σ the output's 1-σ; bins of {} over [0, {}) and one above) and the χ²(1) probability of each bin: 0 "
-      "when the errors are distributed as the σ says, 1 when disjoint. The seed (RA-L 2017, Table III) reports "
-      "\"the numerical difference\" without defining it; this is the definition used here. Mean e²/σ² is 1 when "
+      "\n## Table III: χ² calibration\n\nTotal variation distance between the histogram of e²/σ² (e = "
+      "estimate − "
+      "truth, σ the output's 1-σ; bins of {} over [0, {}) and one above) and the χ²(1) probability of each "
+      "bin: 0 "
+      "when the errors are distributed as the σ says, 1 when disjoint. The seed (RA-L 2017, Table III) "
+      "reports "
+      "\"the numerical difference\" without defining it; this is the definition used here. Mean e²/σ² is 1 "
+      "when "
       "calibrated (< 1: σ too large).\n\n",
       kChi2BinWidth, kChi2HistMax);
   m += "| estimator | left | right | mean e²/σ² left | mean e²/σ² right |\n|---|--:|--:|--:|--:|\n";
@@ -469,21 +498,25 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
     const auto d = [](const JawReport& x, double v) {
       return x.chi2_count > 0 ? fmt::format("{:.3f}", v) : std::string("– (no σ)");
     };
-    m += fmt::format("| {} | {} | {} | {} | {} |\n", series[s].label, d(a, a.chi2_distance), d(b, b.chi2_distance),
-                     d(a, a.chi2_mean), d(b, b.chi2_mean));
+    m += fmt::format("| {} | {} | {} | {} | {} |\n", series[s].label, d(a, a.chi2_distance),
+                     d(b, b.chi2_distance), d(a, a.chi2_mean), d(b, b.chi2_mean));
   }
   m += "\n## Figures\n\n";
   if (!figures_error.empty()) {
     m += fmt::format("Not drawn: {}. The script is figures/figures.gp.\n", figures_error);
   } else {
-    for (const ReportSeries& S : series) m += fmt::format("![{0}: estimate, ±3σ and truth](figures/force_{0}.png)\n\n", S.label);
+    for (const ReportSeries& S : series)
+      m += fmt::format("![{0}: estimate, ±3σ and truth](figures/force_{0}.png)\n\n", S.label);
     m += "![error against the true force](figures/error_vs_force.png)\n\n";
     m += "![e²/σ² histogram against χ²(1)](figures/chi2.png)\n";
   }
-  m += "\n## Files\n\n- `predictions.csv`: one row per cycle (cycle index from 0, time from the log's first frame "
+  m += "\n## Files\n\n- `predictions.csv`: one row per cycle (cycle index from 0, time from the log's first "
+       "frame "
        "[s], sequence number, the estimators' inputs q_m [rad] and τ [N·m] of motors 0..3, truth and sensor "
-       "[N]; per estimator and jaw the force, σ [N] and one 0/1 column per flag). Empty cells: no value (a stale "
-       "cycle has no input, a capture may miss cycles, σ unknown).\n- `chi2_hist.csv`: the Table III histograms "
+       "[N]; per estimator and jaw the force, σ [N] and one 0/1 column per flag). Empty cells: no value (a "
+       "stale "
+       "cycle has no input, a capture may miss cycles, σ unknown).\n- `chi2_hist.csv`: the Table III "
+       "histograms "
        "(share per bin) beside χ²(1).\n- `summary.json`: everything above, machine-readable.\n"
        "- `figures/figures.gp`: the gnuplot script that drew the figures.\n";
   drv::OutputFile f;
