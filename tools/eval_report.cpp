@@ -176,7 +176,7 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
         g += fmt::format(
             "set title {}\n",
             gpString(fmt::format("{} jaw, {}", kJawName[j],
-                                 whole ? (every > 1 ? fmt::format("whole run (every {}th cycle)", every)
+                                 whole ? (every > 1 ? fmt::format("whole run (one cycle in {})", every)
                                                     : std::string("whole run"))
                                        : fmt::format("{:.1f} s to {:.1f} s", w0, w1))));
         g += "set xlabel 'time from the start [s]'\nset ylabel 'grip force [N]'\n";
