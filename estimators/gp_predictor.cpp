@@ -167,6 +167,17 @@ std::vector<GpVector> checkPoints(const GpJawModel& m, const GpVector& lo, const
 /// Exact standardised latent variances σ_f² − |L⁻¹k*|² at scaled points zq (one per column of a D×M
 /// matrix): k* by the portable row kernel, then one blocked triangular solve for all M right-hand sides
 /// (Eigen's TRSM, N²M/2 flops).
+/// The raw points as columns of the scaled inputs z (d × points), as exactVariances takes them.
+Eigen::MatrixXd scaledColumns(const std::vector<GpVector>& pts, std::size_t d, const GpVector& shift,
+                              const GpVector& scale) {
+  Eigen::MatrixXd zq(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(pts.size()));
+  for (std::size_t p = 0; p < pts.size(); ++p)
+    for (std::size_t c = 0; c < d; ++c)
+      zq(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(p)) =
+          scaledInput(pts[p][c], shift[c], scale[c]);
+  return zq;
+}
+
 Eigen::VectorXd exactVariances(const Eigen::MatrixXd& l, const std::vector<double>& z, std::size_t np,
                                std::size_t d, double sf2, const Eigen::MatrixXd& zq) {
   const Eigen::Index n = l.rows();
@@ -317,11 +328,7 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
     // Empirical check of the bound at 32 training inputs and 32 random box points (seeded by the model)
     // against the exact variance of one blocked triangular solve: 64·N²/2 flops, O(N²), load only.
     const std::vector<GpVector> pts = checkPoints(m, lo_, hi_, 32, 32);
-    Eigen::MatrixXd zq(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(pts.size()));
-    for (std::size_t p = 0; p < pts.size(); ++p)
-      for (std::size_t c = 0; c < d; ++c)
-        zq(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(p)) =
-            scaledInput(pts[p][c], shift_[c], scale_[c]);
+    const Eigen::MatrixXd zq = scaledColumns(pts, d, shift_, scale_);
     const Eigen::VectorXd var_exact = exactVariances(lf, z_, np, d, sf2_, zq);
     n_ = n;
     for (std::size_t p = 0; p < pts.size(); ++p) {
@@ -376,11 +383,7 @@ bool GpJawPredictor::buildGrid(const GpJawModel& m, std::string& error) {
   }
   // The check set: 32 training inputs and 512 random box points, exact by one blocked triangular solve.
   const std::vector<GpVector> pts = checkPoints(m, lo_, hi_, 32, 512);
-  Eigen::MatrixXd zq(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(pts.size()));
-  for (std::size_t p = 0; p < pts.size(); ++p)
-    for (std::size_t c = 0; c < d; ++c)
-      zq(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(p)) =
-          scaledInput(pts[p][c], shift_[c], scale_[c]);
+  const Eigen::MatrixXd zq = scaledColumns(pts, d, shift_, scale_);
   const Eigen::VectorXd var_check = exactVariances(lf, z_, np_, d, sf2_, zq);
   const double tol_n = kGridSigmaTolerance * std::sqrt(sn2_) * y_scale_n_;
   auto sigmaN = [&](double var) { return y_scale_n_ * std::sqrt(std::clamp(var, 0.0, sf2_) + sn2_); };
