@@ -164,3 +164,7 @@ add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimator
 set_tests_properties(eval_estimators PROPERTIES LABELS eval TIMEOUT 120)
 add_test(NAME eval_report_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_report_cli_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(eval_report_cli PROPERTIES LABELS eval TIMEOUT 180)
+# tools/reproduce --quick: the results page's structure and numbers (the real section with ../shared's data)
+add_test(NAME reproduce COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/reproduce_test.sh $<TARGET_FILE:gripforce>
+                                ${CMAKE_SOURCE_DIR} ${GRIPFORCE_SHARED_DIR})
+set_tests_properties(reproduce PROPERTIES LABELS eval TIMEOUT 600)

@@ -36,7 +36,7 @@ s = json.load(open(sys.argv[1]))
 model_sha = hashlib.sha256(open(sys.argv[2], 'rb').read()).hexdigest()
 cycles = int(sys.argv[3])
 assert s['cycles'] == cycles, s['cycles']
-assert len(s['log']['sha256']) == 64 and 'eval' in s['command'] and '--out' in s['command']
+assert len(s['logs']) == 1 and len(s['logs'][0]['sha256']) == 64 and s['logs'][0]['cycles'] == cycles and 'eval' in s['command'] and '--out' in s['command']
 assert s['capture'] is None
 assert s['flags'] == ['valid', 'stale', 'ood', 'clamped', 'degraded', 'overrun', 'inconsistent'], s['flags']
 labels = [e['label'] for e in s['estimators']]
@@ -60,7 +60,7 @@ EOF
 fi
 # predictions.csv: one row per cycle, consecutive cycle indices, the named columns.
 header=$(head -n 1 "$work/r/predictions.csv")
-for col in cycle time_s seq q_m2_rad tau_m3_nm truth_l_n sensor_r_n gp2_force_l_n gp2_sigma_l_n gp2_valid_l \
+for col in cycle log time_s seq q_m2_rad tau_m3_nm truth_l_n sensor_r_n gp2_force_l_n gp2_sigma_l_n gp2_valid_l \
   gp2_stale_r gp2_ood_l gp3ukf_degraded_r dynamic_ukf_force_r_n dynamic_ukf_inconsistent_r; do
   echo "$header" | tr , '\n' | grep -qx "$col" || { echo "FAIL: predictions.csv has no column $col"; fail=1; }
 done
@@ -158,5 +158,40 @@ for jaw in ("left", "right"):
     print(jaw, j["valid"], "%.3f" % j["error"]["mean_n"], "%.3f" % j["error"]["max_n"])' "$work/c/summary.json")
   [ "$table" = "$in_report" ] || { echo "FAIL: capture table $table, report $in_report"; fail=1; }
 fi
+# Several logs pooled: every table over all their cycles together, equal to the two single-log reports
+# combined (counts add, the mean is the weighted mean, the max the larger), zero-force runs kept per log.
+"$gripforce" sim --duration-s 2 --seed 3 -o "$work/test2.log" >/dev/null
+for l in test test2; do
+  "$gripforce" eval "$work/$l.log" --estimator gp2 -m "$work/gp2.gpm" --out "$work/one_$l" >/dev/null 2>&1 ||
+    { echo "FAIL: eval $l.log --out"; fail=1; }
+done
+if ! "$gripforce" eval "$work/test.log" "$work/test2.log" --estimator gp2 -m "$work/gp2.gpm" \
+  --out "$work/pooled" >/dev/null 2>&1; then
+  echo "FAIL: eval of two logs pooled"; fail=1
+elif ! "$py" - "$work/pooled" "$work/one_test" "$work/one_test2" <<'EOF'; then
+import csv, json, sys
+p, a, b = (json.load(open(d + "/summary.json")) for d in sys.argv[1:4])
+assert [l["path"].split("/")[-1] for l in p["logs"]] == ["test.log", "test2.log"], p["logs"]
+assert [l["cycles"] for l in p["logs"]] == [a["cycles"], b["cycles"]] and p["cycles"] == a["cycles"] + b["cycles"]
+for jaw in ("left", "right"):
+    x, y, z = (s["estimators"][0]["jaws"][jaw] for s in (p, a, b))
+    assert x["valid"] == y["valid"] + z["valid"], jaw
+    mean = (y["error"]["mean_n"] * y["valid"] + z["error"]["mean_n"] * z["valid"]) / x["valid"]
+    assert abs(x["error"]["mean_n"] - mean) < 1e-4, (jaw, x["error"]["mean_n"], mean)
+    assert x["error"]["max_n"] == max(y["error"]["max_n"], z["error"]["max_n"]), jaw
+    assert p["zero_force"]["cycles"][jaw] == a["zero_force"]["cycles"][jaw] + b["zero_force"]["cycles"][jaw]
+rows = list(csv.DictReader(open(sys.argv[1] + "/predictions.csv")))
+logs = [int(r["log"]) for r in rows]
+assert logs == [0] * a["cycles"] + [1] * b["cycles"]
+t = [float(r["time_s"]) for r in rows]
+assert all(t1 > t0 for t0, t1 in zip(t, t[1:])), "one timeline"
+EOF
+  echo "FAIL: pooled report is not the two single-log reports combined"; fail=1
+fi
+refused "one log twice" "are the same log" "$work/test.log" "$work/../$(basename "$work")/test.log" \
+  -m "$work/gp2.gpm"
+refused "--forces with several logs" "takes one LOG" "$work/test.log" "$work/test2.log" -m "$work/gp2.gpm" \
+  --forces "$work/forces.log"
+
 [ $fail -eq 0 ] && echo "eval report: structure, tables, predictions, figures, capture and refusals checked"
 exit $fail

@@ -441,7 +441,12 @@ TEST(Loop, steadyCycleCostsAtMostFourSystemCallsAndTwoClockReads) {
       static_cast<double>(clock_reads) / static_cast<double>(cycles), kinds.c_str());
   ASSERT_EQ(cycles, kSteady);
   EXPECT_LE(syscalls, 4 * cycles) << "goal: at most 4 system calls per steady cycle";
-  EXPECT_LE(clock_reads, 2 * cycles) << "goal: at most 2 clock reads per steady cycle";
+  // A wake-up that completes no cycle (a heartbeat while the sender waits, the wait strace interrupts when it
+  // attaches) reads the clock once: 2 per cycle plus 1 per such wake-up.
+  ASSERT_GE(wakeups, cycles);
+  const std::uint64_t idle_wakeups = wakeups - cycles;
+  EXPECT_LE(idle_wakeups, cycles / 100) << "at most 1 % of the wake-ups complete no cycle";
+  EXPECT_LE(clock_reads, 2 * cycles + idle_wakeups) << "goal: at most 2 clock reads per steady cycle";
   // strace sees what the loop counted, give or take the wait in progress at attach and detach and the
   // publish that follows each count.
   for (const char* counted : {"epoll_pwait2", "recvmmsg", "sendmmsg", "getsockopt", "read", "getrusage",

@@ -28,7 +28,7 @@ namespace gripforce::cli {
 namespace {
 
 struct EvalOptions {
-  std::string log;
+  std::vector<std::string> logs;
   std::vector<std::string> models;
   std::string config;
   std::string estimator = "auto";
@@ -39,6 +39,7 @@ struct EvalOptions {
   std::string write_csv;
   std::string out;
   bool force = false;
+  bool no_figures = false;
   double zero_force_n = kZeroForceN;
 };
 
@@ -141,13 +142,57 @@ void prepareOutDir(const std::string& dir, bool force, bool create) {
   if (ec) throw std::runtime_error("--out " + dir + ": " + ec.message());
 }
 
+/// One test log, read, with its truth.
+struct LogInput {
+  std::string path;
+  std::vector<drv::CandumpRecord> records;
+  std::vector<TruthRow> truth;
+  std::string truth_csv;     ///< the truth CSV read, or empty: the force-sensor frames
+  std::string truth_source;  ///< what the truth is, for the report
+};
+
+/// The truth of `in`: --truth, LOG.truth.csv, or the log's force-sensor frames. 0, or the exit code after
+/// saying why there is none: without truth there is nothing to score, whatever the estimator.
+int readLogTruth(const EvalOptions& o, const daemon::DaemonConfig& config, LogInput& in) {
+  in.truth_csv = o.truth;
+  if (in.truth_csv.empty() && !o.sensor_truth && std::filesystem::exists(in.path + ".truth.csv"))
+    in.truth_csv = in.path + ".truth.csv";
+  if (!in.truth_csv.empty()) {
+    in.truth = readTruthCsv(in.truth_csv);
+    if (in.truth.empty()) {
+      std::fprintf(stderr, "eval: %s: no rows: nothing to score against\n", in.truth_csv.c_str());
+      return kExitBadInput;
+    }
+    in.truth_source = in.truth_csv +
+                      " (the recording's truth CSV: noise-free if simulated, a reference sensor if "
+                      "imported)";
+    return 0;
+  }
+  in.truth = truthFromSensorFrames(in.records, config.protocol);
+  if (in.truth.empty()) {
+    std::fprintf(stderr,
+                 "eval: %s has no force-sensor frames (ID 0x%X) and no truth CSV (%s.truth.csv): nothing to "
+                 "score against; record with the instrumented gripper on the bus (candump filter "
+                 "%X:7FF, docs/robot.md), or pass --truth CSV\n",
+                 in.path.c_str(), config.protocol.sensor_id, in.path.c_str(), config.protocol.sensor_id);
+    return kExitBadInput;
+  }
+  in.truth_source = fmt::format("the force-sensor frames (0x{:X}) of {} (measured, with sensor noise)",
+                                config.protocol.sensor_id, in.path);
+  return 0;
+}
+
 std::string digest(const std::string& path) { return path.empty() ? std::string() : toHex(sha256File(path)); }
 
 int runEval(const EvalOptions& o) {
   // Refused before the replay, not after: a target that cannot be replaced, an input as output, or both
   // outputs on standard output.
   // LOG.truth.csv counts as an input whether or not it is read: it belongs to the recording.
-  std::vector<std::string> inputs = {o.log, o.log + ".truth.csv", o.config, o.forces, o.truth};
+  std::vector<std::string> inputs = {o.config, o.forces, o.truth};
+  for (const std::string& log : o.logs) {
+    inputs.push_back(log);
+    inputs.push_back(log + ".truth.csv");
+  }
   inputs.insert(inputs.end(), o.models.begin(), o.models.end());
   for (const std::string& path : {o.write_forces, o.write_csv}) {
     if (path.empty()) continue;
@@ -163,37 +208,55 @@ int runEval(const EvalOptions& o) {
   FILE* const report = forces_to_stdout || csv_to_stdout ? stderr : stdout;
   daemon::DaemonConfig config;
   if (!o.config.empty()) config = daemon::loadDaemonConfig(o.config);
-  const std::vector<drv::CandumpRecord> records = drv::readCandumpLog(o.log);
-
-  // The truth first: without it there is nothing to score, whatever the estimator.
-  std::vector<TruthRow> truth;
-  std::string truth_name = o.truth;
-  std::string truth_source;
-  if (truth_name.empty() && !o.sensor_truth && std::filesystem::exists(o.log + ".truth.csv")) {
-    truth_name = o.log + ".truth.csv";
+  if (o.logs.size() > 1) {
+    // One capture, one CSV, one truth file belong to one log.
+    for (const auto& [given, name] :
+         {std::pair{!o.forces.empty(), "--forces"}, std::pair{!o.truth.empty(), "--truth"},
+          std::pair{!o.write_forces.empty(), "--write-forces"},
+          std::pair{!o.write_csv.empty(), "--write-csv"}}) {
+      if (given) {
+        std::fprintf(stderr, "eval: %s takes one LOG (%zu given); several logs are scored pooled\n", name,
+                     o.logs.size());
+        return kExitBadInput;
+      }
+    }
   }
-  if (!truth_name.empty()) {
-    truth = readTruthCsv(truth_name);
-    if (truth.empty()) {
-      std::fprintf(stderr, "eval: %s: no rows: nothing to score against\n", truth_name.c_str());
-      return kExitBadInput;
+  for (std::size_t i = 0; i < o.logs.size(); ++i) {
+    for (std::size_t k = 0; k < i; ++k) {
+      std::error_code ec;
+      if (std::filesystem::equivalent(o.logs[i], o.logs[k], ec)) {
+        std::fprintf(stderr, "eval: %s and %s are the same log: pooled, it would count twice\n",
+                     o.logs[k].c_str(), o.logs[i].c_str());
+        return kExitBadInput;
+      }
     }
-    truth_source = truth_name +
-                   " (the recording's truth CSV: noise-free if simulated, a reference sensor if "
-                   "imported)";
-  } else {
-    truth = truthFromSensorFrames(records, config.protocol);
-    if (truth.empty()) {
-      std::fprintf(
-          stderr,
-          "eval: %s has no force-sensor frames (ID 0x%X) and no truth CSV (%s.truth.csv): nothing to "
-          "score against; record with the instrumented gripper on the bus (candump filter "
-          "%X:7FF, docs/robot.md), or pass --truth CSV\n",
-          o.log.c_str(), config.protocol.sensor_id, o.log.c_str(), config.protocol.sensor_id);
-      return kExitBadInput;
+  }
+  std::vector<LogInput> logs;
+  for (const std::string& path : o.logs) {
+    LogInput in;
+    in.path = path;
+    in.records = drv::readCandumpLog(path);
+    if (const int rc = readLogTruth(o, config, in); rc != 0) return rc;
+    logs.push_back(std::move(in));
+  }
+  std::string truth_source = logs.front().truth_source;
+  if (logs.size() > 1) {
+    const bool csv = !logs.front().truth_csv.empty();
+    for (const LogInput& in : logs) {
+      if (in.truth_csv.empty() != !csv) {
+        std::fprintf(stderr,
+                     "eval: %s's truth is %s, %s's is %s: pooled logs are scored against one kind of "
+                     "truth (--sensor-truth: the force-sensor frames of every log)\n",
+                     logs.front().path.c_str(), logs.front().truth_source.c_str(), in.path.c_str(),
+                     in.truth_source.c_str());
+        return kExitBadInput;
+      }
     }
-    truth_source = fmt::format("the force-sensor frames (0x{:X}) of {} (measured, with sensor noise)",
-                               config.protocol.sensor_id, o.log);
+    truth_source =
+        csv ? "each log's truth CSV (LOG.truth.csv: noise-free if simulated, a reference sensor if "
+              "imported)"
+            : fmt::format("each log's force-sensor frames (0x{:X}; measured, with sensor noise)",
+                          config.protocol.sensor_id);
   }
   std::fprintf(report, "truth: %s\n", truth_source.c_str());
 
@@ -245,34 +308,70 @@ int runEval(const EvalOptions& o) {
     }
   }
   const double period_us = static_cast<double>(config.loop.control_period_us);
-  std::vector<std::vector<EstimateRow>> offline;
+  // Every estimator over every log; the logs are then pooled into one sequence of cycles (each later log
+  // shifted to start one period after the previous one's last output) with their truth rows appended.
+  std::vector<std::vector<EstimateRow>> offline(plan.size());
   std::vector<CycleInputRow> cycle_inputs;
-  const bool progress = plan.size() > 1 || !o.out.empty();
-  for (std::size_t s = 0; s < plan.size(); ++s) {
-    const auto t0 = std::chrono::steady_clock::now();
-    if (progress) {
-      std::fprintf(stderr, "eval: [%zu/%zu] %s over %s ...\n", s + 1, plan.size(),
-                   est::toString(plan[s].kind), o.log.c_str());
+  std::vector<TruthRow> truth, sensor;
+  std::vector<long> placed, sensor_placed;
+  std::vector<std::size_t> log_begin;
+  std::int64_t shift_us = 0;
+  std::int64_t start_us = 0;  // the first log's first frame
+  const bool progress = plan.size() > 1 || logs.size() > 1 || !o.out.empty();
+  for (std::size_t i = 0; i < logs.size(); ++i) {
+    const LogInput& in = logs[i];
+    const std::string of = logs.size() > 1 ? fmt::format(" ({}/{})", i + 1, logs.size()) : std::string();
+    std::vector<std::vector<EstimateRow>> rows;
+    std::vector<CycleInputRow> log_inputs;
+    for (std::size_t s = 0; s < plan.size(); ++s) {
+      const auto t0 = std::chrono::steady_clock::now();
+      if (progress) {
+        std::fprintf(stderr, "eval: [%zu/%zu] %s over %s%s ...\n", s + 1, plan.size(),
+                     est::toString(plan[s].kind), in.path.c_str(), of.c_str());
+      }
+      estimators[s]->reset();  // each log from the estimator's initial state
+      rows.push_back(replayOffline(in.records, config, estimators[s].get(), s == 0 ? &log_inputs : nullptr));
+      if (progress) {
+        std::fprintf(stderr, "eval: [%zu/%zu] %s: %zu cycles in %.1f s\n", s + 1, plan.size(),
+                     est::toString(plan[s].kind), rows.back().size(),
+                     std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      }
+      if (rows.back().empty()) {
+        std::fprintf(stderr, "eval: %s has no motor cycles (IDs 0x%X..0x%X): nothing to estimate\n",
+                     in.path.c_str(), config.protocol.motor_base_id,
+                     config.protocol.motor_base_id + static_cast<std::uint32_t>(drv::kMotorCount) - 1);
+        return kExitBadInput;
+      }
+      // The cycles depend on the frames and their times only: every estimator sees the same ones.
+      bool same = rows.back().size() == rows.front().size();
+      for (std::size_t k = 0; same && k < rows.back().size(); ++k)
+        same = rows.back()[k].sequence == rows.front()[k].sequence;
+      if (!same) throw std::runtime_error("the offline replays of the estimators emitted different cycles");
     }
-    offline.push_back(replayOffline(records, config, estimators[s].get(), s == 0 ? &cycle_inputs : nullptr));
-    if (progress) {
-      std::fprintf(stderr, "eval: [%zu/%zu] %s: %zu cycles in %.1f s\n", s + 1, plan.size(),
-                   est::toString(plan[s].kind), offline.back().size(),
-                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    // Placed on this log's truth and sensor rows, then appended (indices into the pooled rows).
+    const std::vector<TruthRow> log_sensor = truthFromSensorFrames(in.records, config.protocol);
+    const std::vector<long> p = matchTruth(rows.front(), in.truth, period_us);
+    const std::vector<long> q = matchTruth(rows.front(), log_sensor, period_us);
+    const auto append = [](std::vector<long>& to, const std::vector<long>& from, std::size_t base) {
+      for (const long k : from) to.push_back(k >= 0 ? k + static_cast<long>(base) : -1);
+    };
+    append(placed, p, truth.size());
+    append(sensor_placed, q, sensor.size());
+    truth.insert(truth.end(), in.truth.begin(), in.truth.end());
+    sensor.insert(sensor.end(), log_sensor.begin(), log_sensor.end());
+    if (i > 0) {
+      shift_us =
+          offline.front().back().time_us + config.loop.control_period_us - rows.front().front().time_us;
     }
-    if (offline.back().empty()) {
-      std::fprintf(stderr, "eval: %s has no motor cycles (IDs 0x%X..0x%X): nothing to estimate\n",
-                   o.log.c_str(), config.protocol.motor_base_id,
-                   config.protocol.motor_base_id + static_cast<std::uint32_t>(drv::kMotorCount) - 1);
-      return kExitBadInput;
+    log_begin.push_back(offline.front().size());
+    cycle_inputs.insert(cycle_inputs.end(), log_inputs.begin(), log_inputs.end());
+    if (i == 0) start_us = in.records.front().frame.time_us;
+    std::vector<drv::CandumpRecord>().swap(logs[i].records);  // not needed any more: memory for the next log
+    for (std::size_t s = 0; s < plan.size(); ++s) {
+      for (EstimateRow& row : rows[s]) row.time_us += shift_us;
+      offline[s].insert(offline[s].end(), rows[s].begin(), rows[s].end());
     }
-    // The cycles depend on the frames and their times only: every estimator sees the same ones.
-    bool same = offline.back().size() == offline.front().size();
-    for (std::size_t k = 0; same && k < offline.back().size(); ++k)
-      same = offline.back()[k].sequence == offline.front()[k].sequence;
-    if (!same) throw std::runtime_error("the offline replays of the estimators emitted different cycles");
   }
-  const std::vector<long> placed = matchTruth(offline.front(), truth, period_us);
   const auto nothingScored = [&](const Evaluation& e, const char* what) {
     std::fprintf(
         stderr,
@@ -325,7 +424,7 @@ int runEval(const EvalOptions& o) {
     if (!a.error.empty()) {
       std::fflush(report);  // the capture line above, then why it is refused
       std::fprintf(stderr, "eval: %s not aligned to the offline %s replay of %s: %s\n", o.forces.c_str(),
-                   est::toString(kind), o.log.c_str(), a.error.c_str());
+                   est::toString(kind), o.logs[0].c_str(), a.error.c_str());
       return kExitBadInput;
     }
     std::uint64_t rows_placed = 0;
@@ -338,8 +437,8 @@ int runEval(const EvalOptions& o) {
         "{} runs placed, {} of {} rows (runs of < {} valid jaw outputs are left unmatched); {:.1f} % of {} "
         "valid "
         "jaw outputs agree within {:.3f} N (best rejected placement {:.1f} %); capture period {:.0f} us",
-        est::toString(kind), a.first_index, o.log, a.first_index, a.placed_segments, a.segments, rows_placed,
-        captured.size(), kAlignMinCompared,
+        est::toString(kind), a.first_index, o.logs[0], a.first_index, a.placed_segments, a.segments,
+        rows_placed, captured.size(), kAlignMinCompared,
         100.0 * static_cast<double>(a.agreeing) / static_cast<double>(a.compared), a.compared,
         kAlignToleranceN, 100.0 * a.runner_up, a.capture_period_us);
     std::fprintf(report, "%s\n", alignment.c_str());
@@ -357,7 +456,8 @@ int runEval(const EvalOptions& o) {
       const Evaluation e = evaluatePlaced(offline[s], placed, truth);
       if (e.jaw[0].valid + e.jaw[1].valid == 0) return nothingScored(e, est::toString(plan[s].kind));
       std::fprintf(report, "offline %s over %s: %zu output cycles\n", est::toString(plan[s].kind),
-                   o.log.c_str(), offline[s].size());
+                   logs.size() > 1 ? fmt::format("{} logs pooled", logs.size()).c_str() : o.logs[0].c_str(),
+                   offline[s].size());
       std::fprintf(report, "%s", formatEvaluation(e).c_str());
     }
     if (!o.write_csv.empty()) writeEstimateCsv(o.write_csv, offline.front(), placed, truth);
@@ -380,12 +480,11 @@ int runEval(const EvalOptions& o) {
   // The report: every offline series on the offline cycles, and the capture on the cycles it holds.
   ReportCycles cycles;
   const std::vector<EstimateRow>& ref = offline.front();
-  cycles.start_us = records.front().frame.time_us;
+  cycles.start_us = start_us;
+  cycles.log_begin = log_begin;
   cycles.period_s = period_us * 1e-6;
   cycles.zero_force_n = o.zero_force_n;
   cycles.inputs = cycle_inputs;
-  const std::vector<TruthRow> sensor = truthFromSensorFrames(records, config.protocol);
-  const std::vector<long> sensor_placed = matchTruth(ref, sensor, period_us);
   const double nan = std::numeric_limits<double>::quiet_NaN();
   for (std::size_t k = 0; k < ref.size(); ++k) {
     cycles.time_us.push_back(ref[k].time_us);
@@ -429,15 +528,20 @@ int runEval(const EvalOptions& o) {
     ctx.alignment = alignment;
   }
   ctx.command = invokedCommandLine();
-  ctx.log_path = o.log;
-  ctx.log_sha256 = digest(o.log);
+  for (std::size_t i = 0; i < logs.size(); ++i) {
+    const std::size_t end = i + 1 < log_begin.size() ? log_begin[i + 1] : cycles.time_us.size();
+    ctx.logs.push_back({logs[i].path, digest(logs[i].path), end - log_begin[i]});
+  }
   ctx.truth_source = truth_source;
+  ctx.figures = !o.no_figures;
   const Report r = buildReport(cycles, series);
   prepareOutDir(o.out, o.force, true);
   std::string figures_error;
-  std::fprintf(stderr, "eval: writing the report and drawing its figures into %s ...\n", o.out.c_str());
+  std::fprintf(stderr, "eval: writing the report%s into %s ...\n",
+               o.no_figures ? "" : " and drawing its figures", o.out.c_str());
   writeReport(o.out, ctx, cycles, series, r, figures_error);
-  if (!figures_error.empty()) std::fprintf(stderr, "eval: figures not drawn: %s\n", figures_error.c_str());
+  if (!figures_error.empty() && !o.no_figures)
+    std::fprintf(stderr, "eval: figures not drawn: %s\n", figures_error.c_str());
   std::fprintf(report, "report: %s/report.md (summary.json, predictions.csv, figures/)\n", o.out.c_str());
   return 0;
 }
@@ -453,7 +557,9 @@ void addEvalCommand(CLI::App& app) {
                                  "With --forces: scores the force\n"
                                  "frames gripforced wrote into a capture. Truth: LOG.truth.csv if present, "
                                  "else LOG's force-sensor frames.");
-  cmd->add_option("log", o->log, "Input recording (candump -l log with motor and force-sensor frames)")
+  cmd->add_option("log", o->logs,
+                  "Input recording (candump -l log with motor and force-sensor frames); several are scored "
+                  "pooled: every table over all their cycles together")
       ->required()
       ->check(CLI::ExistingFile);
   cmd->add_option("-m,--model", o->models,
@@ -476,6 +582,9 @@ void addEvalCommand(CLI::App& app) {
          "truth needs a value above the sensor's noise)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_flag("--no-figures", o->no_figures,
+                "With --out: the tables, predictions.csv and the gnuplot script, but no PNGs (faster on "
+                "long runs; gnuplot figures/figures.gp in DIR draws them later)");
   cmd->add_flag("--force", o->force,
                 "With --out: replace the report's files in a directory that is not empty");
   cmd->add_option(

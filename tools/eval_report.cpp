@@ -76,7 +76,7 @@ void writePredictions(const std::string& path, const ReportCycles& c,
                       const std::vector<ReportSeries>& series) {
   drv::OutputFile f;
   if (!f.open(path)) throw std::runtime_error(f.error());
-  std::string header = "cycle,time_s,seq";
+  std::string header = "cycle,log,time_s,seq";
   for (std::size_t m = 0; m < est::kMotors; ++m) header += fmt::format(",q_m{}_rad", m);
   for (std::size_t m = 0; m < est::kMotors; ++m) header += fmt::format(",tau_m{}_nm", m);
   header += ",truth_l_n,truth_r_n,sensor_l_n,sensor_r_n";
@@ -92,9 +92,11 @@ void writePredictions(const std::string& path, const ReportCycles& c,
     return std::isfinite(v) ? fmt::format(fmt::runtime(format), v) : std::string();
   };
   std::string line;
+  std::size_t log = 0;
   for (std::size_t k = 0; k < c.time_us.size(); ++k) {
-    line =
-        fmt::format("{},{:.6f},{}", k, static_cast<double>(c.time_us[k] - c.start_us) * 1e-6, c.sequence[k]);
+    while (log + 1 < c.log_begin.size() && k >= c.log_begin[log + 1]) ++log;
+    line = fmt::format("{},{},{:.6f},{}", k, log, static_cast<double>(c.time_us[k] - c.start_us) * 1e-6,
+                       c.sequence[k]);
     const CycleInputRow& in = c.inputs[k];
     for (std::size_t m = 0; m < est::kMotors; ++m)
       line += in.estimated ? fmt::format(",{:.9g}", in.input.position_rad[m]) : std::string(",");
@@ -142,8 +144,15 @@ void writeChi2Hist(const std::string& path, const std::vector<ReportSeries>& ser
   writeOrThrow(f, f.commit());
 }
 
-// The gnuplot script of the figures; run in `dir`.
-std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>& series, const Report& r) {
+// What the figures show: a window at full rate and the whole run decimated.
+struct FigureView {
+  double w0_s = 0.0, w1_s = 0.0;                 ///< the window [s from the start]
+  std::size_t every = 1;                         ///< whole run and error plot: one cycle in this many
+  std::array<bool, drv::kJawCount> has_truth{};  ///< a jaw without any truth (a bench with one sensor)
+};
+
+FigureView figureView(const ReportCycles& c) {
+  FigureView v;
   const std::size_t n = c.time_us.size();
   const double end_s = n > 0 ? static_cast<double>(c.time_us.back() - c.start_us) * 1e-6 : 0.0;
   // The window: 5 s from 1 s before the first grip (|truth| > 0.5 N on either jaw), inside the run.
@@ -155,9 +164,58 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
       break;
     }
   }
-  const double w0 = std::max(0.0, std::min(first_grip_s - 1.0, end_s - kWindowS));
-  const double w1 = std::min(end_s, w0 + kWindowS);
-  const std::size_t every = std::max<std::size_t>(1, n / 4000);  // whole run: ≤ ~4000 points per curve
+  v.w0_s = std::max(0.0, std::min(first_grip_s - 1.0, end_s - kWindowS));
+  v.w1_s = std::min(end_s, v.w0_s + kWindowS);
+  v.every = std::max<std::size_t>(1, n / 4000);  // ≤ ~4000 points per curve
+  for (std::size_t j = 0; j < drv::kJawCount; ++j)
+    for (std::size_t k = 0; k < n && !v.has_truth[j]; ++k) v.has_truth[j] = std::isfinite(c.truth_n[k][j]);
+  return v;
+}
+
+// The figures' data: figures/window.csv (the window's cycles) and figures/whole.csv (one cycle in `every`),
+// with predictions.csv's column names for what gnuplot draws. gnuplot reads a file once per curve: from
+// these small files rather than predictions.csv, a long pooled run draws in seconds.
+void writeFigureData(const std::string& dir, const ReportCycles& c, const std::vector<ReportSeries>& series,
+                     const FigureView& v) {
+  std::string header = "time_s,truth_l_n,truth_r_n";
+  for (const ReportSeries& s : series)
+    for (std::size_t j = 0; j < drv::kJawCount; ++j)
+      header += fmt::format(",{0}_force_{1}_n,{0}_sigma_{1}_n,{0}_valid_{1}", s.label, kJawSuffix[j]);
+  for (const bool whole : {false, true}) {
+    drv::OutputFile f;
+    if (!f.open(dir + (whole ? "/figures/whole.csv" : "/figures/window.csv")))
+      throw std::runtime_error(f.error());
+    writeOrThrow(f, f.write(header + "\n"));
+    std::string line;
+    for (std::size_t k = 0; k < c.time_us.size(); ++k) {
+      const double t_s = static_cast<double>(c.time_us[k] - c.start_us) * 1e-6;
+      if (whole ? k % v.every != 0 : (t_s < v.w0_s || t_s > v.w1_s)) continue;
+      line = fmt::format("{:.6f}", t_s);
+      for (std::size_t j = 0; j < drv::kJawCount; ++j)
+        line += std::isfinite(c.truth_n[k][j]) ? fmt::format(",{:.6f}", c.truth_n[k][j]) : std::string(",");
+      for (const ReportSeries& s : series) {
+        for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+          if (!s.present[k]) {
+            line += ",,,";
+            continue;
+          }
+          const drv::ForceEstimate& fe = s.rows[k].jaw[j];
+          line += fmt::format(",{:.3f},{},{}", fe.force_n,
+                              fe.sigma_n >= 0.0 ? fmt::format("{:.3f}", fe.sigma_n) : "",
+                              (fe.flags & est::est_flags::kValid) != 0 ? 1 : 0);
+        }
+      }
+      writeOrThrow(f, f.write(line + "\n"));
+    }
+    writeOrThrow(f, f.commit());
+  }
+}
+
+// The gnuplot script of the figures; run in `dir`.
+std::string figureScript(const std::vector<ReportSeries>& series, const Report& r, const FigureView& v) {
+  const double w0 = v.w0_s, w1 = v.w1_s;
+  const std::size_t every = v.every;
+  const auto& has_truth = v.has_truth;
   std::string g;
   g += "set datafile separator ','\nset datafile missing ''\n";
   g += "set terminal pngcairo size 1600,1000 font 'DejaVu Sans,12' noenhanced\n";
@@ -172,7 +230,7 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
         const std::string f = fmt::format("{}_force_{}_n", L, kJawSuffix[j]);
         const std::string sg = fmt::format("{}_sigma_{}_n", L, kJawSuffix[j]);
         const std::string t = fmt::format("truth_{}_n", kJawSuffix[j]);
-        const std::string ev = whole ? fmt::format("every {}", every) : std::string();
+        const std::string file = whole ? "'figures/whole.csv'" : "'figures/window.csv'";
         g += fmt::format(
             "set title {}\n",
             gpString(fmt::format("{} jaw, {}", kJawName[j],
@@ -180,16 +238,18 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
                                                     : std::string("whole run"))
                                        : fmt::format("{:.1f} s to {:.1f} s", w0, w1))));
         g += "set xlabel 'time from the start [s]'\nset ylabel 'grip force [N]'\n";
+        g += has_truth[j] ? "unset label 1\n"
+                          : "set label 1 'no truth on this jaw' at graph 0.5, graph 0.9 center\n";
         g += whole ? "set xrange [*:*]\n" : fmt::format("set xrange [{}:{}]\n", w0, w1);
         g += fmt::format(
-            "plot 'predictions.csv' {0} using 'time_s':(column('{1}')-3*column('{2}')):(column('{1}')+3*"
+            "plot {0} using 'time_s':(column('{1}')-3*column('{2}')):(column('{1}')+3*"
             "column('{2}')) with filledcurves lc rgb '#b0c4de' title '±3σ', \\\n"
-            "  '' {0} using 'time_s':'{3}' with lines lw 2 lc rgb '#d62728' title 'truth', \\\n"
-            "  '' {0} using 'time_s':'{1}' with lines lw 1.5 lc rgb '#1f3b99' title 'estimate {4}'\n",
-            ev, f, sg, t, L);
+            "  '' using 'time_s':'{3}' with lines lw 2 lc rgb '#d62728' title 'truth', \\\n"
+            "  '' using 'time_s':'{1}' with lines lw 1.5 lc rgb '#1f3b99' title 'estimate {4}'\n",
+            file, f, sg, t, L);
       }
     }
-    g += "unset multiplot\n";
+    g += "unset multiplot\nunset label 1\n";
   }
   // Error against the measured force (seed Fig. 7), every series, per jaw.
   g += "set terminal pngcairo size 1600,700 font 'DejaVu Sans,12' noenhanced\n";
@@ -198,13 +258,18 @@ std::string figureScript(const ReportCycles& c, const std::vector<ReportSeries>&
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
     g += fmt::format("set title '{} jaw'\nset xlabel 'true grip force [N]'\n", kJawName[j]);
     g += "set ylabel 'estimate - truth [N]'\n";
+    if (!has_truth[j]) {  // an empty panel that says so (gnuplot refuses a plot with no point at all)
+      g += "set label 1 'no truth on this jaw' at graph 0.5, graph 0.5 center\nunset key\n"
+           "plot [0:1][0:1] NaN notitle\nunset label 1\nset key top left opaque box\n";
+      continue;
+    }
     std::string plot = "plot ";
     for (std::size_t s = 0; s < series.size(); ++s) {
       plot += fmt::format(
-          "{}'predictions.csv' every {} using 'truth_{}_n':(column('{}_valid_{}') > 0 ? "
+          "{}'figures/whole.csv' using 'truth_{}_n':(column('{}_valid_{}') > 0 ? "
           "column('{}_force_{}_n')-"
           "column('truth_{}_n') : NaN) with points pt 7 ps 0.4 lc {} title '{}'",
-          s > 0 ? ", \\\n  " : "", every, kJawSuffix[j], series[s].label, kJawSuffix[j], series[s].label,
+          s > 0 ? ", \\\n  " : "", kJawSuffix[j], series[s].label, kJawSuffix[j], series[s].label,
           kJawSuffix[j], kJawSuffix[j], s + 1, series[s].label);
     }
     g += plot + "\n";
@@ -263,9 +328,16 @@ Report buildReport(const ReportCycles& c, const std::vector<ReportSeries>& serie
   std::vector<TruthRow> truth(n);
   for (std::size_t k = 0; k < n; ++k) truth[k] = TruthRow{c.sequence[k], c.truth_n[k]};
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
-    std::vector<double> t(n);
-    for (std::size_t k = 0; k < n; ++k) t[k] = c.truth_n[k][j];
-    r.zero[j] = zeroForceCycles(t, min_cycles, c.zero_force_n);
+    // Per log: a zero-force run does not continue from one pooled log into the next.
+    r.zero[j].clear();
+    for (std::size_t i = 0; i < std::max<std::size_t>(1, c.log_begin.size()); ++i) {
+      const std::size_t begin = i < c.log_begin.size() ? c.log_begin[i] : 0;
+      const std::size_t end = i + 1 < c.log_begin.size() ? c.log_begin[i + 1] : n;
+      std::vector<double> t;
+      for (std::size_t k = begin; k < end; ++k) t.push_back(c.truth_n[k][j]);
+      const std::vector<bool> z = zeroForceCycles(t, min_cycles, c.zero_force_n);
+      r.zero[j].insert(r.zero[j].end(), z.begin(), z.end());
+    }
     std::vector<double> sensor;
     for (std::size_t k = 0; k < n; ++k) {
       if (!r.zero[j][k]) continue;
@@ -338,18 +410,22 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
   std::error_code ec;
   fs::create_directories(dir + "/figures", ec);
   if (ec) throw std::runtime_error(dir + "/figures: " + ec.message());
+  const FigureView view = figureView(c);
+  writeFigureData(dir, c, series, view);
   {
     drv::OutputFile f;
     if (!f.open(dir + "/figures/figures.gp")) throw std::runtime_error(f.error());
     writeOrThrow(f, f.write("# gnuplot script of the figures: run in the report's directory, "
                             "gnuplot figures/figures.gp\n" +
-                            figureScript(c, series, r)));
+                            figureScript(series, r, view)));
     writeOrThrow(f, f.commit());
   }
   const std::string run =
       "cd " + shellQuote(dir) + " && gnuplot figures/figures.gp >figures/gnuplot.log 2>&1";
-  const int rc = std::system(run.c_str());
-  if (rc != 0) {
+  const int rc = ctx.figures ? std::system(run.c_str()) : 0;
+  if (!ctx.figures) {
+    figures_error = "not asked for (--no-figures)";
+  } else if (rc != 0) {
     figures_error = WIFEXITED(rc) && WEXITSTATUS(rc) == 127
                         ? std::string("gnuplot not found (install gnuplot-nox: tools/install-deps --runtime)")
                         : "gnuplot failed (" + dir + "/figures/gnuplot.log)";
@@ -358,8 +434,12 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
   // summary.json
   std::string j = "{\n";
   j += fmt::format("  \"command\": {},\n", jsonString(ctx.command));
-  j += fmt::format("  \"log\": {{\"path\": {}, \"sha256\": {}}},\n", jsonString(ctx.log_path),
-                   jsonString(ctx.log_sha256));
+  j += "  \"logs\": [";
+  for (std::size_t i = 0; i < ctx.logs.size(); ++i) {
+    j += fmt::format("{}{{\"path\": {}, \"sha256\": {}, \"cycles\": {}}}", i > 0 ? ", " : "",
+                     jsonString(ctx.logs[i].path), jsonString(ctx.logs[i].sha256), ctx.logs[i].cycles);
+  }
+  j += "],\n";
   j += fmt::format("  \"truth\": {},\n", jsonString(ctx.truth_source));
   j += ctx.capture_path.empty()
            ? std::string("  \"capture\": null,\n")
@@ -425,8 +505,19 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
   // report.md
   std::string m = "# gripforce evaluation report\n\n";
   m += fmt::format("Command: `{}`\n\n", ctx.command);
-  m += fmt::format("- log: `{}` (SHA-256 `{}`): {} cycles, {:.3f} s at {:.0f} Hz\n", ctx.log_path,
-                   ctx.log_sha256, n, duration_s, 1.0 / c.period_s);
+  if (ctx.logs.size() == 1) {
+    m += fmt::format("- log: `{}` (SHA-256 `{}`): {} cycles, {:.3f} s at {:.0f} Hz\n", ctx.logs[0].path,
+                     ctx.logs[0].sha256, n, duration_s, 1.0 / c.period_s);
+  } else {
+    m += fmt::format(
+        "- {} logs pooled: {} cycles, {:.3f} s at {:.0f} Hz; every table is over all their cycles "
+        "together (not an average of per-log figures); `log` in predictions.csv is the index below\n",
+        ctx.logs.size(), n, duration_s, 1.0 / c.period_s);
+    for (std::size_t i = 0; i < ctx.logs.size(); ++i) {
+      m += fmt::format("  - {}: `{}` (SHA-256 `{}`): {} cycles\n", i, ctx.logs[i].path, ctx.logs[i].sha256,
+                       ctx.logs[i].cycles);
+    }
+  }
   m += fmt::format("- truth: {}\n", ctx.truth_source);
   if (!ctx.capture_path.empty()) {
     m += fmt::format("- capture: `{}` (SHA-256 `{}`): {}\n", ctx.capture_path, ctx.capture_sha256,
@@ -510,9 +601,9 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
     m += "![error against the true force](figures/error_vs_force.png)\n\n";
     m += "![e²/σ² histogram against χ²(1)](figures/chi2.png)\n";
   }
-  m += "\n## Files\n\n- `predictions.csv`: one row per cycle (cycle index from 0, time from the log's first "
-       "frame "
-       "[s], sequence number, the estimators' inputs q_m [rad] and τ [N·m] of motors 0..3, truth and sensor "
+  m += "\n## Files\n\n- `predictions.csv`: one row per cycle (cycle index from 0, log index, time from the "
+       "first log's first frame [s] (pooled logs follow one another), sequence number, the estimators' "
+       "inputs q_m [rad] and τ [N·m] of motors 0..3, truth and sensor "
        "[N]; per estimator and jaw the force, σ [N] and one 0/1 column per flag). Empty cells: no value (a "
        "stale "
        "cycle has no input, a capture may miss cycles, σ unknown).\n- `chi2_hist.csv`: the Table III "

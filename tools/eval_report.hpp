@@ -1,9 +1,9 @@
 // SPDX-License-Identifier: MIT
 #pragma once
 // The evaluation report of `gripforce eval --out DIR`: several estimators (or a capture of gripforced's
-// output) over one log, scored per jaw with the seed's tables (RA-L 2017: Table I zero force, Table II
-// accuracy, Table III χ² calibration), written as report.md, summary.json, predictions.csv, chi2_hist.csv and
-// PNG figures drawn by gnuplot.
+// output) over one log or several pooled, scored per jaw with the seed's tables (RA-L 2017: Table I zero
+// force, Table II accuracy, Table III χ² calibration), written as report.md, summary.json, predictions.csv,
+// chi2_hist.csv and PNG figures drawn by gnuplot.
 #include <array>
 #include <cstdint>
 #include <string>
@@ -44,9 +44,12 @@ struct ReportCycles {
   std::vector<CycleInputRow> inputs;   ///< per cycle: the estimator's input (first offline series)
   std::vector<std::array<double, drv::kJawCount>> truth_n;   ///< per cycle; NaN = none [N]
   std::vector<std::array<double, drv::kJawCount>> sensor_n;  ///< the log's force-sensor reading; NaN [N]
-  std::int64_t start_us = 0;                                 ///< the log's first frame [µs]
-  double period_s = 1e-3;                                    ///< nominal control period [s]
-  double zero_force_n = kZeroForceN;                         ///< Table I threshold on |truth| [N]
+  std::int64_t start_us = 0;                                 ///< the (first) log's first frame [µs]
+  /// Several logs pooled: the first cycle of each log (empty or {0}: one log). time_us is then one
+  /// timeline: each later log is shifted to start one period after the previous log's last cycle.
+  std::vector<std::size_t> log_begin;
+  double period_s = 1e-3;             ///< nominal control period [s]
+  double zero_force_n = kZeroForceN;  ///< Table I threshold on |truth| [N]
 };
 
 /// Per series and jaw: everything report.md and summary.json print.
@@ -79,12 +82,18 @@ struct Report {
 [[nodiscard]] Report buildReport(const ReportCycles& cycles, const std::vector<ReportSeries>& series);
 
 /// What report.md and summary.json record besides the numbers.
+struct ReportLog {
+  std::string path, sha256;
+  std::size_t cycles = 0;  ///< its output cycles in the report
+};
+
 struct ReportContext {
-  std::string command;  ///< the command line, shell-quoted
-  std::string log_path, log_sha256;
+  std::string command;                       ///< the command line, shell-quoted
+  std::vector<ReportLog> logs;               ///< in the order pooled (ReportCycles::log_begin)
   std::string truth_source;                  ///< what the truth is (a truth CSV, the sensor frames)
   std::string capture_path, capture_sha256;  ///< --forces, or empty
   std::string alignment;                     ///< the alignment line of a capture, or empty
+  bool figures = true;                       ///< draw the PNGs (false: eval --no-figures)
 };
 
 /// Writes report.md, summary.json, predictions.csv, chi2_hist.csv and figures/*.png into `dir` (which must
