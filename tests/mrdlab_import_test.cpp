@@ -9,10 +9,12 @@
 #include "support/temp_dir.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -214,14 +216,16 @@ TEST(MrdlabImport, malformedFilesAreRejectedNamingFileAndLine) {
 TEST(MrdlabImport, cliRejectsBadInputWithExitCode2AndLeavesNoPartialLog) {
   TempDir dir;
   writeFile(dir.file("01.TXT"), kHeader + "0.000,1,2,3,4,5,6,7,8,9\n0.001,1,2,3,4,5,6,7\n");
-  EXPECT_EQ(
-      run(kGripforce + " import mrdlab " + dir.file("01.TXT") + " -o " + dir.file("o.log") + " 2>/dev/null"),
-      2);
+  EXPECT_EQ(run(kGripforce + " import mrdlab --jaw left " + dir.file("01.TXT") + " -o " + dir.file("o.log") +
+                " 2>/dev/null"),
+            2);
   EXPECT_FALSE(fs::exists(dir.file("o.log")));
   EXPECT_FALSE(fs::exists(dir.file("o.log.truth.csv")));
-  EXPECT_NE(
-      run(kGripforce + " import mrdlab " + dir.file("01.TXT") + " -o x.log --lever-arm-m 0 2>/dev/null"), 0);
-  EXPECT_NE(run(kGripforce + " import mrdlab " + dir.file("01.TXT") + " -o x.log --torque volts 2>/dev/null"),
+  EXPECT_NE(run(kGripforce + " import mrdlab --jaw left " + dir.file("01.TXT") +
+                " -o x.log --lever-arm-m 0 2>/dev/null"),
+            0);
+  EXPECT_NE(run(kGripforce + " import mrdlab --jaw left " + dir.file("01.TXT") +
+                " -o x.log --torque volts 2>/dev/null"),
             0);
   EXPECT_EQ(run(kGripforce + " import mrdlab --help >/dev/null"), 0);
 }
@@ -314,7 +318,8 @@ TEST(MrdlabImport, cliRefusesTwoRunsThatWouldWriteTheSameLogNamingBoth) {
   writeFile(dir.file("in/01.TXT"), kHeader + kRows);
   writeFile(dir.file("in/01.txt"), kHeader + kRows);
   std::string err;
-  EXPECT_EQ(runCapturingStderr("'" + dir.file("in") + "' -o '" + dir.file("out") + "'", dir, &err), 2);
+  EXPECT_EQ(runCapturingStderr("--jaw left '" + dir.file("in") + "' -o '" + dir.file("out") + "'", dir, &err),
+            2);
   EXPECT_NE(err.find("in/01.TXT and "), std::string::npos) << err;
   EXPECT_NE(err.find("in/01.txt would both be written to"), std::string::npos) << err;
   EXPECT_FALSE(fs::exists(dir.file("out")));  // refused before anything is written
@@ -327,7 +332,9 @@ TEST(MrdlabImport, cliRefusesTwoRunsThatWouldWriteTheSameLogNamingBoth) {
   writeFile(dir.file("tree/b/Tool/01.TXT"), kHeader + kRows);
   writeFile(dir.file("tree/c/Other/01.TXT"), kHeader + kRows);
   ASSERT_EQ(run("tar -cJf '" + dir.file("t.tar.xz") + "' -C '" + dir.file("tree") + "' a b c"), 0);
-  EXPECT_EQ(runCapturingStderr("'" + dir.file("t.tar.xz") + "' -o '" + dir.file("out") + "'", dir, &err), 2);
+  EXPECT_EQ(
+      runCapturingStderr("--jaw left '" + dir.file("t.tar.xz") + "' -o '" + dir.file("out") + "'", dir, &err),
+      2);
   EXPECT_NE(err.find("t.tar.xz:a/Tool/01.TXT and " + dir.file("t.tar.xz") +
                      ":b/Tool/01.TXT would both be "
                      "written to " +
@@ -338,7 +345,9 @@ TEST(MrdlabImport, cliRefusesTwoRunsThatWouldWriteTheSameLogNamingBoth) {
   // Without the duplicate the same archive converts: the refusal was for the collision only.
   fs::remove_all(dir.file("tree/b"));
   ASSERT_EQ(run("tar -cJf '" + dir.file("t.tar.xz") + "' -C '" + dir.file("tree") + "' a c"), 0);
-  EXPECT_EQ(runCapturingStderr("'" + dir.file("t.tar.xz") + "' -o '" + dir.file("out") + "'", dir, &err), 0)
+  EXPECT_EQ(
+      runCapturingStderr("--jaw left '" + dir.file("t.tar.xz") + "' -o '" + dir.file("out") + "'", dir, &err),
+      0)
       << err;
   EXPECT_TRUE(fs::exists(dir.file("out/Tool_01.log")));
   EXPECT_TRUE(fs::exists(dir.file("out/Other_01.log")));
@@ -379,7 +388,7 @@ TEST(MrdlabImport, failedWriteKeepsTheOldLogAndCsv) {
   writeFile(dir.file("o.log"), "old log\n");
   writeFile(dir.file("o.log.truth.csv"), "old csv\n");
   // A full disk: the shell's file-size limit (1 KiB) with SIGXFSZ ignored makes the writes fail (EFBIG).
-  EXPECT_EQ(run("bash -c \"trap '' XFSZ; ulimit -f 1; exec " + kGripforce + " import mrdlab '" +
+  EXPECT_EQ(run("bash -c \"trap '' XFSZ; ulimit -f 1; exec " + kGripforce + " import mrdlab --jaw left '" +
                 dir.file("01.TXT") + "' -o '" + dir.file("o.log") + "'\" >/dev/null 2>&1"),
             2);
   std::ifstream log(dir.file("o.log")), csv(dir.file("o.log.truth.csv"));
@@ -403,4 +412,280 @@ TEST(MrdlabImport, timeBeyondTheLogClockIsAnErrorNamingTheLineNotAnOverflow) {
         << e.what();
   }
   EXPECT_FALSE(fs::exists(dir.file("o.log")));
+}
+
+namespace {
+
+// A left-jaw run with every column varying (the bench's signs: jaw torque negative under the resistive load).
+const std::string kLeftRows =
+    "0.000,100.00,2000.00,0.100,800.00,-1000.00,0.40,0.05,1259.00,0.50\n"
+    "0.001,110.00,2100.00,0.120,801.00,-1200.00,0.40,0.06,1258.00,0.60\n"
+    "0.002,-120.00,-2200.00,-0.140,802.00,-1400.00,0.40,-0.07,1253.00,-0.70\n"
+    "0.003,-300.00,500.00,0.030,-805.00,-30.00,0.40,-0.01,-1250.00,0.00\n";
+
+/// The run a right-jaw recording of the same motion is: every column but time negated, exactly what
+/// upstream's RAL-2018/compileData.m undoes for a right jaw ("Flip pretty much everything").
+std::string mirrored(const std::string& rows) {
+  std::string out;
+  std::size_t start = 0;
+  while (start < rows.size()) {
+    const std::size_t end = rows.find('\n', start);
+    const std::string line = rows.substr(start, end - start);
+    std::size_t field_start = 0;
+    for (int column = 0; field_start <= line.size(); ++column) {
+      const std::size_t comma = std::min(line.find(',', field_start), line.size());
+      std::string field = line.substr(field_start, comma - field_start);
+      if (column > 0) field = field.front() == '-' ? field.substr(1) : "-" + field;
+      out += (column > 0 ? "," : "") + field;
+      field_start = comma + 1;
+    }
+    out += '\n';
+    start = end + 1;
+  }
+  return out;
+}
+
+std::vector<std::vector<std::string>> readCsv(const std::string& path) {
+  std::vector<std::vector<std::string>> rows;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> fields;
+    std::size_t start = 0;
+    while (true) {
+      const std::size_t comma = line.find(',', start);
+      fields.push_back(line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+      if (comma == std::string::npos) break;
+      start = comma + 1;
+    }
+    rows.push_back(fields);
+  }
+  return rows;
+}
+
+/// The left jaw (side 0) or right jaw (side 1) of a decoded log: its drive's frames and its sensor force.
+struct JawTrace {
+  std::vector<drv::MotorFeedback> drive;  ///< the jaw's own motor frame per cycle
+  std::vector<drv::MotorFeedback> other;  ///< the other jaw's motor frame per cycle
+  std::vector<double> force_n;            ///< 0x300, this jaw's field
+  std::vector<double> other_force_n;      ///< 0x300, the other jaw's field
+  std::vector<std::int64_t> time_us;      ///< the sensor frame's time
+};
+
+JawTrace traceOf(const std::string& log, std::size_t side) {
+  const drv::Codec codec;
+  const std::size_t motor = codec.config().instrument.jaw_motor[side];
+  const std::size_t other = codec.config().instrument.jaw_motor[1 - side];
+  JawTrace t;
+  const auto records = drv::readCandumpLog(log);
+  for (std::size_t k = 0; k + 5 <= records.size(); k += 5) {
+    drv::MotorFeedback a, b;
+    EXPECT_EQ(codec.decodeMotor(records[k + motor].frame, a), drv::DecodeStatus::kOk);
+    EXPECT_EQ(codec.decodeMotor(records[k + other].frame, b), drv::DecodeStatus::kOk);
+    drv::SensorForce f;
+    EXPECT_EQ(codec.decodeSensor(records[k + 4].frame, f), drv::DecodeStatus::kOk);
+    t.drive.push_back(a);
+    t.other.push_back(b);
+    t.force_n.push_back(f.force_n[side]);
+    t.other_force_n.push_back(f.force_n[1 - side]);
+    t.time_us.push_back(records[k + 4].frame.time_us);
+  }
+  return t;
+}
+
+}  // namespace
+
+TEST(MrdlabImport, mirroredRightJawRunImportsLikeTheLeftRunOnTheRightJawFields) {
+  TempDir dir;
+  fs::create_directory(dir.file("left"));
+  fs::create_directory(dir.file("right"));
+  writeFile(dir.file("left/12.TXT"), kHeader + kLeftRows);
+  writeFile(dir.file("right/12.TXT"), kHeader + mirrored(kLeftRows));
+  for (const std::string torque : {"current", "command", "sensor"}) {
+    SCOPED_TRACE(torque);
+    std::string err;
+    ASSERT_EQ(runCapturingStderr("--jaw left --torque " + torque + " '" + dir.file("left/12.TXT") + "' -o '" +
+                                     dir.file("l.log") + "'",
+                                 dir, &err),
+              0)
+        << err;
+    ASSERT_EQ(runCapturingStderr("--jaw right --torque " + torque + " '" + dir.file("right/12.TXT") +
+                                     "' -o '" + dir.file("r.log") + "'",
+                                 dir, &err),
+              0)
+        << err;
+    const JawTrace l = traceOf(dir.file("l.log"), 0);
+    const JawTrace r = traceOf(dir.file("r.log"), 1);
+    ASSERT_EQ(l.drive.size(), 4u);
+    ASSERT_EQ(r.drive.size(), 4u);
+    for (std::size_t k = 0; k < 4; ++k) {
+      // The right jaw's motor (3, 0x113) and force field carry exactly what the left run gives the left jaw.
+      EXPECT_EQ(r.drive[k].motor, 3u);
+      EXPECT_EQ(r.drive[k].status, drv::motor_status::kEnabled);
+      EXPECT_EQ(r.drive[k].sequence, l.drive[k].sequence);
+      EXPECT_EQ(r.drive[k].position_rad, l.drive[k].position_rad) << "cycle " << k;
+      EXPECT_EQ(r.drive[k].torque_nm, l.drive[k].torque_nm) << "cycle " << k;
+      EXPECT_EQ(r.force_n[k], l.force_n[k]) << "cycle " << k;
+      EXPECT_EQ(r.time_us[k], l.time_us[k]);
+      // The left jaw is then absent, as the right one is for a left run.
+      EXPECT_EQ(r.other[k].status, 0);
+      EXPECT_EQ(r.other[k].position_rad, 0.0);
+      EXPECT_EQ(r.other[k].torque_nm, 0.0);
+      EXPECT_EQ(r.other_force_n[k], 0.0);
+      EXPECT_EQ(l.other[k].status, 0);
+    }
+    EXPECT_GT(r.force_n[0], 3.9) << "the resistive load reads as a positive grip force: 1000 counts / 10 mm";
+    EXPECT_NEAR(r.drive[0].position_rad, 100 * 0.00076699, 0.6e-6) << "mirrored back: +100 counts";
+
+    // The truth CSV: the same numbers under the right jaw's names; the left truth NaN.
+    const auto lc = readCsv(dir.file("l.log.truth.csv"));
+    const auto rc = readCsv(dir.file("r.log.truth.csv"));
+    ASSERT_EQ(lc.size(), 5u);
+    ASSERT_EQ(rc.size(), 5u);
+    ASSERT_EQ(rc[0].size(), 12u);
+    EXPECT_EQ(rc[0][2], "q_m_jaw_r_rad");
+    EXPECT_EQ(rc[0][3], "tau_jaw_r_nm");
+    EXPECT_EQ(rc[0][7], "jaw_r_rad");
+    EXPECT_EQ(rc[0][9], "force_true_l_n");
+    EXPECT_EQ(rc[0][10], "force_true_r_n");
+    for (std::size_t k = 1; k < 5; ++k) {
+      EXPECT_EQ(rc[k][10], lc[k][9]) << "right truth = left truth, row " << k;
+      EXPECT_EQ(rc[k][9], "nan");
+      EXPECT_EQ(lc[k][10], "nan");
+      for (std::size_t c = 0; c < 9; ++c) EXPECT_EQ(rc[k][c], lc[k][c]) << "row " << k << " column " << c;
+      // The load command is written as recorded (a level, positive in upstream's left and right folders).
+      EXPECT_EQ(rc[k][11], "-0.4");
+      EXPECT_EQ(lc[k][11], "0.4");
+    }
+  }
+  // Without the mirror (the old behaviour: a right-jaw run imported as a left one) every sign is wrong.
+  std::string err;
+  ASSERT_EQ(runCapturingStderr("--jaw left '" + dir.file("right/12.TXT") + "' -o '" + dir.file("w.log") + "'",
+                               dir, &err),
+            0);
+  const JawTrace w = traceOf(dir.file("w.log"), 0);
+  const JawTrace l = traceOf(dir.file("l.log"), 0);
+  EXPECT_EQ(w.force_n[0], -l.force_n[0]);
+  EXPECT_LT(w.force_n[0], 0.0);
+}
+
+TEST(MrdlabImport, jawFromNameNeedsExactlyOneLeftOrRightPart) {
+  using mrdlab::Jaw;
+  EXPECT_EQ(mrdlab::jawFromName("Tool_4_Maryland_L_2"), Jaw::kLeft);
+  EXPECT_EQ(mrdlab::jawFromName("Tool_4_Maryland_L_Pitch_1"), Jaw::kLeft);
+  EXPECT_EQ(mrdlab::jawFromName("Tool_4_Maryland_R_5"), Jaw::kRight);
+  EXPECT_EQ(mrdlab::jawFromName("Tool_4_Maryland_R_5.tar"), Jaw::kRight);
+  EXPECT_EQ(mrdlab::jawFromName("bench-right jaw"), Jaw::kRight);
+  EXPECT_EQ(mrdlab::jawFromName("LEFT"), Jaw::kLeft);
+  EXPECT_EQ(mrdlab::jawFromName("Tool_4_Maryland_5"), std::nullopt);
+  EXPECT_EQ(mrdlab::jawFromName("Lever_Roll_2"), std::nullopt) << "a part, not a letter inside a word";
+  EXPECT_EQ(mrdlab::jawFromName("Tool_L_R"), std::nullopt) << "both: ambiguous";
+  EXPECT_EQ(mrdlab::jawFromName(""), std::nullopt);
+  EXPECT_EQ(mrdlab::jawFromHeader({"This file", "Used right spindle of tool number 5"}), Jaw::kRight);
+  EXPECT_EQ(mrdlab::jawFromHeader({"Used left spindle of tool number 5"}), Jaw::kLeft);
+  EXPECT_EQ(mrdlab::jawFromHeader({"torque0AverageTorque=224.67"}), std::nullopt);
+}
+
+TEST(MrdlabImport, jawAutoReadsTheFolderOrArchiveNameAndRefusesAnAmbiguousOne) {
+  TempDir dir;
+  fs::create_directories(dir.file("tree/Tool_4_Maryland_L_2"));
+  fs::create_directories(dir.file("tree/Tool_4_Maryland_R_5"));
+  writeFile(dir.file("tree/Tool_4_Maryland_L_2/12.TXT"), kHeader + kLeftRows);
+  writeFile(dir.file("tree/Tool_4_Maryland_R_5/12.TXT"), kHeader + mirrored(kLeftRows));
+  std::string err;
+  // A run file: its folder's name; the default is auto.
+  ASSERT_EQ(
+      runCapturingStderr(
+          "'" + dir.file("tree/Tool_4_Maryland_R_5/12.TXT") + "' -o '" + dir.file("r.log") + "'", dir, &err),
+      0)
+      << err;
+  ASSERT_EQ(runCapturingStderr("--jaw auto '" + dir.file("tree/Tool_4_Maryland_L_2/12.TXT") + "' -o '" +
+                                   dir.file("l.log") + "'",
+                               dir, &err),
+            0)
+      << err;
+  const JawTrace l = traceOf(dir.file("l.log"), 0);
+  EXPECT_EQ(traceOf(dir.file("r.log"), 1).force_n, l.force_n);
+  EXPECT_EQ(l.drive[0].status, drv::motor_status::kEnabled);
+  // A folder (with a trailing '/') and an archive holding both: each folder by its own name.
+  ASSERT_EQ(runCapturingStderr("'" + dir.file("tree/Tool_4_Maryland_R_5/") + "' -o '" + dir.file("fo") + "'",
+                               dir, &err),
+            0)
+      << err;
+  EXPECT_EQ(traceOf(dir.file("fo/12.log"), 1).force_n, l.force_n);
+  ASSERT_EQ(run("tar -cJf '" + dir.file("both.tar.xz") + "' -C '" + dir.file("tree") +
+                "' Tool_4_Maryland_L_2 Tool_4_Maryland_R_5"),
+            0);
+  ASSERT_EQ(runCapturingStderr("'" + dir.file("both.tar.xz") + "' -o '" + dir.file("ao") + "'", dir, &err), 0)
+      << err;
+  EXPECT_EQ(traceOf(dir.file("ao/Tool_4_Maryland_L_2_12.log"), 0).force_n, l.force_n);
+  EXPECT_EQ(traceOf(dir.file("ao/Tool_4_Maryland_R_5_12.log"), 1).force_n, l.force_n);
+  EXPECT_EQ(traceOf(dir.file("ao/Tool_4_Maryland_R_5_12.log"), 1).other[0].status, 0);
+  // Runs at an archive's top level: the archive's name.
+  ASSERT_EQ(run("tar -cJf '" + dir.file("Bench_R_1.tar.xz") + "' -C '" +
+                dir.file("tree/Tool_4_Maryland_R_5") + "' 12.TXT"),
+            0);
+  ASSERT_EQ(
+      runCapturingStderr("'" + dir.file("Bench_R_1.tar.xz") + "' -o '" + dir.file("to") + "'", dir, &err), 0)
+      << err;
+  EXPECT_EQ(traceOf(dir.file("to/12.log"), 1).force_n, l.force_n);
+
+  // A name that says no jaw, or both: refused before anything is written, asking for --jaw.
+  for (const std::string name : {"Tool_4_Maryland_5", "Bench_L_R"}) {
+    fs::create_directories(dir.file("amb/" + name));
+    writeFile(dir.file("amb/" + name + "/12.TXT"), kHeader + kLeftRows);
+    EXPECT_EQ(runCapturingStderr("'" + dir.file("amb/" + name) + "' -o '" + dir.file("no") + "'", dir, &err),
+              2);
+    EXPECT_NE(err.find("--jaw auto: the name '" + name + "' does not say which jaw was recorded"),
+              std::string::npos)
+        << err;
+    EXPECT_NE(err.find("give --jaw left or --jaw right"), std::string::npos) << err;
+    EXPECT_FALSE(fs::exists(dir.file("no")));
+    EXPECT_EQ(runCapturingStderr(
+                  "'" + dir.file("amb/" + name + "/12.TXT") + "' -o '" + dir.file("no.log") + "'", dir, &err),
+              2);
+    EXPECT_NE(err.find("12.TXT (its folder): --jaw auto: the name '" + name + "'"), std::string::npos) << err;
+    EXPECT_FALSE(fs::exists(dir.file("no.log")));
+    EXPECT_FALSE(fs::exists(dir.file("no.log.truth.csv")));
+    fs::remove_all(dir.file("amb"));
+  }
+}
+
+TEST(MrdlabImport, badJawValueIsRefusedWithExitCode2) {
+  TempDir dir;
+  fs::create_directory(dir.file("Tool_L_1"));
+  writeFile(dir.file("Tool_L_1/12.TXT"), kHeader + kLeftRows);
+  for (const std::string value : {"up", "LEFT", "l", "''"}) {
+    std::string err;
+    EXPECT_EQ(runCapturingStderr(
+                  "--jaw " + value + " '" + dir.file("Tool_L_1/12.TXT") + "' -o '" + dir.file("o.log") + "'",
+                  dir, &err),
+              2)
+        << value;
+    EXPECT_NE(err.find("--jaw"), std::string::npos) << value << ": " << err;
+    EXPECT_FALSE(fs::exists(dir.file("o.log"))) << value;
+  }
+}
+
+TEST(MrdlabImport, headerNamingTheOtherSpindleWarnsAndKeepsTheChosenJaw) {
+  TempDir dir;
+  fs::create_directory(dir.file("Tool_R_1"));
+  writeFile(dir.file("Tool_R_1/12.TXT"), "%Used left spindle of tool number 5\n" + mirrored(kLeftRows));
+  std::string err;
+  ASSERT_EQ(
+      runCapturingStderr("'" + dir.file("Tool_R_1/12.TXT") + "' -o '" + dir.file("o.log") + "'", dir, &err),
+      0)
+      << err;
+  EXPECT_NE(err.find("warning: " + dir.file("Tool_R_1/12.TXT") +
+                     ": its header says 'Used left spindle' but it is imported as the right jaw"),
+            std::string::npos)
+      << err;
+  EXPECT_GT(traceOf(dir.file("o.log"), 1).force_n[0], 3.9);
+  // The header agreeing: no warning.
+  writeFile(dir.file("Tool_R_1/12.TXT"), "%Used right spindle of tool number 5\n" + mirrored(kLeftRows));
+  ASSERT_EQ(
+      runCapturingStderr("'" + dir.file("Tool_R_1/12.TXT") + "' -o '" + dir.file("o.log") + "'", dir, &err),
+      0)
+      << err;
+  EXPECT_EQ(err.find("warning"), std::string::npos) << err;
 }

@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -36,6 +37,7 @@ struct ImportCliOptions {
   std::string input;
   std::string output;
   std::string torque = "current";
+  std::string jaw = "auto";
   double lever_arm_m = 0.010;
   double torque_constant_nm_per_a = mrdlab::ImportOptions{}.torque_constant_nm_per_a;
   double command_current_a = mrdlab::ImportOptions{}.command_current_a;
@@ -88,12 +90,41 @@ void extractArchive(const std::string& archive, const std::string& dir) {
   }
 }
 
+/// The jaw a folder's runs are imported as: --jaw left/right, or with auto what the folder's (or archive's)
+/// `name` says (mrdlab::jawFromName); `shown` names it in the error.
+mrdlab::Jaw resolveJaw(const std::string& choice, const std::string& name, const std::string& shown) {
+  if (choice == "left") return mrdlab::Jaw::kLeft;
+  if (choice == "right") return mrdlab::Jaw::kRight;
+  if (const std::optional<mrdlab::Jaw> jaw = mrdlab::jawFromName(name)) return *jaw;
+  throw std::runtime_error(fmt::format(
+      "{}: --jaw auto: the name '{}' does not say which jaw was recorded (one part 'L' or 'left', or 'R' or "
+      "'right', as in Tool_4_Maryland_L_2); give --jaw left or --jaw right",
+      shown, name));
+}
+
+/// The name --jaw auto reads for a folder: its own, without a trailing '/' (`.` and `..` resolved).
+std::string folderName(const std::string& folder) {
+  fs::path p = fs::absolute(fs::path(folder)).lexically_normal();
+  if (p.filename().empty()) p = p.parent_path();
+  return p.filename().string();
+}
+
 void convertOne(const std::string& run_path, const std::string& display_name, const std::string& log_path,
                 const mrdlab::ImportOptions& options) {
   const mrdlab::Run run = mrdlab::readRun(run_path, display_name);  // a bad run touches no output
+  if (const std::optional<mrdlab::Jaw> said = mrdlab::jawFromHeader(run.header);
+      said && *said != options.jaw) {
+    std::fprintf(
+        stderr,
+        "gripforce import mrdlab: warning: %s: its header says 'Used %s spindle' but it is imported as "
+        "the %s jaw (--jaw or the folder name); the header is hand-edited upstream, check which is "
+        "right\n",
+        run.path.c_str(), mrdlab::jawName(*said), mrdlab::jawName(options.jaw));
+  }
   // writeRunLog replaces the log and its CSV together or leaves the old ones untouched.
   const mrdlab::ImportStats stats = mrdlab::writeRunLog(run, options, log_path);
-  std::printf("%s -> %s: %llu cycles, %llu frames%s\n", run.path.c_str(), log_path.c_str(),
+  std::printf("%s -> %s: %s jaw%s, %llu cycles, %llu frames%s\n", run.path.c_str(), log_path.c_str(),
+              mrdlab::jawName(options.jaw), options.jaw == mrdlab::Jaw::kRight ? " (mirrored)" : "",
               static_cast<unsigned long long>(stats.cycles), static_cast<unsigned long long>(stats.frames),
               stats.gaps > 0 ? fmt::format(", {} time gaps kept as sequence gaps", stats.gaps).c_str() : "");
   if (stats.out_of_range > 0) {
@@ -139,23 +170,31 @@ struct PlannedRun {
   std::string run;    ///< the run file on disk
   std::string shown;  ///< its name in messages
   std::string log;    ///< the log it becomes
+  mrdlab::Jaw jaw;    ///< the jaw it is imported as
 };
 
-/// `root` is where the folders are on disk; messages name runs as `shown_root` + the path below root. Every
-/// output name is planned before anything is written: two runs that would write the same log (`01.TXT` and
-/// `01.txt`, or two folders of one name; compared ignoring case, as some file systems do) are refused, naming
-/// both.
+/// `root` is where the folders are on disk; messages name runs as `shown_root` + the path below root, and
+/// `root_name` is the name --jaw auto reads for runs directly in root (the archive's name for an archive).
+/// Every output name and jaw is planned before anything is written: two runs that would write the same log
+/// (`01.TXT` and `01.txt`, or two folders of one name; compared ignoring case, as some file systems do) are
+/// refused, naming both.
 void convertFolders(const std::vector<std::string>& folders, const std::string& out_dir,
-                    const mrdlab::ImportOptions& options, const std::string& input, const std::string& root,
-                    const std::string& shown_root) {
+                    const mrdlab::ImportOptions& options, const std::string& jaw_choice,
+                    const std::string& input, const std::string& root, const std::string& shown_root,
+                    const std::string& root_name) {
   if (folders.empty()) throw std::runtime_error(fmt::format("{}: no run files (digits.TXT) found", input));
   std::vector<PlannedRun> plan;
   std::map<std::string, std::size_t> by_log;  // lower-case log name -> index in plan
   for (const std::string& folder : folders) {
     const std::string prefix = folders.size() > 1 ? fs::path(folder).filename().string() + "_" : "";
+    const bool is_root = fs::path(folder) == fs::path(root);
+    const std::string shown_folder =
+        is_root ? input : shown_root + fs::path(folder).lexically_relative(root).string();
+    const mrdlab::Jaw jaw =
+        resolveJaw(jaw_choice, is_root ? root_name : fs::path(folder).filename().string(), shown_folder);
     for (const std::string& run : mrdlab::listRuns(folder)) {
       PlannedRun p{run, shown_root + fs::path(run).lexically_relative(root).string(),
-                   (fs::path(out_dir) / (prefix + fs::path(run).stem().string() + ".log")).string()};
+                   (fs::path(out_dir) / (prefix + fs::path(run).stem().string() + ".log")).string(), jaw};
       std::string key = fs::path(p.log).filename().string();
       std::transform(key.begin(), key.end(), key.begin(), [](unsigned char c) { return std::tolower(c); });
       const auto [it, fresh] = by_log.emplace(key, plan.size());
@@ -172,7 +211,11 @@ void convertFolders(const std::vector<std::string>& folders, const std::string& 
     throw std::runtime_error(
         fmt::format("{}: cannot create the output directory: {}", out_dir, ec.message()));
   }
-  for (const PlannedRun& p : plan) convertOne(p.run, p.shown, p.log, options);
+  for (const PlannedRun& p : plan) {
+    mrdlab::ImportOptions run_options = options;
+    run_options.jaw = p.jaw;
+    convertOne(p.run, p.shown, p.log, run_options);
+  }
 }
 
 void runImport(const ImportCliOptions& o) {
@@ -196,14 +239,19 @@ void runImport(const ImportCliOptions& o) {
       const TempDir tmp;
       extractArchive(o.input, tmp.path());
       refuseNonRegularEntries(tmp.path(), o.input + ":");
-      convertFolders(foldersWithRuns(tmp.path()), o.output, options, o.input, tmp.path(), o.input + ":");
+      std::string archive_name = fs::path(o.input).filename().string();
+      archive_name.resize(archive_name.size() - (endsWith(archive_name, ".txz") ? 4 : 7));
+      convertFolders(foldersWithRuns(tmp.path()), o.output, options, o.jaw, o.input, tmp.path(),
+                     o.input + ":", archive_name);
     } else if (fs::is_directory(o.input)) {
       refuseNonRegularEntries(o.input, (fs::path(o.input) / "").string());
-      convertFolders(foldersWithRuns(o.input), o.output, options, o.input, o.input,
-                     (fs::path(o.input) / "").string());
+      convertFolders(foldersWithRuns(o.input), o.output, options, o.jaw, o.input, o.input,
+                     (fs::path(o.input) / "").string(), folderName(o.input));
     } else {
       if (const std::string problem = drv::outputProblem(o.output, {o.input}); !problem.empty())
         throw std::runtime_error(problem);
+      options.jaw = resolveJaw(o.jaw, folderName(fs::absolute(fs::path(o.input)).parent_path().string()),
+                               o.input + " (its folder)");
       convertOne(o.input, o.input, o.output, options);
     }
   } catch (const std::exception& e) {
@@ -222,8 +270,8 @@ void addImportCommand(CLI::App& app) {
   auto* cmd =
       import->add_subcommand("mrdlab",
                              "MRDLab mis-tool-characterization runs (da Vinci tool bench, 1 kHz): the drive "
-                             "spindle becomes jaw motor 2, "
-                             "the jaw torque sensor becomes the left force of frame 0x300 (docs/import.md)");
+                             "spindle becomes the recorded jaw's motor (2 left, 3 right), "
+                             "the jaw torque sensor that jaw's force of frame 0x300 (docs/import.md)");
   cmd->add_option(
          "input", opts->input,
          "A run file (XY.TXT), a folder of runs, or a .tar.xz archive of folders (extracted to a temporary "
@@ -238,6 +286,13 @@ void addImportCommand(CLI::App& app) {
          "Motor torque surrogate: current (measured current x torque constant), command (drive command x "
          "command current x torque constant) or sensor (drive spindle torque sensor)")
       ->check(CLI::IsMember({"current", "command", "sensor"}))
+      ->capture_default_str();
+  cmd->add_option(
+         "--jaw", opts->jaw,
+         "The tool jaw the run recorded: left, right (mirrored into the left jaw's signs and written "
+         "on the right jaw's frames), or auto: what the folder or archive name says (an 'L'/'left' or "
+         "'R'/'right' part, as in Tool_4_Maryland_L_2); an error if it says neither or both")
+      ->check(CLI::IsMember({"left", "right", "auto"}))
       ->capture_default_str();
   cmd->add_option("--lever-arm-m", opts->lever_arm_m,
                   "Nominal contact lever arm: force = jaw torque / lever [m]")

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string_view>
 
@@ -108,15 +109,49 @@ std::vector<std::string> listRuns(const std::string& folder) {
   return runs;
 }
 
+const char* jawName(Jaw jaw) { return jaw == Jaw::kRight ? "right" : "left"; }
+
+std::optional<Jaw> jawFromName(const std::string& name) {
+  bool left = false;
+  bool right = false;
+  std::size_t start = 0;
+  while (start <= name.size()) {
+    const std::size_t end = std::min(name.find_first_of("_-. ", start), name.size());
+    std::string part = name.substr(start, end - start);
+    std::transform(part.begin(), part.end(), part.begin(), [](unsigned char c) { return std::tolower(c); });
+    left |= part == "l" || part == "left";
+    right |= part == "r" || part == "right";
+    start = end + 1;
+  }
+  if (left == right) return std::nullopt;  // neither, or both
+  return left ? Jaw::kLeft : Jaw::kRight;
+}
+
+std::optional<Jaw> jawFromHeader(const std::vector<std::string>& header) {
+  for (const std::string& line : header) {
+    std::string lower = line;
+    std::transform(lower.begin(), lower.end(), lower.begin(),
+                   [](unsigned char c) { return std::tolower(c); });
+    const bool left = lower.find("used left spindle") != std::string::npos;
+    const bool right = lower.find("used right spindle") != std::string::npos;
+    if (left != right) return left ? Jaw::kLeft : Jaw::kRight;
+  }
+  return std::nullopt;
+}
+
 Converted convert(const Row& row, const ImportOptions& o) {
+  // A right-jaw run is the mirror image of a left one: upstream's compileData.m negates its columns (all but
+  // time; the load level of col 7 is kept here, docs/import.md "Right jaw"), which puts it in the left jaw's
+  // convention; the left mapping follows. 0 - v, not -v: a raw zero is not made -0.
+  const auto mirror = [&o](double v) { return o.jaw == Jaw::kRight ? 0.0 - v : v; };
   Converted c;
-  c.motor_position_rad = row.spindle_counts * kSpindleRadPerCount;
-  c.surrogates_nm = {row.current_a * o.torque_constant_nm_per_a,
-                     row.drive_command * o.command_current_a * o.torque_constant_nm_per_a,
-                     row.spindle_torque_counts * kFutekNmPerCount};
+  c.motor_position_rad = mirror(row.spindle_counts) * kSpindleRadPerCount;
+  c.surrogates_nm = {mirror(row.current_a) * o.torque_constant_nm_per_a,
+                     mirror(row.drive_command) * o.command_current_a * o.torque_constant_nm_per_a,
+                     mirror(row.spindle_torque_counts) * kFutekNmPerCount};
   c.motor_torque_nm = c.surrogates_nm[static_cast<std::size_t>(o.torque)];
-  c.jaw_rad = row.jaw_counts * kJawRadPerCount;
-  c.jaw_torque_nm = row.jaw_torque_counts * kFutekNmPerCount;
+  c.jaw_rad = mirror(row.jaw_counts) * kJawRadPerCount;
+  c.jaw_torque_nm = mirror(row.jaw_torque_counts) * kFutekNmPerCount;
   c.force_n = o.force_sign * c.jaw_torque_nm / o.lever_arm_m;
   return c;
 }
@@ -136,12 +171,15 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
     throw std::runtime_error("-o -: an imported run is a log and its truth CSV beside it; give a file name");
   check(log.open(log_path), log);
   check(csv.open(log_path + ".truth.csv"), csv);
-  check(
-      csv.write("time_s,seq,q_m_jaw_l_rad,tau_jaw_l_nm,tau_current_nm,tau_command_nm,tau_sensor_nm,jaw_l_rad,"
-                "jaw_torque_nm,force_true_l_n,force_true_r_n,load_command_a\n"),
-      csv);
+  const auto side = static_cast<std::size_t>(o.jaw);  // 0 left, 1 right: the protocol's jaw order
+  const char* const s = o.jaw == Jaw::kRight ? "r" : "l";
+  check(csv.print(
+            "time_s,seq,q_m_jaw_%s_rad,tau_jaw_%s_nm,tau_current_nm,tau_command_nm,tau_sensor_nm,jaw_%s_rad,"
+            "jaw_torque_nm,force_true_l_n,force_true_r_n,load_command_a\n",
+            s, s, s),
+        csv);
   const drv::Codec codec;
-  const std::size_t jaw_motor = codec.config().instrument.jaw_motor[0];
+  const std::size_t jaw_motor = codec.config().instrument.jaw_motor[side];
   ImportStats stats;
   std::int64_t previous_cycle = -1;
   for (std::size_t i = 0; i < run.rows.size(); ++i) {
@@ -179,7 +217,8 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
       frames[m].time_us = t0 + static_cast<std::int64_t>(m) * 125;
     }
     drv::SensorForce force;
-    force.force_n = {c.force_n, 0.0};  // one jaw on the bench; the right force is 0 (docs/import.md)
+    force.force_n = {0.0, 0.0};  // one jaw on the bench; the other jaw's force is 0 (docs/import.md)
+    force.force_n[side] = c.force_n;
     force.sequence = sequence;
     saturated |= codec.encodeSensor(force, frames[drv::kMotorCount]);
     frames[drv::kMotorCount].time_us = t0 + static_cast<std::int64_t>(drv::kMotorCount) * 125;
@@ -197,11 +236,19 @@ ImportStats writeRunLog(const Run& run, const ImportOptions& o, const std::strin
       continue;
     }
     for (const drv::CanFrame& frame : frames) check(drv::writeCandumpLine(log, frame, o.interface_name), log);
-    // force_true_r_n is NaN: the bench has no right jaw, and a 0 would read as a measured zero force.
-    check(csv.print("%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,nan,%.9g\n", row.time_s,
+    // The other jaw's truth is NaN: the bench has one jaw, and a 0 would read as a measured zero force.
+    std::array<std::array<char, 32>, 2> truth{};  // left, right: "%.9g" of the force or "nan"
+    for (std::size_t j = 0; j < 2; ++j) {
+      if (j == side) {
+        std::snprintf(truth[j].data(), truth[j].size(), "%.9g", c.force_n);
+      } else {
+        std::snprintf(truth[j].data(), truth[j].size(), "nan");
+      }
+    }
+    check(csv.print("%.3f,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%s,%s,%.9g\n", row.time_s,
                     static_cast<unsigned>(sequence), c.motor_position_rad, c.motor_torque_nm,
                     c.surrogates_nm[0], c.surrogates_nm[1], c.surrogates_nm[2], c.jaw_rad, c.jaw_torque_nm,
-                    c.force_n, row.load_command_a),
+                    truth[0].data(), truth[1].data(), row.load_command_a),
           csv);
     ++stats.cycles;
     stats.frames += drv::kMotorCount + 1;

@@ -6,6 +6,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -53,18 +54,36 @@ enum class TorqueSurrogate : std::uint8_t {
   kSensor,   ///< the drive spindle torque sensor (a clean reference, not available on a robot)
 };
 
+/// Which jaw of the tool the bench drove. A right-jaw run is mirrored into the left jaw's sign convention
+/// (every signal negated, as upstream's compileData.m does) and written on the right jaw's frames.
+enum class Jaw : std::uint8_t { kLeft = 0, kRight = 1 };
+
+[[nodiscard]] const char* jawName(Jaw jaw);
+
+/// The jaw a folder or archive name says, by the upstream naming (`Tool_4_Maryland_L_2`, `..._R_5`): a part
+/// between `_`, `-`, `.` or spaces that is `L`/`left` or `R`/`right` (any case). Empty if the name says
+/// neither or both.
+[[nodiscard]] std::optional<Jaw> jawFromName(const std::string& name);
+
+/// The jaw a run's header says ("Used left spindle" / "Used right spindle"); empty if it says neither.
+/// Upstream warns the header text is partly hand-edited, so this is only a cross-check.
+[[nodiscard]] std::optional<Jaw> jawFromHeader(const std::vector<std::string>& header);
+
 struct ImportOptions {
+  Jaw jaw = Jaw::kLeft;  ///< the jaw recorded; kRight mirrors every signal (docs/import.md, "Right jaw")
   TorqueSurrogate torque = TorqueSurrogate::kCurrent;
   double lever_arm_m = 0.010;              ///< nominal contact lever arm: force = torque / lever [m]
   double torque_constant_nm_per_a = 0.64;  ///< spindle torque per motor ampere (docs/import.md) [N·m/A]
   double command_current_a = -2.05;        ///< motor current per unit of drive command (docs/import.md) [A]
-  double force_sign = -1.0;                ///< the left-jaw sensor reads a resistive grip negative
-  std::string interface_name = "vcan0";    ///< interface name on every log line
+  double force_sign =
+      -1.0;  ///< the left-jaw sensor (and a mirrored right one) reads a resistive grip negative
+  std::string interface_name = "vcan0";                ///< interface name on every log line
   std::int64_t start_time_us = 1'700'000'000'000'000;  ///< log time of the run's t = 0 [µs since epoch]
   bool strict_range = false;  ///< a value beyond its protocol field is an error (else: the cycle is left out)
 };
 
-/// The converted quantities of one row, in SI units.
+/// The converted quantities of one row, in SI units and the left jaw's sign convention (a right-jaw row is
+/// mirrored: every signal negated before scaling).
 struct Converted {
   double motor_position_rad = 0.0;        ///< jaw motor (spindle) position [rad]
   double motor_torque_nm = 0.0;           ///< the chosen surrogate [N·m]
