@@ -199,10 +199,14 @@ void writeFigureData(const std::string& dir, const ReportCycles& c, const std::v
             line += ",,,";
             continue;
           }
+          // Only valid outputs are drawn: a value not to be used is a gap, not a curve.
           const drv::ForceEstimate& fe = s.rows[k].jaw[j];
-          line += fmt::format(",{:.3f},{},{}", fe.force_n,
-                              fe.sigma_n >= 0.0 ? fmt::format("{:.3f}", fe.sigma_n) : "",
-                              (fe.flags & est::est_flags::kValid) != 0 ? 1 : 0);
+          if (!valid(fe)) {
+            line += ",,,0";
+            continue;
+          }
+          line += fmt::format(",{:.3f},{},1", fe.force_n,
+                              fe.sigma_n >= 0.0 ? fmt::format("{:.3f}", fe.sigma_n) : "");
         }
       }
       writeOrThrow(f, f.write(line + "\n"));
@@ -216,6 +220,19 @@ std::string figureScript(const std::vector<ReportSeries>& series, const Report& 
   const double w0 = v.w0_s, w1 = v.w1_s;
   const std::size_t every = v.every;
   const auto& has_truth = v.has_truth;
+  // Per series and jaw: any valid output (a bench's absent jaw has none). gnuplot aborts the script on a plot
+  // with no point at all, so such a panel is drawn empty, saying why.
+  std::vector<std::array<bool, drv::kJawCount>> any_valid(series.size());
+  for (std::size_t s = 0; s < series.size(); ++s)
+    for (std::size_t j = 0; j < drv::kJawCount; ++j)
+      for (std::size_t k = 0; k < series[s].rows.size() && !any_valid[s][j]; ++k)
+        any_valid[s][j] = series[s].present[k] && valid(series[s].rows[k].jaw[j]);
+  const auto emptyPanel = [](const char* why) {
+    return fmt::format(
+        "set label 1 '{}' at graph 0.5, graph 0.5 center\nunset key\nplot [0:1][0:1] NaN notitle\n"
+        "unset label 1\nset key top left opaque box\n",
+        why);
+  };
   std::string g;
   g += "set datafile separator ','\nset datafile missing ''\n";
   g += "set terminal pngcairo size 1600,1000 font 'DejaVu Sans,12' noenhanced\n";
@@ -239,7 +256,11 @@ std::string figureScript(const std::vector<ReportSeries>& series, const Report& 
                                        : fmt::format("{:.1f} s to {:.1f} s", w0, w1))));
         g += "set xlabel 'time from the start [s]'\nset ylabel 'grip force [N]'\n";
         g += has_truth[j] ? "unset label 1\n"
-                          : "set label 1 'no truth on this jaw' at graph 0.5, graph 0.9 center\n";
+                          : "set label 1 'no truth on this jaw' at graph 0.5, graph 0.9 center front\n";
+        if (!has_truth[j] && !any_valid[s][j]) {
+          g += emptyPanel("no valid estimate and no truth on this jaw");
+          continue;
+        }
         g += whole ? "set xrange [*:*]\n" : fmt::format("set xrange [{}:{}]\n", w0, w1);
         g += fmt::format(
             "plot {0} using 'time_s':(column('{1}')-3*column('{2}')):(column('{1}')+3*"
@@ -258,9 +279,10 @@ std::string figureScript(const std::vector<ReportSeries>& series, const Report& 
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
     g += fmt::format("set title '{} jaw'\nset xlabel 'true grip force [N]'\n", kJawName[j]);
     g += "set ylabel 'estimate - truth [N]'\n";
-    if (!has_truth[j]) {  // an empty panel that says so (gnuplot refuses a plot with no point at all)
-      g += "set label 1 'no truth on this jaw' at graph 0.5, graph 0.5 center\nunset key\n"
-           "plot [0:1][0:1] NaN notitle\nunset label 1\nset key top left opaque box\n";
+    bool drawn = false;
+    for (std::size_t s = 0; s < series.size(); ++s) drawn = drawn || any_valid[s][j];
+    if (!has_truth[j] || !drawn) {
+      g += emptyPanel(!has_truth[j] ? "no truth on this jaw" : "no valid estimate on this jaw");
       continue;
     }
     std::string plot = "plot ";
