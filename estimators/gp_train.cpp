@@ -216,17 +216,18 @@ GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
   return fromLogParams(Eigen::Map<const Eigen::VectorXd>(overall_theta.data(), static_cast<Eigen::Index>(p)));
 }
 
-double blockedCvScore(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& hyper,
-                      std::size_t folds) {
+GpCvScore blockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& hyper,
+                    std::size_t folds) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
   const auto n = static_cast<std::size_t>(xs.rows());
   folds = std::clamp<std::size_t>(folds, 2, std::max<std::size_t>(n / 2, 2));
-  if (n < 4) return std::numeric_limits<double>::infinity();
+  if (n < 4) return {kInf, kInf};
   const double sf2 = hyper.signal_sd * hyper.signal_sd;
   const double sn2 = hyper.noise_sd * hyper.noise_sd;
   // The kernel of all pairs once; every fold takes its training and cross blocks from it.
   const Eigen::MatrixXd e = seExp(xs, hyper);
   std::vector<Eigen::Index> train, held;
-  double total = 0.0;
+  double total = 0.0, squared = 0.0;
   for (std::size_t f = 0; f < folds; ++f) {
     const std::size_t lo = n * f / folds, hi = n * (f + 1) / folds;
     train.clear();
@@ -236,7 +237,7 @@ double blockedCvScore(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
     Eigen::MatrixXd k = sf2 * e(train, train);
     k.diagonal().array() += sn2;
     const Eigen::LLT<Eigen::MatrixXd> llt(k);
-    if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
+    if (llt.info() != Eigen::Success) return {kInf, kInf};
     const Eigen::VectorXd alpha = llt.solve(ys(train));
     const Eigen::MatrixXd ks = sf2 * e(train, held);  // k(X_train, x_held) columns
     const auto m = static_cast<Eigen::Index>(held.size());
@@ -246,9 +247,22 @@ double blockedCvScore(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
       const double var = std::max(sf2 - v.col(c).squaredNorm(), 0.0) + sn2;
       const double err = ys(held[static_cast<std::size_t>(c)]) - mean(c);
       total += 0.5 * std::log(2.0 * std::numbers::pi * var) + 0.5 * err * err / var;
+      squared += err * err;
     }
   }
-  return total / static_cast<double>(n);
+  return {total / static_cast<double>(n), std::sqrt(squared / static_cast<double>(n))};
+}
+
+double blockedCvScore(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& hyper,
+                      std::size_t folds) {
+  return blockedCv(xs, ys, hyper, folds).nlpd;
+}
+
+double blockedCvRmseN(const GpJawModel& jaw, std::size_t folds) {
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd ys;
+  standardise(jaw.inputs, jaw.targets, jaw.dims, jaw.norm, xs, ys);
+  return blockedCv(xs, ys, jaw.hyper, folds).rmse * jaw.norm.output_scale_n;
 }
 
 GpHyper selectHyperByBlockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,

@@ -85,6 +85,21 @@ void standardise(const std::vector<double>& inputs, const std::vector<double>& t
 [[nodiscard]] double blockedCvScore(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
                                     const GpHyper& hyper, std::size_t folds);
 
+/// Both figures of one blocked cross-validation (the folds of blockedCvScore, computed once).
+struct GpCvScore {
+  double nlpd = 0.0;  ///< blockedCvScore: mean negative log predictive density, standardised targets
+  double rmse = 0.0;  ///< RMS of the held-out mean's error, standardised targets (× s_y: newtons)
+};
+
+/// blockedCvScore with the held-out RMSE beside it; both +∞ where blockedCvScore is.
+[[nodiscard]] GpCvScore blockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& hyper,
+                                  std::size_t folds);
+
+/// Held-out RMSE [N] of a trained jaw by blockedCv of its own (time-ordered) training points under its own
+/// hyperparameters and standardisation: how well those hyperparameters predict stretches of the recording
+/// they were not fitted to, in the force's unit (`gripforce train --estimator auto`, docs/gp.md).
+[[nodiscard]] double blockedCvRmseN(const GpJawModel& jaw, std::size_t folds);
+
 /// Hyperparameters by blocked cross-validation. The LML treats the training points as independent, but
 /// 10 Hz samples of a few grasps are not: it then prefers length scales short enough to memorise each grasp,
 /// which generalise badly (docs/gp.md, "Choosing the hyperparameters"). This instead minimises

@@ -52,6 +52,23 @@ done
 printf '%s\n' "$out" | grep -Eq '^compiler: [A-Za-z]+ [0-9]' || bad "version: no compiler line: $out"
 [ "$(printf '%s\n' "$out" | head -1)" = "$("$gripforce" --version)" ] || bad "version's first line is not --version"
 
+# train --estimator: gp2, gp3 or auto; anything else is refused before training (exit 2). auto prints each
+# candidate's blocked-CV RMSE per jaw and its choice, and writes the chosen kind (tests/train_model_test.cpp
+# checks the rule and the numbers).
+err=$("$gripforce" train "$work/in.log" --estimator foo -q -o "$work/foo.gpm" 2>&1 >/dev/null)
+[ $? -eq 2 ] || bad "train --estimator foo: want exit 2"
+case $err in *"--estimator"*"foo"*) ;; *) bad "train --estimator foo: message: $err" ;; esac
+[ ! -e "$work/foo.gpm" ] || bad "train --estimator foo wrote a model"
+"$gripforce" train --help | grep -q 'auto: trains both' || bad "train --help does not describe --estimator auto"
+out=$("$gripforce" train "$work/in.log" --estimator auto --hyper paper --max-points 20 -q -o "$work/auto.gpm")
+[ $? -eq 0 ] || bad "train --estimator auto failed: $out"
+[ "$(printf '%s\n' "$out" | grep -c '^train: auto: gp[23] \(left \|right\) jaw  blocked-CV RMSE [0-9.]* N')" -eq 4 ] ||
+  bad "train --estimator auto: not one score line per candidate and jaw: $out"
+chosen=$(printf '%s\n' "$out" | sed -n 's/^train: auto: chose \(gp[23]\): .*/\1/p')
+[ -n "$chosen" ] || bad "train --estimator auto: no choice line: $out"
+kind=$("$gripforce" inspect "$work/auto.gpm" | sed -n 's/^kind: *//p')
+[ "$kind" = "$chosen" ] || bad "train --estimator auto chose '$chosen' but wrote '$kind'"
+
 # A model records the version and the commit of the build that trained it.
 trainModel "$work/m.gpm" --coupling none --max-points 50
 tool=$("$gripforce" inspect "$work/m.gpm" | sed -n 's/^tool version: *//p')

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 
 #include <cmath>
 #include <fstream>
@@ -663,6 +664,42 @@ TEST(GpTrain, blockedCvScoreOfUncorrelatedBlocksIsThePriorDensity) {
   double want = 0.0;
   for (Eigen::Index i = 0; i < 12; ++i) want += 0.5 * std::log(2.0 * M_PI * v) + 0.5 * ys(i) * ys(i) / v;
   EXPECT_NEAR(est::blockedCvScore(xs, ys, h, 3), want / 12.0, 1e-12);
+}
+
+TEST(GpTrain, blockedCvRmseIsTheHeldOutErrorOfEachBlockInNewtons) {
+  // 12 time-ordered points, 3 blocks: the held-out mean of each block from the textbook formula
+  // k_*ᵀ (K + σ_n² I)⁻¹ y over the other two blocks, against blockedCv and blockedCvRmseN.
+  est::GpJawModel m;
+  m.dims = 1;
+  for (int i = 0; i < 12; ++i) {
+    m.inputs.push_back(0.3 * i);
+    m.targets.push_back(2.0 + 1.5 * std::sin(0.7 * i));  // [N]
+  }
+  m.norm = est::computeStandardisation(m.inputs, m.targets, 1);
+  m.hyper = est::paperHyper(1);
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd ys;
+  est::standardise(m.inputs, m.targets, 1, m.norm, xs, ys);
+  // Off the diagonal kernelMatrix is k(x_i, x_j) alone: K(held, train) is k_*ᵀ of every held-out point.
+  const Eigen::MatrixXd k = est::kernelMatrix(xs, m.hyper);
+  double se = 0.0;
+  for (int f = 0; f < 3; ++f) {
+    std::vector<Eigen::Index> train, held;
+    for (Eigen::Index i = 0; i < 12; ++i) (i / 4 == f ? held : train).push_back(i);
+    const Eigen::VectorXd mean = k(held, train) * (k(train, train).inverse() * ys(train));
+    se += (ys(held) - mean).squaredNorm();
+  }
+  const est::GpCvScore cv = est::blockedCv(xs, ys, m.hyper, 3);
+  EXPECT_NEAR(cv.rmse, std::sqrt(se / 12.0), 1e-12);
+  EXPECT_EQ(cv.nlpd, est::blockedCvScore(xs, ys, m.hyper, 3));  // one computation, two figures
+  EXPECT_NEAR(est::blockedCvRmseN(m, 3), std::sqrt(se / 12.0) * m.norm.output_scale_n, 1e-12);
+
+  // With ℓ tiny every held-out prediction is the training mean: the RMSE is the targets' population SD [N].
+  m.hyper.length_scale[0] = 1e-3;
+  double mean_n = 0.0, var_n = 0.0;
+  for (double y : m.targets) mean_n += y / 12.0;
+  for (double y : m.targets) var_n += (y - mean_n) * (y - mean_n) / 12.0;
+  EXPECT_NEAR(est::blockedCvRmseN(m, 3), std::sqrt(var_n), 1e-12);
 }
 
 // The failure blocked CV exists for: each "grasp" (a block of 20 consecutive points) has its own value of an

@@ -4,6 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -175,4 +179,119 @@ TEST(TrainGpModel, warnsAboutAJawWhoseMeasuredForceIsConstant) {
   EXPECT_EQ(t.warnings[0],
             "left jaw: every measured force is 0 N (no sensor on this jaw?); its model predicts that "
             "constant");
+}
+
+TEST(TrainBestGpModel, writesTheCandidateWithTheLowerBlockedCvScoreAndPrintsTheScoresOfADirectCall) {
+  // The wrist moves (the simulator's default): GP3's velocity input carries what q_m and τ do not.
+  const gripforce::test::TempDir dir("gripforce_train_model_test");
+  const cli::TrainingInput in = cli::readTrainingInput({simulate(dir, "a.log", 7, 8.0)});
+  cli::TrainModelOptions o = paperOptions();
+  o.hyper = cli::HyperSearch::kCrossValidate;
+  o.max_points = 80;
+  std::vector<std::string> live, warnings;
+  cli::TrainModelHooks hooks;
+  hooks.report = [&](const std::string& line) { live.push_back(line); };
+  hooks.warning = [&](const std::string& line) { warnings.push_back(line); };
+  const cli::TrainedModel t = cli::trainBestGpModel(in, o, hooks);
+
+  // The same candidates trained and scored directly.
+  std::array<cli::TrainedModel, 2> direct;
+  std::array<double, 2> sum_n{};
+  for (std::size_t i = 0; i < 2; ++i) {
+    cli::TrainModelOptions c = o;
+    c.kind = i == 0 ? est::EstimatorKind::kGp2 : est::EstimatorKind::kGp3;
+    direct[i] = cli::trainGpModel(in, c);
+    for (std::size_t j = 0; j < est::kJaws; ++j) {
+      const double rmse_n = est::blockedCvRmseN(direct[i].model.jaws[j], est::GpTrainConfig{}.cv_folds);
+      sum_n[i] += rmse_n;
+      char want[160];
+      std::snprintf(want, sizeof want,
+                    "train: auto: %s %-5s jaw  blocked-CV RMSE %.4f N  (5 contiguous folds",
+                    i == 0 ? "gp2" : "gp3", j == 0 ? "left" : "right", rmse_n);
+      EXPECT_EQ(t.report[t.report.size() - 5 + 2 * i + j].rfind(want, 0), 0u)
+          << t.report[t.report.size() - 5 + 2 * i + j] << "\nwant " << want;
+    }
+  }
+  EXPECT_LT(sum_n[1], (1.0 - cli::kAutoGp3Margin) * sum_n[0]);  // this recording: GP3 by far
+  const std::size_t chosen = sum_n[1] < (1.0 - cli::kAutoGp3Margin) * sum_n[0] ? 1 : 0;
+  EXPECT_EQ(t.model.features.kind, direct[chosen].model.features.kind);
+  EXPECT_EQ(est::serialiseGpModel(t.model), est::serialiseGpModel(direct[chosen].model));
+  EXPECT_EQ(t.report.back().rfind(chosen == 1 ? "train: auto: chose gp3: blocked-CV RMSE over both jaws "
+                                              : "train: auto: chose gp2: ",
+                                  0),
+            0u)
+      << t.report.back();
+  // The training-set lines once, then the chosen model's summary, then the scores and the choice.
+  EXPECT_EQ(live, std::vector<std::string>(t.report.begin(), t.report.begin() + t.dataset_lines));
+  EXPECT_EQ(std::vector<std::string>(t.report.begin(), t.report.end() - 5), direct[chosen].report);
+  EXPECT_TRUE(warnings.empty());
+
+  // --hyper paper: the comparison is still the blocked CV of the final (here the paper's) hyperparameters.
+  o.hyper = cli::HyperSearch::kPaper;
+  const cli::TrainedModel p = cli::trainBestGpModel(in, o);
+  cli::TrainModelOptions gp3 = o;
+  gp3.kind = est::EstimatorKind::kGp3;
+  const double paper_gp3_left_n =
+      est::blockedCvRmseN(cli::trainGpModel(in, gp3).model.jaws[0], est::GpTrainConfig{}.cv_folds);
+  char want[96];
+  std::snprintf(want, sizeof want, "train: auto: gp3 left  jaw  blocked-CV RMSE %.4f N", paper_gp3_left_n);
+  EXPECT_EQ(p.report[p.report.size() - 3].rfind(want, 0), 0u) << p.report[p.report.size() - 3];
+}
+
+TEST(ChooseEstimator, goesToGp2WithinTheMarginAndCountsOnlyJawsWithAMeasuredForce) {
+  cli::EstimatorScore gp2, gp3;
+  gp3.kind = est::EstimatorKind::kGp3;
+  gp2.cv_rmse_n = {0.50, 0.50};
+  gp2.votes = gp3.votes = {true, true};
+  gp3.cv_rmse_n = {0.495, 0.495};  // 1 % lower: a tie
+  cli::EstimatorChoice c = cli::chooseEstimator(gp2, gp3);
+  EXPECT_EQ(c.kind, est::EstimatorKind::kGp2);
+  EXPECT_DOUBLE_EQ(c.gp2_n, 1.0);
+  EXPECT_DOUBLE_EQ(c.gp3_n, 0.99);
+  EXPECT_EQ(c.reason,
+            "train: auto: chose gp2: gp3's blocked-CV RMSE over both jaws 0.9900 N is only 1.0 % below gp2's "
+            "1.0000 N, within the 2 % margin that goes to gp2 (fewer inputs)");
+  gp3.cv_rmse_n = {0.485, 0.485};  // 3 % lower
+  c = cli::chooseEstimator(gp2, gp3);
+  EXPECT_EQ(c.kind, est::EstimatorKind::kGp3);
+  EXPECT_EQ(
+      c.reason,
+      "train: auto: chose gp3: blocked-CV RMSE over both jaws 0.9700 N against gp2's 1.0000 N, 3.0 % lower "
+      "(more than the 2 % margin gp3 must beat)");
+  gp3.cv_rmse_n = {0.60, 0.45};  // GP3 worse on the left, better on the right: the sum decides
+  EXPECT_EQ(cli::chooseEstimator(gp2, gp3).kind, est::EstimatorKind::kGp2);
+  // A jaw without a sensor does not vote, however its scores compare.
+  gp2.votes[0] = gp3.votes[0] = false;
+  c = cli::chooseEstimator(gp2, gp3);
+  EXPECT_EQ(c.kind, est::EstimatorKind::kGp3);
+  EXPECT_DOUBLE_EQ(c.gp2_n, 0.50);
+  EXPECT_NE(c.reason.find("over the one jaw with a measured force 0.4500 N"), std::string::npos) << c.reason;
+  gp2.cv_rmse_n[1] = 0.40;
+  c = cli::chooseEstimator(gp2, gp3);
+  EXPECT_EQ(c.kind, est::EstimatorKind::kGp2);
+  EXPECT_EQ(c.reason,
+            "train: auto: chose gp2: blocked-CV RMSE over the one jaw with a measured force 0.4000 N against "
+            "gp3's 0.4500 N, 11.1 % lower");
+  gp2.votes[1] = gp3.votes[1] = false;
+  EXPECT_EQ(cli::chooseEstimator(gp2, gp3).kind, est::EstimatorKind::kGp2);
+  // A failed GP3 score (+inf) never wins.
+  gp2.votes = gp3.votes = {true, true};
+  gp3.cv_rmse_n = {std::numeric_limits<double>::infinity(), 0.1};  // blockedCv: K not positive definite
+  EXPECT_EQ(cli::chooseEstimator(gp2, gp3).kind, est::EstimatorKind::kGp2);
+}
+
+TEST(TrainBestGpModel, warnsOnceAndKeepsGp2WhenNoJawHasAMeasuredForce) {
+  const gripforce::test::TempDir dir("gripforce_train_model_test");
+  const cli::TrainingInput in =
+      cli::readTrainingInput({simulate(dir, "free.log", 5, 3.0, cli::sim::Scenario::kFree, 0.0)});
+  std::vector<std::string> live;
+  cli::TrainModelHooks hooks;
+  hooks.warning = [&](const std::string& w) { live.push_back(w); };
+  const cli::TrainedModel t = cli::trainBestGpModel(in, paperOptions(), hooks);
+  EXPECT_EQ(live.size(), 2u);  // one per jaw, not one per jaw and candidate
+  EXPECT_EQ(t.model.features.kind, est::EstimatorKind::kGp2);
+  EXPECT_NE(t.report[t.report.size() - 2].find(", no measured force: does not vote"), std::string::npos)
+      << t.report[t.report.size() - 2];
+  EXPECT_EQ(t.report.back(),
+            "train: auto: chose gp2: no jaw has a measured force to compare the candidates by");
 }

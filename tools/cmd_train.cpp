@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 // gripforce train: a GP2/GP3 model from one or more candump logs with motor and force-sensor frames. The
-// pipeline is trainGpModel (tools/train_model.hpp); this file parses the arguments and prints.
+// pipeline is trainGpModel, or trainBestGpModel for --estimator auto (tools/train_model.hpp); this file
+// parses the arguments and prints.
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -95,8 +96,8 @@ class TrainConsole {
     to.kind = est::EstimatorKind::kGp2;
   } else if (o.estimator == "gp3") {
     to.kind = est::EstimatorKind::kGp3;
-  } else {
-    std::fprintf(stderr, "train: --estimator must be gp2 or gp3, not '%s'\n", o.estimator.c_str());
+  } else if (o.estimator != "auto") {  // auto: both kinds, by trainBestGpModel
+    std::fprintf(stderr, "train: --estimator must be gp2, gp3 or auto, not '%s'\n", o.estimator.c_str());
     return false;
   }
   if (o.coupling == "none") {
@@ -167,7 +168,9 @@ int runTrain(const TrainOptions& o) {
   TrainConsole console(o.restarts);
   TrainedModel trained;
   try {
-    trained = trainGpModel(readTrainingInput(o.logs, protocol), to, console.hooks(o.quiet, to.hyper));
+    const TrainingInput input = readTrainingInput(o.logs, protocol);
+    const TrainModelHooks hooks = console.hooks(o.quiet, to.hyper);
+    trained = o.estimator == "auto" ? trainBestGpModel(input, to, hooks) : trainGpModel(input, to, hooks);
   } catch (const std::exception& e) {
     console.endLine();
     std::fprintf(stderr, "train: %s\n", e.what());
@@ -211,8 +214,15 @@ void addTrainCommand(CLI::App& app) {
                   "gripforced.toml whose [protocol] map (IDs, scales, instrument motors) the logs use; "
                   "default: the default protocol (docs/protocol.md)")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--estimator", opts->estimator, "gp2: inputs (q_m, tau); gp3: (q_m, tau, qdot_m)")
-      ->check(CLI::IsMember({"gp2", "gp3"}))
+  cmd->add_option(
+         "--estimator", opts->estimator,
+         "gp2: inputs (q_m, tau); gp3: (q_m, tau, qdot_m); auto: trains both with the same options, "
+         "scores each one's final hyperparameters by blocked CV (5 contiguous folds of the time-ordered "
+         "training points, as --hyper cv, whatever --hyper is) as a held-out RMSE [N] per jaw, and "
+         "writes gp3 only if its sum over the jaws with a measured force is more than " +
+             std::to_string(std::lround(100.0 * kAutoGp3Margin)) +
+             " % below gp2's (docs/gp.md); prints both scores and why. Takes the time of both trainings")
+      ->check(CLI::IsMember({"gp2", "gp3", "auto"}))
       ->capture_default_str();
   cmd->add_option(
          "--hyper", opts->hyper,

@@ -81,6 +81,13 @@ void setSourceProvenance(const std::vector<std::string>& logs, const std::vector
   p.source_name = name;
 }
 
+/// Every measured force the same value: no sensor on this jaw (a one-sensor bench), nothing to learn.
+bool constantForce(const std::vector<double>& force_n) {
+  return std::all_of(force_n.begin(), force_n.end(), [&](double v) { return v == force_n.front(); });
+}
+
+const char* kindName(est::EstimatorKind kind) { return kind == est::EstimatorKind::kGp3 ? "gp3" : "gp2"; }
+
 void checkOptions(const TrainingInput& in, const TrainModelOptions& o) {
   if (in.paths.empty()) throw std::invalid_argument("no training log given");
   if (in.logs.recordings.size() != in.paths.size() || in.digests.size() != in.paths.size())
@@ -188,7 +195,7 @@ std::vector<std::string> modelReport(
   const bool gp3 = f.kind == est::EstimatorKind::kGp3;
   std::vector<std::string> lines;
   lines.push_back(format("train: %s, %zu inputs (%s%s%s), decimation %zu, hyperparameters %s",
-                         gp3 ? "gp3" : "gp2", f.dims(), gp3 ? "q_m, tau, qdot_m" : "q_m, tau",
+                         kindName(f.kind), f.dims(), gp3 ? "q_m, tau, qdot_m" : "q_m, tau",
                          f.wrist_input ? ", q_wrist" : "", f.coupling_compensation ? "; q_m - c*q_wrist" : "",
                          decimate, hyperName(o.hyper)));
   for (std::size_t j = 0; j < est::kJaws; ++j) {
@@ -246,7 +253,7 @@ TrainedModel trainGpModel(const TrainingInput& in, const TrainModelOptions& o, c
   std::array<std::vector<std::size_t>, est::kJaws> selected_per_log;
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     const std::vector<double>& all_y = ds.targets[j];
-    if (std::all_of(all_y.begin(), all_y.end(), [&](double v) { return v == all_y.front(); })) {
+    if (constantForce(all_y)) {
       std::string w = format(
           "%s jaw: every measured force is %g N (no sensor on this jaw?); its model predicts "
           "that constant",
@@ -271,6 +278,85 @@ TrainedModel trainGpModel(const TrainingInput& in, const TrainModelOptions& o, c
   setSourceProvenance(in.paths, in.digests, model.provenance);
   for (std::string& line : modelReport(in, o, model, out.decimate, selected_per_log))
     out.report.push_back(std::move(line));
+  return out;
+}
+
+EstimatorScore scoreByBlockedCv(const est::GpModel& model, std::size_t folds) {
+  EstimatorScore s;
+  s.kind = model.features.kind;
+  for (std::size_t j = 0; j < est::kJaws; ++j) {
+    s.cv_rmse_n[j] = est::blockedCvRmseN(model.jaws[j], folds);
+    s.votes[j] = !constantForce(model.jaws[j].targets);
+  }
+  return s;
+}
+
+EstimatorChoice chooseEstimator(const EstimatorScore& gp2, const EstimatorScore& gp3) {
+  EstimatorChoice c;
+  std::size_t voters = 0;
+  for (std::size_t j = 0; j < est::kJaws; ++j) {
+    if (!gp2.votes[j] || !gp3.votes[j]) continue;
+    c.gp2_n += gp2.cv_rmse_n[j];
+    c.gp3_n += gp3.cv_rmse_n[j];
+    ++voters;
+  }
+  const double margin_pct = 100.0 * kAutoGp3Margin;
+  if (voters == 0) {
+    c.reason = "train: auto: chose gp2: no jaw has a measured force to compare the candidates by";
+    return c;
+  }
+  const char* over = voters == est::kJaws ? "both jaws" : "the one jaw with a measured force";
+  // A non-finite GP3 sum fails the comparison: GP3 is never chosen on a failed score.
+  if (c.gp3_n < (1.0 - kAutoGp3Margin) * c.gp2_n) {
+    c.kind = est::EstimatorKind::kGp3;
+    c.reason = format(
+        "train: auto: chose gp3: blocked-CV RMSE over %s %.4f N against gp2's %.4f N, %.1f %% lower (more "
+        "than "
+        "the %.0f %% margin gp3 must beat)",
+        over, c.gp3_n, c.gp2_n, 100.0 * (1.0 - c.gp3_n / c.gp2_n), margin_pct);
+  } else if (c.gp3_n < c.gp2_n) {
+    c.reason = format(
+        "train: auto: chose gp2: gp3's blocked-CV RMSE over %s %.4f N is only %.1f %% below gp2's %.4f N, "
+        "within the %.0f %% margin that goes to gp2 (fewer inputs)",
+        over, c.gp3_n, 100.0 * (1.0 - c.gp3_n / c.gp2_n), c.gp2_n, margin_pct);
+  } else {
+    c.reason =
+        format("train: auto: chose gp2: blocked-CV RMSE over %s %.4f N against gp3's %.4f N, %.1f %% lower",
+               over, c.gp2_n, c.gp3_n, 100.0 * (1.0 - c.gp2_n / c.gp3_n));
+  }
+  return c;
+}
+
+TrainedModel trainBestGpModel(const TrainingInput& in, const TrainModelOptions& o,
+                              const TrainModelHooks& hooks) {
+  constexpr std::array<est::EstimatorKind, 2> kKinds = {est::EstimatorKind::kGp2, est::EstimatorKind::kGp3};
+  std::array<TrainedModel, 2> trained;
+  std::array<EstimatorScore, 2> scores;
+  std::vector<std::string> lines;  // per candidate and jaw, before the chosen one is moved out
+  for (std::size_t i = 0; i < kKinds.size(); ++i) {
+    TrainModelOptions candidate = o;
+    candidate.kind = kKinds[i];
+    TrainModelHooks h = hooks;
+    if (i > 0) {  // the training set and its warnings are the same for both: said once
+      h.report = {};
+      h.warning = {};
+    }
+    trained[i] = trainGpModel(in, candidate, h);
+    const est::GpModel& m = trained[i].model;
+    // The folds of --hyper cv, whatever search chose the hyperparameters.
+    const std::size_t folds = trainConfig(candidate, m.features.dims()).cv_folds;
+    scores[i] = scoreByBlockedCv(m, folds);
+    for (std::size_t j = 0; j < est::kJaws; ++j)
+      lines.push_back(
+          format("train: auto: %s %-5s jaw  blocked-CV RMSE %.4f N  (%zu contiguous folds of %zu "
+                 "points)%s",
+                 kindName(scores[i].kind), kJawName[j], scores[i].cv_rmse_n[j], folds, m.jaws[j].size(),
+                 scores[i].votes[j] ? "" : ", no measured force: does not vote"));
+  }
+  const EstimatorChoice choice = chooseEstimator(scores[0], scores[1]);
+  TrainedModel out = std::move(trained[choice.kind == est::EstimatorKind::kGp3 ? 1 : 0]);
+  for (std::string& l : lines) out.report.push_back(std::move(l));
+  out.report.push_back(choice.reason);
   return out;
 }
 

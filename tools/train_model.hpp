@@ -89,4 +89,38 @@ struct TrainedModel {
 [[nodiscard]] TrainedModel trainGpModel(const TrainingInput& input, const TrainModelOptions& options,
                                         const TrainModelHooks& hooks = {});
 
+// ---- --estimator auto ----------------------------------------------------------------------------------
+
+/// GP3 is chosen only if its summed blocked-CV RMSE is more than this fraction below GP2's; otherwise GP2
+/// (two inputs: no velocity filter to tune, a 2-D σ table, no extrapolation in speed; the seed paper's
+/// choice). docs/gp.md, "Choosing the estimator", says why 2 %.
+inline constexpr double kAutoGp3Margin = 0.02;
+
+/// One candidate's blocked-CV score (est::blockedCvRmseN of its final hyperparameters, per jaw).
+struct EstimatorScore {
+  est::EstimatorKind kind = est::EstimatorKind::kGp2;
+  std::array<double, est::kJaws> cv_rmse_n{};  ///< held-out RMSE per jaw [N]
+  std::array<bool, est::kJaws> votes{};  ///< the jaw has a measured force (not one constant): it is counted
+};
+
+/// Scores a trained GP2/GP3 model: blocked CV with `folds` contiguous folds of each jaw's training points.
+[[nodiscard]] EstimatorScore scoreByBlockedCv(const est::GpModel& model, std::size_t folds);
+
+/// The rule of --estimator auto on two scores (GP2's, GP3's): GP3 if the sum of its cv_rmse_n over the jaws
+/// that vote in both is below (1 − kAutoGp3Margin) × GP2's sum, else GP2 (also if no jaw votes). `reason`
+/// says which, by how much and by what rule, as one line.
+struct EstimatorChoice {
+  est::EstimatorKind kind = est::EstimatorKind::kGp2;
+  double gp2_n = 0.0, gp3_n = 0.0;  ///< the two sums [N]
+  std::string reason;
+};
+[[nodiscard]] EstimatorChoice chooseEstimator(const EstimatorScore& gp2, const EstimatorScore& gp3);
+
+/// `gripforce train --estimator auto`: trainGpModel for GP2 and for GP3 with `options` otherwise the same
+/// (its kind is ignored), each scored by scoreByBlockedCv with the folds --hyper cv uses, whatever
+/// options.hyper is; returns the chosen candidate, whose report gains one line per candidate and jaw and the
+/// choice's line. The training-set lines go to hooks.report once (GP2's), warnings once.
+[[nodiscard]] TrainedModel trainBestGpModel(const TrainingInput& input, const TrainModelOptions& options,
+                                            const TrainModelHooks& hooks = {});
+
 }  // namespace gripforce::cli
