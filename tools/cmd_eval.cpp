@@ -349,7 +349,9 @@ int runEval(const EvalOptions& o) {
       if (!same) throw std::runtime_error("the offline replays of the estimators emitted different cycles");
     }
     // Placed on this log's truth and sensor rows, then appended (indices into the pooled rows).
-    const std::vector<TruthRow> log_sensor = truthFromSensorFrames(in.records, config.protocol);
+    // Without a truth CSV the truth is these sensor frames, already decoded by readLogTruth.
+    const std::vector<TruthRow> log_sensor =
+        in.truth_csv.empty() ? in.truth : truthFromSensorFrames(in.records, config.protocol);
     const std::vector<long> p = matchTruth(rows.front(), in.truth, period_us);
     const std::vector<long> q = matchTruth(rows.front(), log_sensor, period_us);
     const auto append = [](std::vector<long>& to, const std::vector<long>& from, std::size_t base) {
