@@ -79,7 +79,7 @@ struct CycleInput {
 /// One jaw's estimate of one cycle.
 struct JawEstimate {
   double force_n = 0.0;    ///< estimated grip force [N]
-  double sigma_n = -1.0;   ///< 1-σ uncertainty of a measured force [N]; negative = unknown
+  double sigma_n = -1.0;   ///< 1-σ uncertainty of the true force [N] (no sensor noise); negative = unknown
   std::uint8_t flags = 0;  ///< est_flags bits
 };
 

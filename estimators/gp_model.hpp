@@ -65,7 +65,7 @@ struct GpStandardisation {
 struct GpProbe {
   GpVector input{};      ///< raw input [SI units]
   double mean_n = 0.0;   ///< predictive mean [N]
-  double sigma_n = 0.0;  ///< predictive σ of a measured force [N] (latent + noise)
+  double sigma_n = 0.0;  ///< predictive σ of the true force [N] (GpPrediction::sigma_n)
 };
 
 /// One jaw's trained GP.
@@ -77,6 +77,12 @@ struct GpJawModel {
   GpVector range_max{};          ///< largest raw training input per dimension [SI]
   double range_margin = 0.1;     ///< OOD if an input is beyond the range by more than this fraction of it
   double ood_latent_sd_n = 0.0;  ///< OOD if the latent σ exceeds this [N]
+  /// σ of the true force (the wire's σ, docs/gp.md "Honest σ"): s_y·κ·√(var_f + σ_m²), where
+  /// σ_m² = max(0, σ_n² − (sensor_noise_sd_n / s_y)²) is the part of the GP's noise that is model error, not
+  /// sensor noise. The defaults (κ = 1, no sensor noise) count all of σ_n as model error: the measured-force
+  /// σ.
+  double sigma_scale = 1.0;              ///< κ, calibrated by blocked cross-validation at training [-]
+  double sensor_noise_sd_n = 0.0;        ///< σ of the training targets' own sensor noise [N] (≥ 0)
   double log_marginal_likelihood = 0.0;  ///< of the standardised targets at hyper (GPML Eq. 2.30)
   double train_rmse_n = 0.0;             ///< RMS of (mean − target) over the training set [N]
   std::vector<double> inputs;            ///< N×D raw training inputs, row-major [SI]

@@ -395,6 +395,8 @@ std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
     for (std::size_t k = 0; k < d; ++k) w.f64(m.range_max[k]);
     w.f64(m.range_margin);
     w.f64(m.ood_latent_sd_n);
+    w.f64(m.sigma_scale);
+    w.f64(m.sensor_noise_sd_n);
     w.f64(m.log_marginal_likelihood);
     w.f64(m.train_rmse_n);
     for (double v : m.inputs) w.f64(v);
@@ -505,6 +507,8 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
     for (std::size_t k = 0; k < d; ++k) jm.range_max[k] = r.f64();
     jm.range_margin = r.f64();
     jm.ood_latent_sd_n = r.f64();
+    jm.sigma_scale = r.f64();
+    jm.sensor_noise_sd_n = r.f64();
     jm.log_marginal_likelihood = r.f64();
     jm.train_rmse_n = r.f64();
     if (!r.f64s(jm.inputs, n * d) || !r.f64s(jm.targets, n) || !r.f64s(jm.alpha, n) ||

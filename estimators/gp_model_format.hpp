@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MIT
 #pragma once
 // The frozen GP model file (docs/model-format.md): serialise to and parse from a byte buffer, no I/O.
-// Version 1, little-endian, trailing CRC-32C. Parsing validates everything — sizes against the compile-time
+// Version 2, little-endian, trailing CRC-32C. Parsing validates everything — sizes against the compile-time
 // maxima before anything is allocated, finite numbers, the checksum, L·Lᵀ = K and K·α = y, and the probes
 // recomputed with the run-time predictor — and refuses with a message naming the first problem.
 #include <cstddef>
@@ -13,7 +13,7 @@
 
 namespace gripforce::est {
 
-inline constexpr std::uint16_t kGpModelFormatVersion = 1;
+inline constexpr std::uint16_t kGpModelFormatVersion = 2;
 inline constexpr std::size_t kGpModelMagicSize = 8;
 inline constexpr char kGpModelMagic[kGpModelMagicSize + 1] = "GFGPMDL1";
 inline constexpr std::size_t kGpMaxToolVersionChars = 64;
@@ -23,7 +23,7 @@ inline constexpr std::size_t kGpMaxSourceNameChars = 1024;
 /// Largest well-formed file: both jaws at kGpMaxPoints × kGpMaxDims with the maximum probes and strings.
 inline constexpr std::size_t kGpModelMaxBytes =
     16 + 48 + 32 + 8 + 6 + kGpMaxToolVersionChars + kGpMaxInstrumentChars + kGpMaxSourceNameChars +
-    kJaws * (8 + 8 * (5 * kGpMaxDims + 8) + 8 * (kGpMaxPoints * kGpMaxDims + 2 * kGpMaxPoints) +
+    kJaws * (8 + 8 * (5 * kGpMaxDims + 10) + 8 * (kGpMaxPoints * kGpMaxDims + 2 * kGpMaxPoints) +
              8 * (kGpMaxPoints * (kGpMaxPoints + 1) / 2) + kGpMaxProbes * 8 * (kGpMaxDims + 2)) +
     4;
 static_assert(kGpModelMaxBytes < (std::size_t{1} << 32), "the file size field is 32-bit");

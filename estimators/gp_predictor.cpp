@@ -220,6 +220,8 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
   if (!std::isfinite(m.range_margin) || m.range_margin < 0.0 || !std::isfinite(m.ood_latent_sd_n) ||
       m.ood_latent_sd_n < 0.0)
     return fail(error, "OOD margin or threshold negative or non-finite");
+  if (!positive(m.sigma_scale) || !std::isfinite(m.sensor_noise_sd_n) || m.sensor_noise_sd_n < 0.0)
+    return fail(error, "sigma scale not positive and finite, or sensor noise negative or non-finite");
   for (std::size_t k = 0; k < d; ++k) {
     if (!positive(h.length_scale[k]) || !positive(m.norm.input_scale[k]) ||
         !std::isfinite(m.norm.input_mean[k]))
@@ -249,6 +251,11 @@ bool GpJawPredictor::load(const GpJawModel& m, GpVarianceMode mode, std::string&
   y_mean_n_ = m.norm.output_mean_n;
   y_scale_n_ = m.norm.output_scale_n;
   ood_sd_n_ = m.ood_latent_sd_n;
+  true_scale2_ = m.sigma_scale * m.sigma_scale;
+  {
+    const double s = m.sensor_noise_sd_n / y_scale_n_;
+    model_noise2_ = std::max(0.0, sn2_ - s * s);
+  }
 
   const std::size_t np = padded(n);
   np_ = np;
@@ -514,7 +521,7 @@ void GpJawPredictor::predict(const GpVector& x_raw, GpPrediction& out) noexcept 
     const double var_s = out_of_range ? sf2_ : std::clamp(gridVariance(z), 0.0, sf2_);
     out.mean_n = y_mean_n_ + y_scale_n_ * mean_s;
     out.latent_sd_n = y_scale_n_ * std::sqrt(var_s);
-    out.sigma_n = y_scale_n_ * std::sqrt(var_s + sn2_);
+    out.sigma_n = trueForceSdN(var_s);
     out.out_of_range = out_of_range;
     out.out_of_distribution = out_of_range || out.latent_sd_n > ood_sd_n_;
     return;
@@ -561,9 +568,13 @@ void GpJawPredictor::predict(const GpVector& x_raw, GpPrediction& out) noexcept 
   const double var_s = std::max(0.0, sf2_ - vtv);  // line 6, clamped: rounding can make it negative
   out.mean_n = y_mean_n_ + y_scale_n_ * mean_s;
   out.latent_sd_n = y_scale_n_ * std::sqrt(var_s);
-  out.sigma_n = y_scale_n_ * std::sqrt(var_s + sn2_);
+  out.sigma_n = trueForceSdN(var_s);
   out.out_of_range = out_of_range;
   out.out_of_distribution = out_of_range || out.latent_sd_n > ood_sd_n_;
+}
+
+double GpJawPredictor::trueForceSdN(double var_s) const noexcept {
+  return y_scale_n_ * std::sqrt(true_scale2_ * (var_s + model_noise2_));
 }
 
 }  // namespace gripforce::est

@@ -10,7 +10,8 @@
 //   mean   = μ_y + s_y · k*ᵀα                 (Alg. 2.1 line 4)
 //   v      = L⁻¹ k*                           (line 5, forward substitution)
 //   var_f  = max(0, σ_f² − vᵀv)               (line 6, the latent variance, clamped at 0)
-//   σ      = s_y · √(var_f + σ_n²)            (σ of a *measured* force: the sensor noise included)
+//   σ      = s_y · κ · √(var_f + σ_m²)        (σ of the *true* force: κ and σ_m of GpJawModel, calibrated
+//                                              by blocked CV at training; σ_m² = σ_n² − sensor noise²)
 // clang-format on
 //
 // Variance modes:
@@ -90,12 +91,14 @@ class GpJawPredictor {
   std::size_t n_ = 0;
   std::size_t d_ = 0;
   GpVarianceMode mode_ = GpVarianceMode::kExact;
-  GpVector shift_{};  ///< μ_x
-  GpVector scale_{};  ///< 1 / (s_x ℓ): scaledInputFactor
-  GpVector lo_{};     ///< lowest accepted raw input (range with margin)
-  GpVector hi_{};     ///< highest accepted raw input
-  double sf2_ = 0.0;  ///< σ_f²
-  double sn2_ = 0.0;  ///< σ_n²
+  GpVector shift_{};           ///< μ_x
+  GpVector scale_{};           ///< 1 / (s_x ℓ): scaledInputFactor
+  GpVector lo_{};              ///< lowest accepted raw input (range with margin)
+  GpVector hi_{};              ///< highest accepted raw input
+  double sf2_ = 0.0;           ///< σ_f²
+  double sn2_ = 0.0;           ///< σ_n²
+  double true_scale2_ = 1.0;   ///< κ²
+  double model_noise2_ = 0.0;  ///< σ_m²: the model-error part of σ_n² (standardised)
   double y_mean_n_ = 0.0;
   double y_scale_n_ = 1.0;
   double ood_sd_n_ = 0.0;
@@ -120,6 +123,8 @@ class GpJawPredictor {
   double grid_err_n_ = 0.0;
 
   bool buildGrid(const GpJawModel& m, std::string& error);
+  /// σ of the true force [N] of a standardised latent variance.
+  [[nodiscard]] double trueForceSdN(double var_s) const noexcept;
   [[nodiscard]] double gridVariance(const GpVector& z) const noexcept;
 };
 

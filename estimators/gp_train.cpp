@@ -218,9 +218,15 @@ GpHyper optimiseHyper(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, cons
 
 GpCvScore blockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& hyper,
                     std::size_t folds) {
+  return blockedCv(xs, ys, hyper, folds, nullptr);
+}
+
+GpCvScore blockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& hyper,
+                    std::size_t folds, std::vector<GpCvPoint>* points) {
   constexpr double kInf = std::numeric_limits<double>::infinity();
   const auto n = static_cast<std::size_t>(xs.rows());
   folds = std::clamp<std::size_t>(folds, 2, std::max<std::size_t>(n / 2, 2));
+  if (points != nullptr) points->clear();
   if (n < 4) return {kInf, kInf};
   const double sf2 = hyper.signal_sd * hyper.signal_sd;
   const double sn2 = hyper.noise_sd * hyper.noise_sd;
@@ -244,8 +250,10 @@ GpCvScore blockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const 
     const Eigen::VectorXd mean = ks.transpose() * alpha;
     const Eigen::MatrixXd v = llt.matrixL().solve(ks);
     for (Eigen::Index c = 0; c < m; ++c) {
-      const double var = std::max(sf2 - v.col(c).squaredNorm(), 0.0) + sn2;
+      const double latent = std::max(sf2 - v.col(c).squaredNorm(), 0.0);
+      const double var = latent + sn2;
       const double err = ys(held[static_cast<std::size_t>(c)]) - mean(c);
+      if (points != nullptr) points->push_back({err, latent});
       total += 0.5 * std::log(2.0 * std::numbers::pi * var) + 0.5 * err * err / var;
       squared += err * err;
     }
@@ -263,6 +271,70 @@ double blockedCvRmseN(const GpJawModel& jaw, std::size_t folds) {
   Eigen::VectorXd ys;
   standardise(jaw.inputs, jaw.targets, jaw.dims, jaw.norm, xs, ys);
   return blockedCv(xs, ys, jaw.hyper, folds).rmse * jaw.norm.output_scale_n;
+}
+
+namespace {
+/// Nearest-rank q-quantile of v (sorted in place); v non-empty.
+double quantileOf(std::vector<double>& v, double q) {
+  std::sort(v.begin(), v.end());
+  const double rank = std::ceil(q * static_cast<double>(v.size()));
+  const auto i = static_cast<std::size_t>(std::clamp(rank, 1.0, static_cast<double>(v.size())));
+  return v[i - 1];
+}
+}  // namespace
+
+GpCalibration calibrateJaw(GpJawModel& jaw, const GpTrainConfig& config) {
+  GpCalibration cal;
+  const double sy = jaw.norm.output_scale_n;
+  const double sn2 = jaw.hyper.noise_sd * jaw.hyper.noise_sd;
+  const double sf = jaw.hyper.signal_sd;
+  // The sensor cannot be noisier than the GP's whole noise term: what σ_n leaves over is model error.
+  const double ss = std::min(std::max(config.sensor_noise_sd_n, 0.0) / sy, jaw.hyper.noise_sd);
+  const double ss2 = ss * ss;
+  const double sm2 = std::max(0.0, sn2 - ss2);
+  jaw.sensor_noise_sd_n = ss * sy;
+  jaw.sigma_scale = 1.0;
+  jaw.ood_latent_sd_n = config.ood_cv_quantile >= 1.0 ? sf * sy : 0.999 * sf * sy;
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd ys;
+  standardise(jaw.inputs, jaw.targets, jaw.dims, jaw.norm, xs, ys);
+  std::vector<GpCvPoint> pts;
+  if (!std::isfinite(blockedCv(xs, ys, jaw.hyper, config.cv_folds, &pts).nlpd) || pts.empty()) {
+    cal.ood_latent_sd_n = jaw.ood_latent_sd_n;
+    return cal;  // too few points or no factor: the GP's own σ, the range box alone
+  }
+  cal.points = pts.size();
+  auto coverage = [&](double kappa) {
+    std::size_t in = 0;
+    for (const GpCvPoint& p : pts)
+      if (p.error * p.error <= 9.0 * (kappa * kappa * (p.latent_var + sm2) + ss2)) ++in;
+    return static_cast<double>(in) / static_cast<double>(pts.size());
+  };
+  cal.coverage_before = coverage(1.0);
+  if (config.calibrate_sigma) {
+    std::vector<double> k2;
+    k2.reserve(pts.size());
+    for (const GpCvPoint& p : pts) {
+      const double need = std::max(0.0, p.error * p.error / 9.0 - ss2);
+      const double a = p.latent_var + sm2;
+      k2.push_back(need == 0.0 ? 0.0 : (a > 0.0 ? need / a : std::numeric_limits<double>::infinity()));
+    }
+    // 1e-9 above the quantile point's own κ, so rounding in κ² cannot leave that point just outside.
+    const double kappa =
+        std::sqrt(quantileOf(k2, std::clamp(config.sigma_coverage, 0.0, 1.0))) * (1.0 + 1e-9);
+    jaw.sigma_scale = std::clamp(kappa, kMinSigmaScale, kMaxSigmaScale);
+  }
+  cal.sigma_scale = jaw.sigma_scale;
+  cal.coverage_after = coverage(jaw.sigma_scale);
+  if (config.ood_cv_quantile < 1.0) {
+    std::vector<double> latent_sd;
+    latent_sd.reserve(pts.size());
+    for (const GpCvPoint& p : pts) latent_sd.push_back(std::sqrt(p.latent_var));
+    const double q = quantileOf(latent_sd, std::max(config.ood_cv_quantile, 0.0));
+    jaw.ood_latent_sd_n = std::min(q, 0.999 * sf) * sy;
+  }
+  cal.ood_latent_sd_n = jaw.ood_latent_sd_n;
+  return cal;
 }
 
 GpHyper selectHyperByBlockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys,
@@ -366,7 +438,7 @@ double fitCoupling(const std::vector<double>& q_jaw_rad, const std::vector<doubl
 }
 
 GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>& targets, std::size_t dims,
-                    const GpTrainConfig& config, const GpProgressFn& progress) {
+                    const GpTrainConfig& config, const GpProgressFn& progress, GpCalibration* calibration) {
   const std::size_t n = targets.size();
   if (dims < 1 || dims > kGpMaxDims) throw std::invalid_argument("GP input dimension must be 1..4");
   if (n < 2) throw std::invalid_argument("GP training needs at least 2 points");
@@ -425,7 +497,9 @@ GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>
     }
   }
   m.range_margin = config.range_margin;
-  m.ood_latent_sd_n = config.ood_latent_sd_fraction * m.hyper.signal_sd * m.norm.output_scale_n;
+  // κ, σ_s and the OOD threshold, before the probes, which record the σ.
+  const GpCalibration cal = calibrateJaw(m, config);
+  if (calibration != nullptr) *calibration = cal;
 
   // Training RMSE and probes with the run-time predictor itself, so the probes check the code that runs.
   GpJawPredictor predictor;

@@ -36,11 +36,18 @@ struct GpTrainConfig {
   int restarts = 5;  ///< random starts after the first (uniform in the log box): restarts + 1 starts in all,
                      ///< as scikit-learn's n_restarts_optimizer
   int threads = 0;  ///< threads running the starts; 0: std::thread::hardware_concurrency() (≤ restarts + 1)
-  std::uint64_t seed = 1;               ///< restart generator seed: training is deterministic
-  int max_evaluations = 300;            ///< per start
-  double range_margin = 0.1;            ///< OOD range margin, fraction of the training range
-  double ood_latent_sd_fraction = 0.5;  ///< OOD if latent σ > this × prior σ_f·s_y
-  std::size_t probes = 8;               ///< probe inputs stored (≤ kGpMaxProbes)
+  std::uint64_t seed = 1;     ///< restart generator seed: training is deterministic
+  int max_evaluations = 300;  ///< per start
+  double range_margin = 0.1;  ///< OOD range margin, fraction of the training range
+  /// OOD if the latent σ exceeds this quantile of the held-out latent σ of the blocked CV (calibrateJaw);
+  /// ≥ 1 disables that test (only the range box flags).
+  double ood_cv_quantile = 0.99;
+  /// σ of the targets' own sensor noise [N] (cli::whiteNoiseSd of the training logs' force), the part of
+  /// σ_n that is not uncertainty of the true force; 0 counts all of σ_n as model error.
+  double sensor_noise_sd_n = 0.0;
+  bool calibrate_sigma = true;    ///< false: κ = 1 (the GP's own σ of the true force)
+  double sigma_coverage = 0.995;  ///< blocked-CV share of targets within ±3σ that κ is set to reach
+  std::size_t probes = 8;         ///< probe inputs stored (≤ kGpMaxProbes)
 };
 
 struct GpTrainProgress {
@@ -100,6 +107,37 @@ struct GpCvScore {
 /// they were not fitted to, in the force's unit (`gripforce train --estimator auto`, docs/gp.md).
 [[nodiscard]] double blockedCvRmseN(const GpJawModel& jaw, std::size_t folds);
 
+/// One held-out point of a blocked cross-validation (standardised units).
+struct GpCvPoint {
+  double error = 0.0;       ///< target − held-out mean
+  double latent_var = 0.0;  ///< held-out latent variance var_f (σ_n² not included)
+};
+
+/// blockedCv, also handing out every held-out point (in training order) when `points` is given.
+[[nodiscard]] GpCvScore blockedCv(const Eigen::MatrixXd& xs, const Eigen::VectorXd& ys, const GpHyper& hyper,
+                                  std::size_t folds, std::vector<GpCvPoint>* points);
+
+/// What calibrateJaw found, for the training report.
+struct GpCalibration {
+  double sigma_scale = 1.0;      ///< κ
+  double coverage_before = 0.0;  ///< CV share within ±3σ with κ = 1 (0..1)
+  double coverage_after = 0.0;   ///< ... with the calibrated κ
+  double ood_latent_sd_n = 0.0;  ///< the OOD threshold set [N]
+  std::size_t points = 0;        ///< held-out points used
+};
+
+/// Calibrates a trained jaw by blocked CV of its own points under its hyperparameters (docs/gp.md, "Honest
+/// σ"). Each held-out target y_i = f_i + ε_i is scored with σ_i² = κ²(var_f,i + σ_m²) + σ_s², σ_s the
+/// sensor noise and σ_m² = σ_n² − σ_s²; κ is the smallest value putting config.sigma_coverage of the points
+/// within ±3σ_i (each point's own κ_i² = max(0, e_i²/9 − σ_s²)/(var_f,i + σ_m²), then their quantile),
+/// bounded to [kMinSigmaScale, kMaxSigmaScale]. The OOD threshold is the config.ood_cv_quantile of the
+/// held-out latent σ: an input whose latent σ exceeds what held-out stretches of its own training recording
+/// showed is unlike all of them. Sets jaw.sigma_scale, jaw.sensor_noise_sd_n and jaw.ood_latent_sd_n.
+GpCalibration calibrateJaw(GpJawModel& jaw, const GpTrainConfig& config);
+/// κ never goes below this: a tenth of the GP's own σ is the least a model may claim from its CV.
+inline constexpr double kMinSigmaScale = 0.1;
+inline constexpr double kMaxSigmaScale = 100.0;
+
 /// Hyperparameters by blocked cross-validation. The LML treats the training points as independent, but
 /// 10 Hz samples of a few grasps are not: it then prefers length scales short enough to memorise each grasp,
 /// which generalise badly (docs/gp.md, "Choosing the hyperparameters"). This instead minimises
@@ -126,8 +164,9 @@ inline constexpr double kMinWristRmsRad = 0.01;
 
 /// Trains one jaw on raw inputs (N×D row-major) and targets [N]; N ≤ kGpMaxPoints. Throws
 /// std::invalid_argument on bad data (sizes, non-finite values, too many points).
+/// The model is calibrated (calibrateJaw); `calibration`, if given, receives what that found.
 [[nodiscard]] GpJawModel trainJaw(const std::vector<double>& inputs, const std::vector<double>& targets,
                                   std::size_t dims, const GpTrainConfig& config,
-                                  const GpProgressFn& progress = {});
+                                  const GpProgressFn& progress = {}, GpCalibration* calibration = nullptr);
 
 }  // namespace gripforce::est

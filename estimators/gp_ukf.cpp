@@ -100,7 +100,6 @@ void GpUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
     double var_ut = weights_.covariance0 * (c.mean_n - y) * (c.mean_n - y);
     for (std::size_t i = 0; i < 2 * dims_; ++i) var_ut += weights_.other * (mu[i] - y) * (mu[i] - y);
     const double r = std::max(0.0, var_ut) + c.latent_sd_n * c.latent_sd_n + 1e-12;  // R = var_ut + var_gp
-    jaw.noise_n2 = std::max(0.0, c.sigma_n * c.sigma_n - c.latent_sd_n * c.latent_sd_n);
     jaw.y_n = y;
     jaw.r_n2 = r;
     if (!jaw.initialised || in.dt_s > config_.max_dt_s) {
@@ -117,7 +116,11 @@ void GpUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
     }
     std::uint8_t flags = est_flags::kValid;
     if (c.out_of_distribution) flags |= est_flags::kOutOfDistribution;
-    out[j] = JawEstimate{jaw.force_n, std::sqrt(jaw.p_n2 + jaw.noise_n2), flags};
+    // σ of the true force: P (what is left of y's cycle-to-cycle error after smoothing), the GP's σ of the
+    // true force (its persistent model error, which smoothing does not remove) and the lag f − y.
+    const double lag_n = jaw.force_n - y;
+    const double sd = std::sqrt(jaw.p_n2 + c.sigma_n * c.sigma_n + lag_n * lag_n);
+    out[j] = JawEstimate{jaw.force_n, sd, flags};
   }
 }
 

@@ -12,14 +12,20 @@
 //      y = Σ Wᵐ μ(χᵢ), var_ut = Σ Wᶜ (μ(χᵢ) − y)²: the GP mean averaged over what the input leaves open
 //      (Girard et al. 2003's uncertain-input prediction, by sigma points instead of in closed form).
 //   3. The GP's own latent variance at the measured input, var_gp, is added: R = var_ut + var_gp is the
-//      variance of y as a pseudo-measurement of the true force.
+//      variance of y as a pseudo-measurement (its cycle-to-cycle part: the GP's model error, which persists
+//      for seconds, is not averaged away by filtering and stays out of R).
 //   4. A random-walk force state f (Algorithm 1's "P_q = P_{t−1} + Q_t"): P⁻ = P + q² dt, then the scalar
 //      Kalman update with (y, R).
 // What follows is the seed's qualitative finding (RA-L 2017 §IV; tests/gp_ukf_test.cpp): the output is much
 // smoother than GP2's, with no visible delay. At the force peaks, where the learned map bends over at the
 // top of the training data, the average in 2 lies below μ(u_meas) (Jensen's inequality for a concave
 // function), so the peaks are under-estimated: "conservative", with the largest errors at the peaks.
-// The σ reported is that of a measured force, as for GP2: √(P + s_y² σ_n²).
+// The σ reported is that of the true force, as for GP2, but not P: the Kalman update assumes independent
+// pseudo-measurement errors, while the GP's errors persist for seconds (the same input region, the same
+// bias), so P shrinks far below the real error (GP3UKF covered 50 % at ±3σ that way). Reported:
+// σ² = P + σ_gp² + (f − y)²: P for what smoothing leaves of y's cycle-to-cycle error, σ_gp² (the GP's
+// calibrated σ of the true force) for its persistent model error, which smoothing cannot remove, and the
+// squared distance the smoothing moved the estimate from y (its lag).
 //
 // load() allocates (model-sized storage); step() and skip() never do.
 #include <array>
@@ -74,9 +80,8 @@ class GpUkf final : public Estimator {
     GpJawPredictor
         predictor;  ///< the centre point's full prediction; predictMean() at the other sigma points
     bool initialised = false;
-    double force_n = 0.0;   ///< f
-    double p_n2 = 0.0;      ///< P
-    double noise_n2 = 0.0;  ///< s_y² σ_n² of the last prediction
+    double force_n = 0.0;  ///< f
+    double p_n2 = 0.0;     ///< P
     double y_n = 0.0;
     double r_n2 = 0.0;
   };

@@ -162,6 +162,9 @@ set_tests_properties(inspect_cli PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimators_test.sh $<TARGET_FILE:gripforce>
                                       ${CMAKE_SOURCE_DIR})
 set_tests_properties(eval_estimators PROPERTIES LABELS eval TIMEOUT 120)
+# The σ of the true force, its calibration, eval's matching σ and the OOD flag's catch/false-flag rates
+add_test(NAME eval_sigma COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_sigma_test.sh $<TARGET_FILE:gripforce>)
+set_tests_properties(eval_sigma PROPERTIES LABELS eval TIMEOUT 180)
 add_test(NAME eval_report_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_report_cli_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(eval_report_cli PROPERTIES LABELS eval TIMEOUT 180)
 # tools/reproduce --quick: the results page's structure and numbers (the real section with ../shared's data)

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include "support/temp_dir.hpp"
@@ -59,6 +60,50 @@ TEST(Evaluate, tableTwoStatisticsOfKnownErrors) {
   EXPECT_NEAR(e.jaw[0].sd_n, std::sqrt((100.0 * 100.0 - 1.0) / 12.0) * 0.01, 1e-9);
   EXPECT_NEAR(e.jaw[1].max_n, 0.0, 1e-12);
   EXPECT_NEAR(e.jaw[0].within_3sigma, 31.0 / 100.0, 1e-12);  // |error| ≤ 0.3 for errors 0.00..0.30
+}
+
+TEST(WhiteNoiseSd, recoversSensorNoiseOnASmoothForceAndIgnoresContactSteps) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  std::vector<double> clean, noisy;
+  for (int t = 0; t < 20000; ++t) {
+    // A 0.5 Hz, 5 N grasp with a 3 N contact step every 2 s: smooth at 1 kHz but for the steps.
+    const double f = 5.0 * std::sin(2.0 * M_PI * 0.5 * t * 1e-3) + (t % 2000 < 1000 ? 3.0 : 0.0);
+    clean.push_back(f);
+    noisy.push_back(f + noise(rng));
+  }
+  EXPECT_NEAR(cli::whiteNoiseSd(noisy), 0.05, 0.05 * 0.03);
+  EXPECT_LT(cli::whiteNoiseSd(clean), 1e-4);  // a noise-free truth: σ_truth ≈ 0
+  // NaN (no sensor on that jaw) splits nothing into noise; too few samples give 0.
+  std::vector<double> gaps = noisy;
+  for (std::size_t t = 0; t < gaps.size(); t += 7) gaps[t] = std::nan("");
+  EXPECT_NEAR(cli::whiteNoiseSd(gaps), 0.05, 0.05 * 0.05);
+  EXPECT_EQ(cli::whiteNoiseSd(std::vector<double>(5, 1.0)), 0.0);
+  EXPECT_EQ(cli::whiteNoiseSd(std::vector<double>(100, std::nan(""))), 0.0);
+}
+
+TEST(Evaluate, coverageCombinesTheTrueForceSigmaWithTheTruthNoiseAndScoresTheOodFlag) {
+  // σ_out = 0.3, truth noise 0.4: scored against 3·√(0.09 + 0.16) = 1.5 N, not 0.9 N.
+  std::vector<EstimateRow> out;
+  std::vector<TruthRow> truth;
+  for (int i = 0; i < 100; ++i) {
+    const bool ood = i % 10 == 0 || i >= 95;  // flags 10 cycles within ±3σ, and all 5 beyond it
+    const double err = i < 95 ? 0.0149 * i : 2.0;
+    out.push_back(output(static_cast<std::uint8_t>(i), 1.0 + err, 1.0,
+                         drv::force_flags::kValid | (ood ? drv::force_flags::kOutOfDistribution : 0), 0.3));
+    truth.push_back(TruthRow{static_cast<std::uint8_t>(i), {1.0, 1.0}, {0.4, 0.0}});
+  }
+  const cli::Evaluation e = cli::evaluate(out, truth);
+  EXPECT_NEAR(e.jaw[0].within_3sigma, 0.95, 1e-12);  // 0.0149·94 = 1.40 ≤ 1.5 < 2.0
+  EXPECT_EQ(e.jaw[0].beyond_3sigma, 5u);
+  EXPECT_EQ(e.jaw[0].beyond_3sigma_ood, 5u);
+  EXPECT_EQ(e.jaw[0].within_3sigma_ood, 10u);
+  EXPECT_NEAR(e.jaw[0].oodCatchRate(), 1.0, 1e-12);
+  EXPECT_NEAR(e.jaw[0].oodFalseFlagRate(), 10.0 / 95.0, 1e-12);
+  EXPECT_NEAR(e.jaw[0].truth_noise_sd_n, 0.4, 1e-12);
+  EXPECT_NEAR(e.jaw[1].within_3sigma, 1.0, 1e-12);  // a noise-free truth: σ_out alone
+  EXPECT_EQ(e.jaw[1].oodCatchRate(), 0.0);          // nothing beyond ±3σ to catch
+  EXPECT_DOUBLE_EQ(cli::scoringSigmaN(0.3, 0.4), 0.5);
 }
 
 TEST(Evaluate, invalidOutputsAreNotScoredAndNanTruthIsSkipped) {

@@ -82,6 +82,10 @@ bool parses(const std::vector<std::uint8_t>& b, std::string* why = nullptr) {
 
 }  // namespace
 
+/// f64 fields of a jaw before its arrays besides the 5·D per-input ones: σ_f, σ_n, μ_y, s_y, margin, OOD
+/// threshold, κ, sensor noise, LML, training RMSE (docs/model-format.md).
+constexpr std::size_t kJawScalars = 10;
+
 TEST(GpModelFormat, crc32cMatchesTheStandardCheckValue) {
   const char* s = "123456789";
   EXPECT_EQ(est::crc32c(reinterpret_cast<const std::uint8_t*>(s), 9), 0xE3069283u);  // RFC 3720 check value
@@ -168,7 +172,7 @@ TEST(GpModelFormat, nonFiniteOrInconsistentNumbersAreRejected) {
   const std::size_t d = m.features.dims();
   const std::size_t jaw = jawOffset(m) + 8;  // first hyperparameter ℓ_1
   const std::size_t n = m.jaws[0].size();
-  const std::size_t arrays = jaw + 8 * (5 * d + 8);
+  const std::size_t arrays = jaw + 8 * (5 * d + kJawScalars);
   const std::size_t alpha0 = arrays + 8 * (n * d + n);
   const std::size_t chol0 = alpha0 + 8 * n;
   const std::size_t probes0 = chol0 + 8 * (n * (n + 1) / 2);
@@ -184,7 +188,10 @@ TEST(GpModelFormat, nonFiniteOrInconsistentNumbersAreRejected) {
         Case{arrays, nan, "input NaN"}, Case{arrays, 0.123, "input changed"}, Case{alpha0, nan, "α NaN"},
         Case{alpha0 + 8, 0.5, "α changed"}, Case{chol0, -1.0, "L negative diagonal"},
         Case{chol0 + 8, 0.77, "L changed"}, Case{probes0 + 8 * d, 99.0, "probe mean changed"},
-        Case{24, nan, "coupling NaN"}, Case{40, 0.0, "velocity dt zero"}}) {
+        Case{24, nan, "coupling NaN"}, Case{40, 0.0, "velocity dt zero"},
+        Case{jaw + 8 * (5 * d + 6), 0.0, "κ zero"}, Case{jaw + 8 * (5 * d + 6), nan, "κ NaN"},
+        Case{jaw + 8 * (5 * d + 6), 2.0, "κ changed (probe σ)"},
+        Case{jaw + 8 * (5 * d + 7), -0.1, "sensor noise negative"}}) {
     auto c = b;
     putF64(c, k.at, k.value);
     resealCrc(c);
@@ -193,7 +200,12 @@ TEST(GpModelFormat, nonFiniteOrInconsistentNumbersAreRejected) {
   }
   // Header fields.
   auto c = b;
-  c[8] = 2;  // version
+  c[8] = 1;  // version 1: its σ was that of a measured force, and it has no κ
+  resealCrc(c);
+  std::string why;
+  EXPECT_FALSE(parses(c, &why));
+  EXPECT_NE(why.find("unsupported model format version 1"), std::string::npos) << why;
+  c[8] = 3;
   resealCrc(c);
   EXPECT_FALSE(parses(c));
   c = b;
@@ -222,7 +234,7 @@ TEST(GpModelFormat, randomisedFactorCheckRejectsEveryPerturbedEntryAndPassesIllC
   const auto b = est::serialiseGpModel(m);
   const std::size_t d = m.features.dims();
   const std::size_t n = m.jaws[0].size();
-  const std::size_t chol0 = jawOffset(m) + 8 + 8 * (5 * d + 8) + 8 * (n * d + 2 * n);
+  const std::size_t chol0 = jawOffset(m) + 8 + 8 * (5 * d + kJawScalars) + 8 * (n * d + 2 * n);
   for (std::size_t e = 0; e < n * (n + 1) / 2; ++e) {
     auto c = b;
     const double v = m.jaws[0].chol[e];

@@ -49,10 +49,13 @@ Golden loadGolden(const std::string& name) {
   return g;
 }
 
+/// The paper's fixed hyperparameters, σ uncalibrated (κ = 1, no sensor noise: σ is that of a measured force,
+/// as scikit-learn's predict(return_std=True) with a WhiteKernel gives it).
 GpTrainConfig fixedConfig(const GpHyper& h) {
   GpTrainConfig c;
   c.optimize = false;
   c.initial = h;
+  c.calibrate_sigma = false;
   return c;
 }
 
@@ -813,4 +816,116 @@ TEST(GpEstimator, stepIsAllocationFreeAndMatchesThePredictor) {
   EXPECT_TRUE(out[1].flags & est::est_flags::kValid);
   model.features.kind = est::EstimatorKind::kGp3;  // dims mismatch: 3 inputs expected
   EXPECT_FALSE(e.load(model, GpVarianceMode::kExact, err));
+}
+
+// ---- σ of the true force and the OOD threshold (est::calibrateJaw, docs/gp.md "Honest σ")
+// ----------------------------------------------------------------------------------------------------
+
+namespace {
+/// Share of a jaw's blocked-CV points within ±3σ for a given κ (the definition, recomputed here).
+double cvCoverage(const GpJawModel& m, double kappa, std::size_t folds = 5) {
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd ys;
+  est::standardise(m.inputs, m.targets, m.dims, m.norm, xs, ys);
+  std::vector<est::GpCvPoint> pts;
+  (void)est::blockedCv(xs, ys, m.hyper, folds, &pts);
+  const double ss = m.sensor_noise_sd_n / m.norm.output_scale_n;
+  const double sm2 = m.hyper.noise_sd * m.hyper.noise_sd - ss * ss;
+  std::size_t in = 0;
+  for (const est::GpCvPoint& p : pts)
+    if (p.error * p.error <= 9.0 * (kappa * kappa * (p.latent_var + sm2) + ss * ss)) ++in;
+  return static_cast<double>(in) / static_cast<double>(pts.size());
+}
+}  // namespace
+
+TEST(GpCalibration, sigmaScaleIsTheSmallestReachingTheTargetCoverage) {
+  std::vector<double> x, y;
+  synthetic(300, 41, x, y);
+  for (std::size_t i = 0; i < y.size(); i += 9) y[i] += 0.8;  // outliers the GP's σ_n does not expect
+  for (double target : {0.95, 0.99, 0.995}) {
+    GpTrainConfig c;
+    c.cross_validate = true;
+    c.initial = est::paperHyper(2);
+    c.sigma_coverage = target;
+    est::GpCalibration cal;
+    const GpJawModel m = est::trainJaw(x, y, 2, c, {}, &cal);
+    EXPECT_EQ(cal.points, 300u);
+    EXPECT_EQ(cal.sigma_scale, m.sigma_scale);
+    EXPECT_GE(cal.coverage_after, target) << target;
+    EXPECT_NEAR(cvCoverage(m, m.sigma_scale), cal.coverage_after, 1e-12);
+    EXPECT_NEAR(cvCoverage(m, 1.0), cal.coverage_before, 1e-12);
+    if (m.sigma_scale > est::kMinSigmaScale) {
+      EXPECT_LT(cvCoverage(m, 0.99 * m.sigma_scale), target) << target;
+    }
+  }
+}
+
+TEST(GpCalibration, trueForceSigmaLeavesTheSensorNoiseOutAndScalesTheRest) {
+  std::vector<double> x, y;
+  synthetic(200, 42, x, y);
+  GpTrainConfig c = fixedConfig(est::paperHyper(2));
+  c.calibrate_sigma = true;
+  c.sensor_noise_sd_n = 0.05;
+  const GpJawModel m = est::trainJaw(x, y, 2, c);
+  EXPECT_NEAR(m.sensor_noise_sd_n, 0.05, 1e-15);
+  GpJawPredictor p;
+  std::string err;
+  ASSERT_TRUE(p.load(m, GpVarianceMode::kExact, err)) << err;
+  const double sy = m.norm.output_scale_n;
+  const double ss = 0.05 / sy;
+  for (const GpVector& xi :
+       {GpVector{0.0, 0.0, 0, 0}, GpVector{0.55, 0.04, 0, 0}, GpVector{5.0, 1.0, 0, 0}}) {
+    GpPrediction out;
+    p.predict(xi, out);
+    const double var_f = out.latent_sd_n * out.latent_sd_n / (sy * sy);
+    EXPECT_NEAR(out.sigma_n, sy * m.sigma_scale * std::sqrt(var_f + 0.36 - ss * ss), 1e-12);
+  }
+  // A sensor noisier than the GP's whole σ_n leaves no model error: σ is κ times the latent σ.
+  c.sensor_noise_sd_n = 1e3;
+  const GpJawModel quiet = est::trainJaw(x, y, 2, c);
+  EXPECT_NEAR(quiet.sensor_noise_sd_n, 0.6 * quiet.norm.output_scale_n, 1e-12);
+  ASSERT_TRUE(p.load(quiet, GpVarianceMode::kExact, err)) << err;
+  GpPrediction out;
+  p.predict({0.1, 0.0, 0, 0}, out);
+  EXPECT_NEAR(out.sigma_n, quiet.sigma_scale * out.latent_sd_n, 1e-12);
+}
+
+TEST(GpCalibration, oodThresholdFlagsAGapInsideTheBoxButNoTrainingInput) {
+  // Positions in [-0.4, -0.1] and [0.3, 0.6]: the box spans the gap, the box test cannot see it.
+  std::vector<double> x, y;
+  synthetic(400, 43, x, y);
+  std::vector<double> gx, gy;
+  for (std::size_t i = 0; i < y.size(); ++i) {
+    if (x[2 * i] > -0.1 && x[2 * i] < 0.3) continue;
+    gx.push_back(x[2 * i]);
+    gx.push_back(x[2 * i + 1]);
+    gy.push_back(y[i]);
+  }
+  GpTrainConfig c;
+  c.cross_validate = true;
+  c.initial = est::paperHyper(2);
+  est::GpCalibration cal;
+  const GpJawModel m = est::trainJaw(gx, gy, 2, c, {}, &cal);
+  EXPECT_EQ(cal.ood_latent_sd_n, m.ood_latent_sd_n);
+  EXPECT_LT(m.ood_latent_sd_n, m.hyper.signal_sd * m.norm.output_scale_n);
+  GpJawPredictor p;
+  std::string err;
+  ASSERT_TRUE(p.load(m, GpVarianceMode::kExact, err)) << err;
+  std::size_t flagged = 0;
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    GpPrediction out;
+    p.predict({m.inputs[2 * i], m.inputs[2 * i + 1], 0, 0}, out);
+    flagged += out.out_of_distribution ? 1 : 0;
+  }
+  EXPECT_EQ(flagged, 0u);
+  GpPrediction gap;
+  p.predict({0.1, 0.0, 0, 0}, gap);
+  EXPECT_FALSE(gap.out_of_range);
+  EXPECT_TRUE(gap.out_of_distribution) << gap.latent_sd_n << " vs " << m.ood_latent_sd_n;
+  // --ood-quantile 1: the box alone.
+  c.ood_cv_quantile = 1.0;
+  const GpJawModel box = est::trainJaw(gx, gy, 2, c);
+  ASSERT_TRUE(p.load(box, GpVarianceMode::kExact, err)) << err;
+  p.predict({0.1, 0.0, 0, 0}, gap);
+  EXPECT_FALSE(gap.out_of_distribution);
 }

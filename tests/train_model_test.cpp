@@ -85,8 +85,9 @@ TEST(TrainGpModel, poolsLogsSubsetsReportsAndRecordsProvenanceDeterministically)
   digests.insert(digests.end(), in.digests[1].begin(), in.digests[1].end());
   EXPECT_EQ(p.source_sha256, cli::sha256(digests.data(), digests.size()));
 
-  // Per log, pooled (live, before the search), summary, per jaw (+ points per log), source digest.
-  ASSERT_EQ(t.report.size(), 9u);
+  // Per log, pooled (live, before the search), summary, per jaw (+ σ calibration, points per log), source
+  // digest.
+  ASSERT_EQ(t.report.size(), 11u);
   EXPECT_EQ(t.dataset_lines, 3u);
   EXPECT_EQ(live, std::vector<std::string>(t.report.begin(), t.report.begin() + 3));
   EXPECT_EQ(t.report[0].rfind("train: " + in.paths[0] + ": 30000 frames, 6000 complete cycles", 0), 0u)
@@ -101,8 +102,11 @@ TEST(TrainGpModel, poolsLogsSubsetsReportsAndRecordsProvenanceDeterministically)
       0u)
       << t.report[3];
   EXPECT_EQ(t.report[4].rfind("  left  N=40  l=(1.2, 1.2)  sigma_f=0.3  sigma_n=0.6", 0), 0u) << t.report[4];
-  EXPECT_EQ(t.report[5].rfind("        training points per log: a.log ", 0), 0u) << t.report[5];
-  EXPECT_EQ(t.report[8].rfind("train: source SHA-256 " + cli::toHex(p.source_sha256), 0), 0u) << t.report[8];
+  EXPECT_EQ(t.report[5].rfind("        sigma of the true force: kappa=", 0), 0u) << t.report[5];
+  EXPECT_NE(t.report[5].find(" points), sensor noise "), std::string::npos) << t.report[5];
+  EXPECT_EQ(t.report[6].rfind("        training points per log: a.log ", 0), 0u) << t.report[6];
+  EXPECT_EQ(t.report[10].rfind("train: source SHA-256 " + cli::toHex(p.source_sha256), 0), 0u)
+      << t.report[10];
   EXPECT_TRUE(t.warnings.empty());
 
   const cli::TrainedModel again = cli::trainGpModel(in, paperOptions());
@@ -135,7 +139,7 @@ TEST(TrainGpModel, setsTheRequestedFeaturesAndSearchesWithProgress) {
   ASSERT_FALSE(progress_jaws.empty());
   EXPECT_EQ(progress_jaws.front(), 0u);
   EXPECT_EQ(progress_jaws.back(), 1u);
-  EXPECT_EQ(t.report.size(), 4u);  // one log: no pooled, per-log or source lines
+  EXPECT_EQ(t.report.size(), 6u);  // one log: no pooled, per-log or source lines
   EXPECT_NE(t.report[1].find("hyperparameters cv"), std::string::npos) << t.report[1];
 
   o.coupling = cli::CouplingMode::kNone;

@@ -493,6 +493,8 @@ int runEval(const EvalOptions& o) {
     cycles.sequence.push_back(ref[k].sequence);
     cycles.truth_n.push_back(placed[k] >= 0 ? truth[static_cast<std::size_t>(placed[k])].force_n
                                             : std::array<double, drv::kJawCount>{nan, nan});
+    cycles.truth_noise_sd_n.push_back(placed[k] >= 0 ? truth[static_cast<std::size_t>(placed[k])].noise_sd_n
+                                                     : std::array<double, drv::kJawCount>{0.0, 0.0});
     cycles.sensor_n.push_back(sensor_placed[k] >= 0
                                   ? sensor[static_cast<std::size_t>(sensor_placed[k])].force_n
                                   : std::array<double, drv::kJawCount>{nan, nan});

@@ -151,6 +151,8 @@ void printText(const est::GpModel& model, const std::string& path, std::size_t b
                 m.norm.output_scale_n);
     std::printf("  OOD: range margin %.4g of the range, latent sigma above %.6g N\n", m.range_margin,
                 m.ood_latent_sd_n);
+    std::printf("  sigma of the true force: kappa %.6g, sensor noise %.6g N (docs/gp.md, 'Honest sigma')\n",
+                m.sigma_scale, m.sensor_noise_sd_n);
     std::printf("  float32 variance bound %.3g N^2\n", float32Bound(m));
     std::printf("  probes (input -> mean N, sigma N):\n");
     for (const auto& q : m.probes) {
@@ -197,9 +199,11 @@ void printJson(const est::GpModel& model, std::size_t bytes) {
     std::printf(",\"range_max\":");
     jsonArray(m.range_max.data(), d);
     std::printf(
-        ",\"range_margin\":%.17g,\"ood_latent_sd_n\":%.17g,\"log_marginal_likelihood\":%.17g,"
-        "\"train_rmse_n\":%.17g,\"float32_variance_bound_n2\":%.17g,\"probes\":[",
-        m.range_margin, m.ood_latent_sd_n, m.log_marginal_likelihood, m.train_rmse_n, float32Bound(m));
+        ",\"range_margin\":%.17g,\"ood_latent_sd_n\":%.17g,\"sigma_scale\":%.17g,\"sensor_noise_sd_n\":%.17g,"
+        "\"log_marginal_likelihood\":%.17g,\"train_rmse_n\":%.17g,\"float32_variance_bound_n2\":%.17g,"
+        "\"probes\":[",
+        m.range_margin, m.ood_latent_sd_n, m.sigma_scale, m.sensor_noise_sd_n, m.log_marginal_likelihood,
+        m.train_rmse_n, float32Bound(m));
     for (std::size_t q = 0; q < m.probes.size(); ++q) {
       std::printf("%s{\"input\":", q ? "," : "");
       jsonArray(m.probes[q].input.data(), d);

@@ -36,7 +36,9 @@ struct TrainOptions {
   int restarts = 5;
   std::uint64_t seed = 1;
   double range_margin = 0.1;
-  double ood_sigma_fraction = 0.5;
+  double ood_cv_quantile = 0.99;
+  bool no_sigma_calibration = false;
+  double sigma_coverage = 0.995;
   std::string instrument = "unnamed";
   bool quiet = false;
 };
@@ -127,7 +129,9 @@ class TrainConsole {
   to.restarts = o.restarts;
   to.seed = o.seed;
   to.range_margin = o.range_margin;
-  to.ood_sigma_fraction = o.ood_sigma_fraction;
+  to.ood_cv_quantile = o.ood_cv_quantile;
+  to.calibrate_sigma = !o.no_sigma_calibration;
+  to.sigma_coverage = o.sigma_coverage;
   to.instrument = o.instrument;
   to.tool_version = kBuildId;  // version and git commit: builds can be told apart
   to.created_unix_s = static_cast<std::int64_t>(std::time(nullptr));
@@ -256,10 +260,18 @@ void addTrainCommand(CLI::App& app) {
                   "out-of-distribution margin beyond the training range, fraction of the range")
       ->check(CLI::Range(0.0, est::kGpMaxRangeMargin))
       ->capture_default_str();
-  cmd->add_option("--ood-sigma-fraction", opts->ood_sigma_fraction,
-                  "out-of-distribution if the latent sigma exceeds this fraction of the prior sigma")
-      ->check(CLI::Range(0.0, 1.0))
+  cmd->add_option("--ood-quantile", opts->ood_cv_quantile,
+                  "out-of-distribution if the latent sigma exceeds this quantile of the latent sigma of "
+                  "held-out blocks of the training points (blocked cross-validation); 1: the range box only")
+      ->check(CLI::Range(0.5, 1.0))
       ->capture_default_str();
+  cmd->add_option("--sigma-coverage", opts->sigma_coverage,
+                  "calibrate the sigma of the true force so this share of held-out training points (blocked "
+                  "cross-validation) lies within 3 sigma (docs/gp.md, 'Honest sigma')")
+      ->check(CLI::Range(0.5, 0.9999))
+      ->capture_default_str();
+  cmd->add_flag("--no-sigma-calibration", opts->no_sigma_calibration,
+                "keep the GP's own sigma of the true force (kappa = 1); the OOD threshold is still set");
   cmd->add_option("--instrument", opts->instrument, "instrument name stored in the model")
       ->capture_default_str();
   cmd->add_flag("-q,--quiet", opts->quiet, "no progress line");

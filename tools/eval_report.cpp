@@ -343,12 +343,19 @@ double chi2OneProbability(double lo, double hi) {
   return cdf(hi) - cdf(lo);
 }
 
+namespace {
+/// Cycle k's truth noise (none recorded: a noise-free truth).
+std::array<double, drv::kJawCount> truthNoise(const ReportCycles& c, std::size_t k) {
+  return k < c.truth_noise_sd_n.size() ? c.truth_noise_sd_n[k] : std::array<double, drv::kJawCount>{};
+}
+}  // namespace
+
 Report buildReport(const ReportCycles& c, const std::vector<ReportSeries>& series) {
   Report r;
   const std::size_t n = c.time_us.size();
   const auto min_cycles = static_cast<std::size_t>(std::lround(kZeroForceMinS / c.period_s));
   std::vector<TruthRow> truth(n);
-  for (std::size_t k = 0; k < n; ++k) truth[k] = TruthRow{c.sequence[k], c.truth_n[k]};
+  for (std::size_t k = 0; k < n; ++k) truth[k] = TruthRow{c.sequence[k], c.truth_n[k], truthNoise(c, k)};
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
     // Per log: a zero-force run does not continue from one pooled log into the next.
     r.zero[j].clear();
@@ -396,7 +403,8 @@ Report buildReport(const ReportCycles& c, const std::vector<ReportSeries>& serie
         if (r.zero[j][k]) zero.push_back(std::abs(fe.force_n));
         const double t = c.truth_n[k][j];
         if (!std::isfinite(t) || !(fe.sigma_n > 0.0)) continue;
-        const double z2 = (fe.force_n - t) * (fe.force_n - t) / (fe.sigma_n * fe.sigma_n);
+        const double sd = scoringSigmaN(fe.sigma_n, truthNoise(c, k)[j]);
+        const double z2 = (fe.force_n - t) * (fe.force_n - t) / (sd * sd);
         chi2_sum += z2;
         ++x.chi2_count;
         ++counts[std::min(kChi2Bins, static_cast<std::size_t>(z2 / kChi2BinWidth))];
@@ -505,14 +513,17 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
           "\"stale_share\": {}, "
           "\"ood_share\": {},\n        \"error\": {{\"mean_n\": {}, \"sd_n\": {}, \"p99_n\": {}, \"max_n\": "
           "{}, "
-          "\"rmse_n\": {}, \"within_3sigma\": {}}},\n        \"zero_force\": {},\n        \"chi2\": "
-          "{{\"count\": {}, \"mean\": {}, \"distance\": {}}}}}",
+          "\"rmse_n\": {}, \"within_3sigma\": {}, \"truth_noise_sd_n\": {}}},\n        \"ood_flag\": "
+          "{{\"beyond_3sigma\": {}, \"catch_rate\": {}, \"false_flag_rate\": {}}},\n        \"zero_force\": "
+          "{},\n        \"chi2\": {{\"count\": {}, \"mean\": {}, \"distance\": {}}}}}",
           jaw > 0 ? "," : "", jsonString(kJawName[jaw]), x.outputs, e.valid, e.invalid, e.no_truth,
           frac(x.stale, x.outputs), frac(x.ood, x.outputs), scored ? num(e.mean_n) : "null",
           scored ? num(e.sd_n) : "null", scored ? num(e.p99_n) : "null", scored ? num(e.max_n) : "null",
           scored ? num(e.rmse_n) : "null", x.chi2_count > 0 ? num(e.within_3sigma) : "null",
-          statsJson(x.zero_estimate), x.chi2_count, x.chi2_count > 0 ? num(x.chi2_mean) : "null",
-          x.chi2_count > 0 ? num(x.chi2_distance) : "null");
+          scored ? num(e.truth_noise_sd_n) : "null", e.beyond_3sigma,
+          e.beyond_3sigma > 0 ? num(e.oodCatchRate()) : "null",
+          x.chi2_count > 0 ? num(e.oodFalseFlagRate()) : "null", statsJson(x.zero_estimate), x.chi2_count,
+          x.chi2_count > 0 ? num(x.chi2_mean) : "null", x.chi2_count > 0 ? num(x.chi2_distance) : "null");
     }
     j += fmt::format("}}}}{}\n", s + 1 < series.size() ? "," : "");
   }
@@ -579,7 +590,10 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
   }
   m += "\n## Table II: estimation error\n\nStatistics of |estimate − truth| over the valid outputs with a "
        "truth "
-       "[N]; ±3σ: share of those with |error| ≤ 3σ; stale, OOD: share of all outputs flagged so.\n\n";
+       "[N]; ±3σ: share of those with |error| ≤ 3σ, σ = √(σ_out² + σ_truth²) (σ_out is the σ of the true "
+       "force "
+       "the estimator sends, σ_truth the truth's own noise: 0 for a simulator's noise-free truth, a sensor's "
+       "noise estimated from its second differences); stale, OOD: share of all outputs flagged so.\n\n";
   m += "| estimator | jaw | valid | invalid | mean | SD | p99 | max | RMSE | ±3σ | stale | OOD |\n"
        "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|\n";
   for (std::size_t s = 0; s < series.size(); ++s) {
@@ -591,6 +605,21 @@ void writeReport(const std::string& dir, const ReportContext& ctx, const ReportC
                        cell(e.p99_n, e.valid), cell(e.max_n, e.valid), cell(e.rmse_n, e.valid),
                        x.chi2_count > 0 ? fmt::format("{:.1f} %", 100.0 * e.within_3sigma) : "–",
                        share(x.stale, x.outputs), share(x.ood, x.outputs));
+    }
+  }
+  m += "\n## Out-of-distribution flag\n\nOf the scored outputs with |error| > 3σ (σ as in Table II), the "
+       "share flagged out of distribution (caught), and of those within ±3σ, the share flagged anyway (false "
+       "flags). σ_truth: the truth's noise that σ was combined with.\n\n"
+       "| estimator | jaw | beyond ±3σ | caught | false flags | σ_truth |\n|---|---|--:|--:|--:|--:|\n";
+  for (std::size_t s = 0; s < series.size(); ++s) {
+    for (std::size_t jaw = 0; jaw < drv::kJawCount; ++jaw) {
+      const JawErrorStats& e = r.series[s][jaw].error;
+      const bool known = r.series[s][jaw].chi2_count > 0;
+      m += fmt::format("| {} | {} | {} | {} | {} | {} |\n", series[s].label, kJawName[jaw],
+                       known ? std::to_string(e.beyond_3sigma) : "–",
+                       known && e.beyond_3sigma > 0 ? fmt::format("{:.1f} %", 100.0 * e.oodCatchRate()) : "–",
+                       known ? fmt::format("{:.2f} %", 100.0 * e.oodFalseFlagRate()) : "–",
+                       cell(e.truth_noise_sd_n, e.valid));
     }
   }
   m += fmt::format(

@@ -42,7 +42,8 @@ struct ReportCycles {
   std::vector<std::int64_t> time_us;   ///< per cycle: output time [µs, log clock]
   std::vector<std::uint8_t> sequence;  ///< per cycle: input sequence number
   std::vector<CycleInputRow> inputs;   ///< per cycle: the estimator's input (first offline series)
-  std::vector<std::array<double, drv::kJawCount>> truth_n;   ///< per cycle; NaN = none [N]
+  std::vector<std::array<double, drv::kJawCount>> truth_n;           ///< per cycle; NaN = none [N]
+  std::vector<std::array<double, drv::kJawCount>> truth_noise_sd_n;  ///< per cycle: TruthRow::noise_sd_n [N]
   std::vector<std::array<double, drv::kJawCount>> sensor_n;  ///< the log's force-sensor reading; NaN [N]
   std::int64_t start_us = 0;                                 ///< the (first) log's first frame [µs]
   /// Several logs pooled: the first cycle of each log (empty or {0}: one log). time_us is then one
@@ -60,7 +61,7 @@ struct JawReport {
   std::uint64_t ood = 0;         ///< of which flagged out of distribution
   AbsStats zero_estimate;        ///< Table I: |estimate| on the zero-force cycles (valid outputs)
   std::uint64_t chi2_count = 0;  ///< valid outputs with truth and σ > 0
-  double chi2_mean = 0.0;        ///< mean e²/σ² (1 when calibrated)
+  double chi2_mean = 0.0;        ///< mean e²/σ² (σ: scoringSigmaN; 1 when calibrated)
   double chi2_distance = 0.0;    ///< Table III: total variation distance to χ²(1) on the bins (0..1)
   std::array<double, kChi2Bins + 1> chi2_hist{};  ///< share of samples per bin (last: ≥ kChi2HistMax)
 };

@@ -178,7 +178,34 @@ std::vector<TruthRow> readTruthCsv(const std::string& path) {
     }
     rows.push_back(row);
   }
+  setTruthNoise(rows);
   return rows;
+}
+
+double whiteNoiseSd(std::span<const double> y) {
+  std::vector<double> d2;  // squared second differences
+  d2.reserve(y.size());
+  for (std::size_t t = 1; t + 1 < y.size(); ++t) {
+    const double d = y[t + 1] - 2.0 * y[t] + y[t - 1];
+    if (std::isfinite(d)) d2.push_back(d * d);
+  }
+  if (d2.size() < 10) return 0.0;
+  const std::size_t keep = d2.size() - d2.size() / 100;  // drop the largest 1 %
+  std::nth_element(d2.begin(), d2.begin() + static_cast<std::ptrdiff_t>(keep - 1), d2.end());
+  double sum = 0.0;
+  for (std::size_t i = 0; i < keep; ++i) sum += d2[i];
+  // var(d) = 6σ² for white noise; the kept 99 % of a Gaussian hold 0.9248 of its variance each.
+  constexpr double kKeptVarianceShare = 0.9248;
+  return std::sqrt(sum / static_cast<double>(keep) / kKeptVarianceShare / 6.0);
+}
+
+void setTruthNoise(std::vector<TruthRow>& truth) {
+  std::vector<double> y(truth.size());
+  for (std::size_t j = 0; j < drv::kJawCount; ++j) {
+    for (std::size_t k = 0; k < truth.size(); ++k) y[k] = truth[k].force_n[j];
+    const double sd = whiteNoiseSd(y);
+    for (TruthRow& r : truth) r.noise_sd_n[j] = sd;
+  }
 }
 
 std::vector<TruthRow> truthFromSensorFrames(const std::vector<drv::CandumpRecord>& records,
@@ -188,8 +215,9 @@ std::vector<TruthRow> truthFromSensorFrames(const std::vector<drv::CandumpRecord
   for (const drv::CandumpRecord& r : records) {
     drv::SensorForce s;
     if (codec.decodeSensor(r.frame, s) != drv::DecodeStatus::kOk) continue;
-    rows.push_back(TruthRow{s.sequence, {s.force_n[0], s.force_n[1]}});
+    rows.push_back(TruthRow{s.sequence, {s.force_n[0], s.force_n[1]}, {}});
   }
+  setTruthNoise(rows);
   return rows;
 }
 
@@ -263,6 +291,7 @@ Evaluation evaluatePlaced(const std::vector<EstimateRow>& outputs, const std::ve
   std::array<std::vector<double>, drv::kJawCount> errors;
   std::array<std::uint64_t, drv::kJawCount> within{};
   std::array<std::uint64_t, drv::kJawCount> with_sigma{};
+  std::array<double, drv::kJawCount> noise_sum{};
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     const EstimateRow& row = outputs[i];
     if (i >= placed.size() || placed[i] < 0) {
@@ -281,12 +310,20 @@ Evaluation evaluatePlaced(const std::vector<EstimateRow>& outputs, const std::ve
         ++e.jaw[j].no_truth;  // e.g. an imported recording's right jaw: no sensor
         continue;
       }
-      if ((fe.flags & drv::force_flags::kOutOfDistribution) != 0) ++e.jaw[j].out_of_distribution;
+      const bool ood = (fe.flags & drv::force_flags::kOutOfDistribution) != 0;
+      if (ood) ++e.jaw[j].out_of_distribution;
       const double err = std::abs(fe.force_n - truth[k].force_n[j]);
       errors[j].push_back(err);
+      noise_sum[j] += truth[k].noise_sd_n[j];
       if (fe.sigma_n >= 0.0) {
         ++with_sigma[j];
-        if (err <= 3.0 * fe.sigma_n) ++within[j];
+        if (err <= 3.0 * scoringSigmaN(fe.sigma_n, truth[k].noise_sd_n[j])) {
+          ++within[j];
+          if (ood) ++e.jaw[j].within_3sigma_ood;
+        } else {
+          ++e.jaw[j].beyond_3sigma;
+          if (ood) ++e.jaw[j].beyond_3sigma_ood;
+        }
       }
     }
   }
@@ -303,6 +340,8 @@ Evaluation evaluatePlaced(const std::vector<EstimateRow>& outputs, const std::ve
     s.max_n = a.max;
     s.within_3sigma =
         with_sigma[j] > 0 ? static_cast<double>(within[j]) / static_cast<double>(with_sigma[j]) : 0.0;
+    s.with_sigma = with_sigma[j];
+    s.truth_noise_sd_n = noise_sum[j] / static_cast<double>(v.size());
   }
   return e;
 }
@@ -467,14 +506,16 @@ CaptureAlignment alignCapture(const std::vector<EstimateRow>& captured,
 std::string formatEvaluation(const Evaluation& e) {
   std::string s = fmt::format("outputs {} matched {} unmatched {} (truth rows {})\n", e.outputs, e.matched,
                               e.unmatched, e.truth_rows);
-  s += "jaw    valid  invalid    ood   mean_N     SD_N    p99_N    max_N   rmse_N  in_3sigma\n";
+  s += "jaw    valid  invalid    ood   mean_N     SD_N    p99_N    max_N   rmse_N  in_3sigma  ood_catch  "
+       "ood_false\n";
   // Table II columns: statistics of |estimate - truth| over the valid outputs.
   const char* names[] = {"left ", "right"};
   for (std::size_t j = 0; j < drv::kJawCount; ++j) {
     const JawErrorStats& x = e.jaw[j];
-    s += fmt::format("{} {:7d} {:8d} {:6d} {:8.3f} {:8.3f} {:8.3f} {:8.3f} {:8.3f} {:9.1f}%\n", names[j],
-                     x.valid, x.invalid, x.out_of_distribution, x.mean_n, x.sd_n, x.p99_n, x.max_n, x.rmse_n,
-                     100.0 * x.within_3sigma);
+    s += fmt::format(
+        "{} {:7d} {:8d} {:6d} {:8.3f} {:8.3f} {:8.3f} {:8.3f} {:8.3f} {:9.1f}% {:9.1f}% {:9.2f}%\n", names[j],
+        x.valid, x.invalid, x.out_of_distribution, x.mean_n, x.sd_n, x.p99_n, x.max_n, x.rmse_n,
+        100.0 * x.within_3sigma, 100.0 * x.oodCatchRate(), 100.0 * x.oodFalseFlagRate());
   }
   return s;
 }

@@ -5,7 +5,9 @@
 // against the truth with the statistics of the seed's Table II (mean, SD, 99th percentile and maximum of the
 // absolute error).
 #include <array>
+#include <cmath>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -53,14 +55,32 @@ struct CycleInputRow {
 /// The reference force of one input cycle.
 struct TruthRow {
   std::uint8_t sequence = 0;
-  std::array<double, drv::kJawCount> force_n{};  ///< left, right [N]
+  std::array<double, drv::kJawCount> force_n{};     ///< left, right [N]
+  std::array<double, drv::kJawCount> noise_sd_n{};  ///< σ of the truth's own noise over its log [N]
 };
 
-/// The truth CSV of `gripforce sim` (columns seq, force_true_l_n, force_true_r_n). Throws "path:line: ...".
+/// The truth CSV of `gripforce sim` (columns seq, force_true_l_n, force_true_r_n), with setTruthNoise. Throws
+/// "path:line: ...".
 [[nodiscard]] std::vector<TruthRow> readTruthCsv(const std::string& path);
-/// The force-sensor frames (0x300) of a log, one row per complete motor cycle that has one.
+/// The force-sensor frames (0x300) of a log, one row per complete motor cycle that has one, with
+/// setTruthNoise.
 [[nodiscard]] std::vector<TruthRow> truthFromSensorFrames(const std::vector<drv::CandumpRecord>& records,
                                                           const drv::ProtocolConfig& protocol);
+
+/// σ of the white noise on a sampled signal whose true value is smooth at the sampling rate (a force sensor
+/// at 1 kHz): from second differences d_t = y_{t+1} − 2y_t + y_{t−1}, var(d) = 6σ² for white noise, while a
+/// smooth signal's own d is O(ḟ̈·dt²). The largest 1 % of |d| (contact steps, glitches) are dropped and the
+/// rest's mean square divided by its Gaussian share 0.9248 (E[d²; |d| < 2.576σ_d] = 0.9248·0.99σ_d²).
+/// Non-finite samples split the signal into runs; fewer than 10 second differences give 0. 0 for a
+/// noise-free (simulated) truth, the sensor's noise (quantisation included) for a measured one [unit of y].
+[[nodiscard]] double whiteNoiseSd(std::span<const double> samples);
+/// whiteNoiseSd of each jaw's column of consecutive truth rows, written into every row's noise_sd_n.
+void setTruthNoise(std::vector<TruthRow>& truth);
+/// The σ a valid output's error is scored against: the estimate's σ of the true force combined with the
+/// truth's own noise, √(σ² + σ_truth²) (a sensor's truth is the true force plus its noise).
+[[nodiscard]] inline double scoringSigmaN(double sigma_n, double truth_noise_sd_n) {
+  return std::sqrt(sigma_n * sigma_n + truth_noise_sd_n * truth_noise_sd_n);
+}
 
 /// Mean, SD, 99th percentile (nearest rank), maximum and root mean square of a set of non-negative values.
 struct AbsStats {
@@ -78,7 +98,20 @@ struct JawErrorStats {
   std::uint64_t no_truth = 0;  ///< valid outputs whose truth is NaN (no sensor on that jaw): not scored
   double mean_n = 0.0, sd_n = 0.0, p99_n = 0.0, max_n = 0.0;  ///< of the absolute error [N]
   double rmse_n = 0.0;
-  double within_3sigma = 0.0;  ///< fraction of valid outputs with |error| ≤ 3σ (σ known)
+  double within_3sigma = 0.0;  ///< fraction of valid outputs with |error| ≤ 3·scoringSigmaN (σ known)
+  std::uint64_t beyond_3sigma = 0;      ///< outputs with σ known and |error| > 3·scoringSigmaN
+  std::uint64_t beyond_3sigma_ood = 0;  ///< of which flagged out of distribution: caught
+  std::uint64_t within_3sigma_ood = 0;  ///< outputs within ±3σ flagged anyway: false flags
+  double truth_noise_sd_n = 0.0;        ///< σ of the truth's noise, mean over the scored outputs [N]
+  /// Share of the |error| > 3σ outputs the OOD flag caught, and of the others it flagged (0 if none).
+  [[nodiscard]] double oodCatchRate() const {
+    return beyond_3sigma ? static_cast<double>(beyond_3sigma_ood) / static_cast<double>(beyond_3sigma) : 0.0;
+  }
+  [[nodiscard]] double oodFalseFlagRate() const {
+    const std::uint64_t good = with_sigma - beyond_3sigma;
+    return good ? static_cast<double>(within_3sigma_ood) / static_cast<double>(good) : 0.0;
+  }
+  std::uint64_t with_sigma = 0;  ///< scored outputs with σ known
 };
 
 struct Evaluation {

@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: MIT
 #include "tools/train_model.hpp"
 
+#include "tools/evaluation.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdarg>
@@ -162,8 +164,27 @@ est::GpTrainConfig trainConfig(const TrainModelOptions& o, std::size_t dims) {
   tc.restarts = o.restarts;
   tc.seed = o.seed;
   tc.range_margin = o.range_margin;
-  tc.ood_latent_sd_fraction = o.ood_sigma_fraction;
+  tc.ood_cv_quantile = o.ood_cv_quantile;
+  tc.calibrate_sigma = o.calibrate_sigma;
+  tc.sigma_coverage = o.sigma_coverage;
   return tc;
+}
+
+/// σ of one jaw's force-sensor noise over the training logs [N]: whiteNoiseSd of each log's full-rate
+/// measured force (NaN where a cycle has none), pooled as the RMS weighted by each log's samples.
+double sensorNoiseSdN(std::span<const Recording> recs, std::size_t jaw) {
+  double sum = 0.0, weight = 0.0;
+  std::vector<double> y;
+  for (const Recording& rec : recs) {
+    y.clear();
+    for (const RecordedCycle& c : rec.cycles)
+      y.push_back(c.has_force ? c.measured_force_n[jaw] : std::numeric_limits<double>::quiet_NaN());
+    const double sd = whiteNoiseSd(y);
+    const auto w = static_cast<double>(y.size());
+    sum += w * sd * sd;
+    weight += w;
+  }
+  return weight > 0.0 ? std::sqrt(sum / weight) : 0.0;
 }
 
 /// One jaw's training points: all of the pool, or its farthest-point subset of max_points.
@@ -188,9 +209,10 @@ JawSet jawSet(const GpDataset& ds, std::size_t jaw, std::size_t max_points) {
 }
 
 /// The summary: inputs and settings, one line per jaw (plus its points per log if pooled), the source digest.
-std::vector<std::string> modelReport(
-    const TrainingInput& in, const TrainModelOptions& o, const est::GpModel& model, std::size_t decimate,
-    const std::array<std::vector<std::size_t>, est::kJaws>& selected_per_log) {
+std::vector<std::string> modelReport(const TrainingInput& in, const TrainModelOptions& o,
+                                     const est::GpModel& model, std::size_t decimate,
+                                     const std::array<std::vector<std::size_t>, est::kJaws>& selected_per_log,
+                                     const std::array<est::GpCalibration, est::kJaws>& calibration) {
   const est::GpFeatureConfig& f = model.features;
   const bool gp3 = f.kind == est::EstimatorKind::kGp3;
   std::vector<std::string> lines;
@@ -206,6 +228,12 @@ std::vector<std::string> modelReport(
                    m.hyper.signal_sd, m.hyper.noise_sd, m.log_marginal_likelihood, m.train_rmse_n);
     if (f.coupling_compensation) line += format("  c=%.5g rad/rad", f.coupling_rad_rad[j]);
     lines.push_back(std::move(line));
+    const est::GpCalibration& cal = calibration[j];
+    lines.push_back(
+        format("        sigma of the true force: kappa=%.4g (blocked CV within 3 sigma %.1f %% -> %.1f %%, "
+               "%zu points), sensor noise %.4g N, OOD above latent sigma %.4g N",
+               m.sigma_scale, 100.0 * cal.coverage_before, 100.0 * cal.coverage_after, cal.points,
+               m.sensor_noise_sd_n, m.ood_latent_sd_n));
     if (!selected_per_log[j].empty()) {
       line = "        training points per log:";
       for (std::size_t i = 0; i < in.paths.size(); ++i)
@@ -249,8 +277,9 @@ TrainedModel trainGpModel(const TrainingInput& in, const TrainModelOptions& o, c
   if (ds.size() < 2)
     throw std::invalid_argument(format("only %zu samples after decimation by %zu", ds.size(), out.decimate));
 
-  const est::GpTrainConfig tc = trainConfig(o, ds.dims);
+  est::GpTrainConfig tc = trainConfig(o, ds.dims);
   std::array<std::vector<std::size_t>, est::kJaws> selected_per_log;
+  std::array<est::GpCalibration, est::kJaws> calibration{};
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     const std::vector<double>& all_y = ds.targets[j];
     if (constantForce(all_y)) {
@@ -266,7 +295,8 @@ TrainedModel trainGpModel(const TrainingInput& in, const TrainModelOptions& o, c
     est::GpProgressFn progress;
     if (hooks.progress) progress = [&](const est::GpTrainProgress& p) { hooks.progress(j, p); };
     try {
-      model.jaws[j] = est::trainJaw(s.inputs, s.targets, ds.dims, tc, progress);
+      tc.sensor_noise_sd_n = sensorNoiseSdN(in.logs.recordings, j);
+      model.jaws[j] = est::trainJaw(s.inputs, s.targets, ds.dims, tc, progress, &calibration[j]);
     } catch (const std::exception& e) {
       throw std::invalid_argument(std::string(kJawName[j]) + " jaw: " + e.what());
     }
@@ -276,7 +306,7 @@ TrainedModel trainGpModel(const TrainingInput& in, const TrainModelOptions& o, c
   model.provenance.tool_version = o.tool_version;
   model.provenance.instrument = o.instrument;
   setSourceProvenance(in.paths, in.digests, model.provenance);
-  for (std::string& line : modelReport(in, o, model, out.decimate, selected_per_log))
+  for (std::string& line : modelReport(in, o, model, out.decimate, selected_per_log, calibration))
     out.report.push_back(std::move(line));
   return out;
 }

@@ -40,12 +40,14 @@ struct TrainModelOptions {
   CouplingMode coupling = CouplingMode::kFit;
   double coupling_rad_rad = 0.0;  ///< c of CouplingMode::kFixed [rad/rad], finite
   HyperSearch hyper = HyperSearch::kCrossValidate;
-  std::size_t max_points = 500;  ///< training points per jaw, 2..kGpMaxPoints (farthest-point subset beyond)
-  std::size_t decimate = 0;      ///< keep every K-th labelled cycle of each log; 0: to 10 Hz
-  int restarts = 5;              ///< random restarts of kMaximiseLikelihood
-  std::uint64_t seed = 1;        ///< seed of those restarts
-  double range_margin = 0.1;     ///< OOD margin beyond the training range, fraction of the range
-  double ood_sigma_fraction = 0.5;     ///< OOD if the latent σ exceeds this fraction of the prior σ
+  std::size_t max_points = 500;   ///< training points per jaw, 2..kGpMaxPoints (farthest-point subset beyond)
+  std::size_t decimate = 0;       ///< keep every K-th labelled cycle of each log; 0: to 10 Hz
+  int restarts = 5;               ///< random restarts of kMaximiseLikelihood
+  std::uint64_t seed = 1;         ///< seed of those restarts
+  double range_margin = 0.1;      ///< OOD margin beyond the training range, fraction of the range
+  double ood_cv_quantile = 0.99;  ///< OOD above this quantile of the blocked-CV latent σ (≥ 1: box only)
+  bool calibrate_sigma = true;    ///< κ by blocked CV (est::calibrateJaw); false: κ = 1
+  double sigma_coverage = 0.995;  ///< the blocked-CV ±3σ share κ is set to reach
   std::string instrument = "unnamed";  ///< instrument name stored in the model
   std::string tool_version;            ///< gripforce version stored in the model
   std::int64_t created_unix_s = 0;     ///< creation time stored in the model [s since the Unix epoch]
