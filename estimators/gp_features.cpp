@@ -4,10 +4,37 @@
 namespace gripforce::est {
 
 GpFeatureBuilder::GpFeatureBuilder(const GpFeatureConfig& config)
-    : config_(config), velocity_{VelocityFilter(config.velocity), VelocityFilter(config.velocity)} {}
+    : config_(config),
+      velocity_{VelocityFilter(config.velocity), VelocityFilter(config.velocity)},
+      rest_{RestInputOperator(config.rest_input, config.rest_travel_rad),
+            RestInputOperator(config.rest_input, config.rest_travel_rad)} {}
+
+const char* toString(RestInput r) {
+  switch (r) {
+    case RestInput::kNone:
+      return "none";
+    case RestInput::kTravelTorque:
+      return "torque";
+    case RestInput::kPlay:
+      return "play";
+  }
+  return "?";
+}
+
+bool parseRestInput(const std::string& name, RestInput& out) {
+  if (name == "torque") {
+    out = RestInput::kTravelTorque;
+  } else if (name == "play") {
+    out = RestInput::kPlay;
+  } else {
+    return false;
+  }
+  return true;
+}
 
 void GpFeatureBuilder::reset() {
   for (auto& f : velocity_) f.reset();
+  for (auto& r : rest_) r.reset();
 }
 
 void GpFeatureBuilder::skip(double dt_s) noexcept {
@@ -29,6 +56,10 @@ void GpFeatureBuilder::build(const CycleInput& in, std::array<GpVector, kJaws>& 
     if (config_.kind == EstimatorKind::kGp3)
       x[d++] = velocity_[j].update(q_m_rad, velocity_[j].stepsIn(in.dt_s));
     if (config_.wrist_input) x[d++] = q_wrist_rad;
+    // The rest input sees the raw motor position too: the motor's own travel across its friction band.
+    // d < kGpMaxDims unless the config is one training and the loader refuse (!fitsMaxDims()).
+    if (config_.rest_input != RestInput::kNone && d < kGpMaxDims)
+      x[d++] = rest_[j].update(q_m_rad, in.torque_nm[motor]);
   }
 }
 

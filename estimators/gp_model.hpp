@@ -20,30 +20,52 @@ namespace gripforce::est {
 
 /// Compile-time maximum number of training points per jaw: the run-time arrays never exceed it.
 inline constexpr std::size_t kGpMaxPoints = 1024;
-/// Compile-time maximum input dimension: q_m, Γ, q̇_m, q_wrist.
+/// Compile-time maximum input dimension: q_m, Γ, q̇_m, q_wrist, or q_m, Γ, one of q̇_m / q_wrist, rest input.
+/// GP3 with both the wrist and the rest input (5) is refused by training and the loader
+/// (GpFeatureConfig::fitsMaxDims); raising it would grow every run-time array and the grid variance mode.
 inline constexpr std::size_t kGpMaxDims = 4;
 /// Probe inputs stored per jaw and recomputed at load.
 inline constexpr std::size_t kGpMaxProbes = 16;
 static_assert(kGpMaxPoints >= 1024, "docs promise at least 1024 training points per jaw");
 /// Largest |cable coupling| a model may store (training refuses more, the loader rejects more) [rad/rad].
 inline constexpr double kGpMaxCouplingRadRad = 10.0;
+/// Largest motor-travel parameter of the rest input, S or L (training and loader alike) [rad].
+inline constexpr double kGpMaxRestTravelRad = 100.0;
 /// Largest OOD range margin, as a fraction of the training range (training and loader alike).
 inline constexpr double kGpMaxRangeMargin = 10.0;
 
 using GpVector = std::array<double, kGpMaxDims>;  ///< one input vector; entries past dims() are unused
+
+/// The optional rest input: what a GP needs to know about a jaw motor that has stopped inside its friction
+/// band (estimators/gp_features.hpp; docs/gp.md, "The jaw at rest"). The values are the model file's (byte
+/// 21).
+enum class RestInput : std::uint8_t {
+  kNone = 0,
+  kTravelTorque = 1,  ///< Γ averaged over the last L rad of motor travel, held while the motor is still [N·m]
+  kPlay = 2,          ///< play operator: signed motor travel since the last reversal, saturated at ±S [rad]
+};
+/// Default travel parameter (L or S) of each kind [rad] (docs/gp.md, "The jaw at rest": chosen on MRDLab
+/// L_2).
+inline constexpr double kGpDefaultRestTravelTorqueRad = 0.05;
+inline constexpr double kGpDefaultRestPlayRad = 0.05;
 
 /// How the GP inputs are built from a cycle (shared by training and run time: estimators/gp_features.hpp).
 struct GpFeatureConfig {
   EstimatorKind kind = EstimatorKind::kGp2;      ///< kGp2: (q, Γ); kGp3: (q, Γ, q̇)
   bool coupling_compensation = false;            ///< position input q_m − c·q_wrist instead of q_m
   std::array<double, kJaws> coupling_rad_rad{};  ///< c per jaw [rad/rad] (used if coupling_compensation)
-  bool wrist_input = false;                      ///< append the wrist motor position as a last input
+  bool wrist_input = false;                      ///< append the wrist motor position as an input
+  RestInput rest_input = RestInput::kNone;       ///< append this rest input as the last input
+  double rest_travel_rad = 0.0;                  ///< its L or S [rad], in (0, kGpMaxRestTravelRad]; 0 if none
   InstrumentMap instrument{};                    ///< the motor map trained with (must match [protocol])
   VelocityFilterConfig velocity{};               ///< GP3's q̇_m filter (same in training and at run time)
 
   [[nodiscard]] std::size_t dims() const {
-    return (kind == EstimatorKind::kGp3 ? 3u : 2u) + (wrist_input ? 1u : 0u);
+    return (kind == EstimatorKind::kGp3 ? 3u : 2u) + (wrist_input ? 1u : 0u) +
+           (rest_input != RestInput::kNone ? 1u : 0u);
   }
+  /// dims() fits kGpMaxDims (GP3 + wrist input + rest input does not).
+  [[nodiscard]] bool fitsMaxDims() const { return dims() <= kGpMaxDims; }
 };
 
 /// Hyperparameters in the standardised space.

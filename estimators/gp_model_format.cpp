@@ -33,6 +33,7 @@ constexpr auto kCrcTable = makeCrcTable();
 constexpr std::size_t kHeaderBytes = 16;
 constexpr std::uint8_t kFlagCoupling = 1u << 0;
 constexpr std::uint8_t kFlagWristInput = 1u << 1;
+constexpr std::uint8_t kFlagRestInput = 1u << 2;
 
 class Writer {
  public:
@@ -356,11 +357,12 @@ std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
   w.u32(0);  // total size, patched below
   w.u8(static_cast<std::uint8_t>(d));
   w.u8(static_cast<std::uint8_t>((f.coupling_compensation ? kFlagCoupling : 0) |
-                                 (f.wrist_input ? kFlagWristInput : 0)));
+                                 (f.wrist_input ? kFlagWristInput : 0) |
+                                 (f.rest_input != RestInput::kNone ? kFlagRestInput : 0)));
   w.u8(f.instrument.jaw_motor[0]);
   w.u8(f.instrument.jaw_motor[1]);
   w.u8(f.instrument.wrist_motor);
-  w.u8(0);
+  w.u8(static_cast<std::uint8_t>(f.rest_input));
   w.u8(0);
   w.u8(0);
   w.f64(f.coupling_rad_rad[0]);
@@ -368,6 +370,7 @@ std::vector<std::uint8_t> serialiseGpModel(const GpModel& model) {
   w.f64(f.velocity.sample_period_s);
   w.f64(f.velocity.accel_noise_rad_s2);
   w.f64(f.velocity.position_noise_rad);
+  w.f64(f.rest_input != RestInput::kNone ? f.rest_travel_rad : 0.0);
   const GpProvenance& p = model.provenance;
   w.bytes(p.source_sha256.data(), p.source_sha256.size());
   w.i64(p.created_unix_s);
@@ -448,13 +451,25 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
   f.kind = static_cast<EstimatorKind>(kind);
   const std::size_t d = r.u8();
   const std::uint8_t flags = r.u8();
-  if ((flags & ~(kFlagCoupling | kFlagWristInput)) != 0) return fail(error, "unknown feature flag bits");
+  if ((flags & ~(kFlagCoupling | kFlagWristInput | kFlagRestInput)) != 0)
+    return fail(error, "unknown feature flag bits");
   f.coupling_compensation = (flags & kFlagCoupling) != 0;
   f.wrist_input = (flags & kFlagWristInput) != 0;
+  const bool rest = (flags & kFlagRestInput) != 0;
   f.instrument.jaw_motor[0] = r.u8();
   f.instrument.jaw_motor[1] = r.u8();
   f.instrument.wrist_motor = r.u8();
-  if (r.u8() != 0 || r.u8() != 0 || r.u8() != 0) return fail(error, "reserved header bytes are not zero");
+  const std::uint8_t rest_kind = r.u8();
+  if (rest ? rest_kind != static_cast<std::uint8_t>(RestInput::kTravelTorque) &&
+                 rest_kind != static_cast<std::uint8_t>(RestInput::kPlay)
+           : rest_kind != 0)
+    return fail(error, "rest input kind " + std::to_string(rest_kind) + " does not match feature flag bit 2" +
+                           (rest ? " (1 torque or 2 play)" : " (clear: must be 0)"));
+  f.rest_input = static_cast<RestInput>(rest_kind);
+  if (!f.fitsMaxDims())
+    return fail(error, "GP3 with both the wrist and the rest input needs " + std::to_string(f.dims()) +
+                           " inputs, more than " + std::to_string(kGpMaxDims));
+  if (r.u8() != 0 || r.u8() != 0) return fail(error, "reserved header bytes are not zero");
   if (d != f.dims())
     return fail(error, "input dimension does not match the estimator kind and feature flags");
   if (f.instrument.jaw_motor[0] >= kMotors || f.instrument.jaw_motor[1] >= kMotors ||
@@ -477,6 +492,12 @@ bool parseGpModel(const std::uint8_t* data, std::size_t size, GpModel& out, std:
       !(f.velocity.accel_noise_rad_s2 > 0.0 && finite(f.velocity.accel_noise_rad_s2)) ||
       !(f.velocity.position_noise_rad > 0.0 && finite(f.velocity.position_noise_rad)))
     return fail(error, "velocity filter configuration not positive and finite");
+  f.rest_travel_rad = r.f64();
+  if (rest ? !(f.rest_travel_rad > 0.0 && f.rest_travel_rad <= kGpMaxRestTravelRad)  // NaN fails too
+           : std::bit_cast<std::uint64_t>(f.rest_travel_rad) != 0)
+    return fail(error, rest ? "rest input travel " + std::to_string(f.rest_travel_rad) + " rad outside (0, " +
+                                  std::to_string(kGpMaxRestTravelRad) + "]"
+                            : std::string("rest input travel is not +0 without the rest input"));
   GpProvenance& p = m.provenance;
   (void)r.bytes(p.source_sha256.data(), p.source_sha256.size());
   p.created_unix_s = r.i64();

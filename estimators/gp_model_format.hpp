@@ -13,7 +13,7 @@
 
 namespace gripforce::est {
 
-inline constexpr std::uint16_t kGpModelFormatVersion = 1;
+inline constexpr std::uint16_t kGpModelFormatVersion = 2;
 inline constexpr std::size_t kGpModelMagicSize = 8;
 inline constexpr char kGpModelMagic[kGpModelMagicSize + 1] = "GFGPMDL1";
 inline constexpr std::size_t kGpMaxToolVersionChars = 64;
@@ -22,7 +22,7 @@ inline constexpr std::size_t kGpMaxSourceNameChars = 1024;
 
 /// Largest well-formed file: both jaws at kGpMaxPoints × kGpMaxDims with the maximum probes and strings.
 inline constexpr std::size_t kGpModelMaxBytes =
-    16 + 48 + 32 + 8 + 6 + kGpMaxToolVersionChars + kGpMaxInstrumentChars + kGpMaxSourceNameChars +
+    16 + 56 + 32 + 8 + 6 + kGpMaxToolVersionChars + kGpMaxInstrumentChars + kGpMaxSourceNameChars +
     kJaws * (8 + 8 * (5 * kGpMaxDims + 8) + 8 * (kGpMaxPoints * kGpMaxDims + 2 * kGpMaxPoints) +
              8 * (kGpMaxPoints * (kGpMaxPoints + 1) / 2) + kGpMaxProbes * 8 * (kGpMaxDims + 2)) +
     4;

@@ -48,6 +48,17 @@ bool GpUkf::load(const GpModel& model, GpVarianceMode mode, const GpUkfConfig& c
     return false;
   }
   config_ = config;
+  // Each input's σ by what it is, in the order gp_features.hpp builds them.
+  const GpFeatureConfig& f = model.features;
+  std::size_t d = 0;
+  input_sd_ = {};
+  input_sd_[d++] = config.input_sd[0];
+  input_sd_[d++] = config.input_sd[1];
+  if (f.kind == EstimatorKind::kGp3) input_sd_[d++] = config.input_sd[2];
+  if (f.wrist_input) input_sd_[d++] = config.input_sd[3];
+  // The play is 1-Lipschitz in q_m: the position's σ. The travel torque averages Γ: the torque's σ.
+  if (f.rest_input != RestInput::kNone && d < kGpMaxDims)
+    input_sd_[d++] = config.input_sd[f.rest_input == RestInput::kPlay ? 0 : 1];
   builder_ = GpFeatureBuilder(model.features);
   kind_ = k == EstimatorKind::kGp2 ? EstimatorKind::kGp2Ukf : EstimatorKind::kGp3Ukf;
   loaded_ = true;
@@ -90,8 +101,8 @@ void GpUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
     for (std::size_t k = 0; k < dims_; ++k) {
       GpVector xp = x[j];
       GpVector xm = x[j];
-      xp[k] += weights_.gamma * config_.input_sd[k];
-      xm[k] -= weights_.gamma * config_.input_sd[k];
+      xp[k] += weights_.gamma * input_sd_[k];
+      xm[k] -= weights_.gamma * input_sd_[k];
       mu[2 * k] = jaw.predictor.predictMean(xp);
       mu[2 * k + 1] = jaw.predictor.predictMean(xm);
       sum += mu[2 * k] + mu[2 * k + 1];

@@ -35,12 +35,16 @@
 namespace gripforce::est {
 
 struct GpUkfConfig {
-  /// 1 σ of each raw GP input *as a predictor of the force*, in the order of gp_features.hpp: position
-  /// [rad], torque [N·m], velocity [rad/s], wrist position [rad]. Position: the 16-bit encoder quantum/√12 ≈
-  /// 3e-5 rad, rounded up to 1e-4 for timing jitter. Torque: what reaches the cable is Γ − F_cm sign(q̇_m) −
-  /// …, and the GP cannot resolve the sign of the motor's Coulomb friction (GP2 has no velocity; GP3's is
-  /// ambiguous near standstill), so Γ is uncertain by ±F_cm: σ = √(σ_sense² + F_cm²) = √(1.5e-3² + 0.01²)
-  /// ≈ 0.01 N·m for the nominal drive (dynamic_ukf's motor_coulomb_nm). Velocity: the velocity filter's σ.
+  /// 1 σ of each raw GP input *as a predictor of the force*, by meaning: position [rad], torque [N·m],
+  /// velocity [rad/s], wrist position [rad] (load() maps them onto the model's inputs; a model without
+  /// velocity has the wrist, if any, at index 2). A rest input is a deterministic function of the motor's
+  /// history (est::RestInputOperator): the play is 1-Lipschitz in q_m and takes the position's σ, the travel
+  /// torque is an average of Γ and takes the torque's σ (including its Coulomb term, conservatively).
+  /// Position: the 16-bit encoder quantum/√12 ≈ 3e-5 rad, rounded up to 1e-4 for timing jitter. Torque: what
+  /// reaches the cable is Γ − F_cm sign(q̇_m) − …, and the GP cannot resolve the sign of the motor's Coulomb
+  /// friction (GP2 has no velocity; GP3's is ambiguous near standstill), so Γ is uncertain by ±F_cm: σ =
+  /// √(σ_sense² + F_cm²) = √(1.5e-3² + 0.01²) ≈ 0.01 N·m for the nominal drive (dynamic_ukf's
+  /// motor_coulomb_nm). Velocity: the velocity filter's σ.
   GpVector input_sd{1e-4, 1e-2, 0.05, 1e-4};
   double force_rw_n_per_sqrt_s = 1.0;  ///< q: random walk of the grip force [N/√s]
   UnscentedParams unscented{};         ///< α, β, κ of the input sigma points (defaults 1, 2, 0)
@@ -86,6 +90,7 @@ class GpUkf final : public Estimator {
   std::array<Jaw, kJaws> jaws_{};
   EstimatorKind kind_ = EstimatorKind::kGp2Ukf;
   std::size_t dims_ = 2;
+  GpVector input_sd_{};               ///< config_.input_sd mapped onto the model's inputs, in their order
   UnscentedScalarWeights weights_{};  ///< of the 2D + 1 input sigma points, D = dims_ [WM00 eq. 15]
   bool loaded_ = false;
 };

@@ -162,6 +162,10 @@ set_tests_properties(inspect_cli PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME eval_estimators COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_estimators_test.sh $<TARGET_FILE:gripforce>
                                       ${CMAKE_SOURCE_DIR})
 set_tests_properties(eval_estimators PROPERTIES LABELS eval TIMEOUT 120)
+# train --rest-input: the at-rest cycles of MRDLab L_2 (../shared) and no harm on a simulated pair
+add_test(NAME rest_input_eval COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/rest_input_eval_test.sh $<TARGET_FILE:gripforce>
+                                      ${CMAKE_SOURCE_DIR} ${GRIPFORCE_SHARED_DIR})
+set_tests_properties(rest_input_eval PROPERTIES LABELS eval TIMEOUT 180)
 add_test(NAME eval_report_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_report_cli_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(eval_report_cli PROPERTIES LABELS eval TIMEOUT 180)
 # tools/reproduce --quick: the results page's structure and numbers (the real section with ../shared's data)

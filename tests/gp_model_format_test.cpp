@@ -8,6 +8,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <random>
 
 #include "estimators/gp_train.hpp"
@@ -16,12 +17,15 @@ namespace est = gripforce::est;
 
 namespace {
 
-est::GpModel makeModel(est::EstimatorKind kind = est::EstimatorKind::kGp3, std::size_t n = 24) {
+est::GpModel makeModel(est::EstimatorKind kind = est::EstimatorKind::kGp3, std::size_t n = 24,
+                       est::RestInput rest = est::RestInput::kNone) {
   est::GpModel m;
   m.features.kind = kind;
   m.features.coupling_compensation = true;
   m.features.coupling_rad_rad = {0.31, -0.12};
   m.features.wrist_input = false;
+  m.features.rest_input = rest;
+  m.features.rest_travel_rad = rest == est::RestInput::kNone ? 0.0 : 0.0375;
   m.provenance.source_sha256.fill(0xAB);
   m.provenance.created_unix_s = 1765000000;
   m.provenance.tool_version = "0.1.0";
@@ -66,7 +70,7 @@ void putF64(std::vector<std::uint8_t>& b, std::size_t at, double v) {
 /// Offset of the left jaw's N field.
 std::size_t jawOffset(const est::GpModel& m) {
   const auto& p = m.provenance;
-  return 64 + 32 + 8 + 2 + p.tool_version.size() + 2 + p.instrument.size() + 2 + p.source_name.size();
+  return 72 + 32 + 8 + 2 + p.tool_version.size() + 2 + p.instrument.size() + 2 + p.source_name.size();
 }
 
 bool parses(const std::vector<std::uint8_t>& b, std::string* why = nullptr) {
@@ -122,6 +126,86 @@ TEST(GpModelFormat, roundTripPreservesEveryField) {
     EXPECT_EQ(a.probes.back().mean_n, b.probes.back().mean_n);
   }
   EXPECT_EQ(est::serialiseGpModel(r), bytes);  // byte-identical re-serialisation
+}
+
+TEST(GpModelFormat, roundTripPreservesTheRestInputAndItsTravel) {
+  for (const est::RestInput rest : {est::RestInput::kTravelTorque, est::RestInput::kPlay}) {
+    const est::GpModel m = makeModel(est::EstimatorKind::kGp3, 12, rest);
+    ASSERT_EQ(m.features.dims(), 4u);
+    const auto bytes = est::serialiseGpModel(m);
+    EXPECT_EQ(bytes[8], 2u);              // format version 2
+    EXPECT_EQ(bytes[17], 0x01u | 0x04u);  // coupling, rest input
+    EXPECT_EQ(bytes[21], static_cast<std::uint8_t>(rest));
+    double travel = 0.0;
+    std::memcpy(&travel, bytes.data() + 64, 8);  // little-endian host (the CRC code assumes none)
+    EXPECT_EQ(travel, 0.0375);
+    est::GpModel r;
+    std::string err;
+    ASSERT_TRUE(est::parseGpModel(bytes.data(), bytes.size(), r, err)) << err;
+    EXPECT_EQ(r.features.rest_input, rest);
+    EXPECT_EQ(r.features.rest_travel_rad, 0.0375);
+    EXPECT_EQ(r.jaws[0].dims, 4u);
+    EXPECT_EQ(est::serialiseGpModel(r), bytes);
+  }
+  const auto none = est::serialiseGpModel(makeModel());
+  EXPECT_EQ(none[17], 0x01u);
+  EXPECT_EQ(none[21], 0u);
+  for (std::size_t i = 64; i < 72; ++i) EXPECT_EQ(none[i], 0u) << i;  // travel +0 without a rest input
+}
+
+TEST(GpModelFormat, restInputFieldsAndOtherVersionsAreRejectedEvenWithAValidChecksum) {
+  const est::GpModel m = makeModel(est::EstimatorKind::kGp2, 10, est::RestInput::kPlay);
+  const auto b = est::serialiseGpModel(m);
+  ASSERT_TRUE(parses(b));
+  struct Case {
+    std::size_t at;      ///< byte offset
+    std::uint8_t value;  ///< written there
+    const char* why;
+  };
+  for (const Case& k :
+       {Case{17, 0x01, "rest input kind"},            // kind 2 without flag bit 2
+        Case{17, 0x0D, "unknown feature flag bits"},  // bit 3
+        Case{17, 0x85, "unknown feature flag bits"},  // bit 7
+        Case{21, 0, "rest input kind 0"},             // flag bit 2 without a kind
+        Case{21, 3, "rest input kind 3"}, Case{8, 1, "unsupported model format version 1"},
+        Case{8, 3, "unsupported model format version 3"}, Case{22, 1, "reserved"}, Case{23, 1, "reserved"}}) {
+    auto c = b;
+    c[k.at] = k.value;
+    resealCrc(c);
+    std::string why;
+    EXPECT_FALSE(parses(c, &why)) << k.why;
+    EXPECT_NE(why.find(k.why), std::string::npos) << why;
+  }
+  for (const double travel : {0.0, -0.01, 100.5, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    auto c = b;
+    putF64(c, 64, travel);
+    resealCrc(c);
+    std::string why;
+    EXPECT_FALSE(parses(c, &why)) << travel;
+    EXPECT_NE(why.find("rest input travel"), std::string::npos) << why;
+  }
+  auto c = b;
+  putF64(c, 64, 100.0);  // the limit itself is allowed
+  resealCrc(c);
+  EXPECT_TRUE(parses(c));
+  // Without the rest input the travel must be +0 (not −0, not a stray value).
+  const auto plain = est::serialiseGpModel(makeModel(est::EstimatorKind::kGp2, 10));
+  for (const double travel : {-0.0, 0.05}) {
+    auto p = plain;
+    putF64(p, 64, travel);
+    resealCrc(p);
+    std::string why;
+    EXPECT_FALSE(parses(p, &why)) << travel;
+    EXPECT_NE(why.find("rest input travel is not +0"), std::string::npos) << why;
+  }
+  // GP3 with the wrist and the rest input would need 5 inputs: refused, whatever D says.
+  const est::GpModel g3 = makeModel(est::EstimatorKind::kGp3, 10, est::RestInput::kTravelTorque);
+  auto w = est::serialiseGpModel(g3);
+  w[17] |= 0x02;  // add the wrist input
+  resealCrc(w);
+  std::string why;
+  EXPECT_FALSE(parses(w, &why));
+  EXPECT_NE(why.find("needs 5 inputs"), std::string::npos) << why;
 }
 
 TEST(GpModelFormat, truncationAtEveryLengthIsRejected) {
@@ -193,7 +277,7 @@ TEST(GpModelFormat, nonFiniteOrInconsistentNumbersAreRejected) {
   }
   // Header fields.
   auto c = b;
-  c[8] = 2;  // version
+  c[8] = 1;  // version 1: the layout before the rest input
   resealCrc(c);
   EXPECT_FALSE(parses(c));
   c = b;

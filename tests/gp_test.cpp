@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <random>
 #include <sstream>
@@ -779,6 +780,90 @@ TEST(GpFeatureBuilder, buildsPublishedAndCompensatedInputs) {
   b2.build(in, x);
   EXPECT_EQ(b2.dims(), 2u);
   EXPECT_DOUBLE_EQ(x[0][0], in.position_rad[2]);
+}
+
+TEST(RestInputOperator, playFollowsReversalsAndSaturatesAtTheHalfWidth) {
+  est::RestInputOperator r(est::RestInput::kPlay, 0.1);
+  EXPECT_DOUBLE_EQ(r.update(1.0, 0.0), 0.0);      // starts in the middle of the band
+  EXPECT_NEAR(r.update(1.05, 0.0), 0.05, 1e-15);  // forward inside the band
+  EXPECT_NEAR(r.update(1.5, 0.0), 0.1, 1e-15);    // saturated at +S
+  EXPECT_NEAR(r.update(2.0, 0.0), 0.1, 1e-15);
+  EXPECT_NEAR(r.update(1.95, 0.0), 0.05, 1e-15);  // reversal: travel since it, from +S down
+  EXPECT_NEAR(r.update(1.8, 0.0), -0.1, 1e-15);   // through the whole band to −S
+  EXPECT_NEAR(r.update(1.0, 0.0), -0.1, 1e-15);
+  EXPECT_NEAR(r.update(1.02, 0.0), -0.08, 1e-15);  // forward again from −S
+  EXPECT_NEAR(r.update(1.02, 5.0), -0.08, 1e-15);  // torque does not enter the play
+  EXPECT_TRUE(std::isnan(r.update(std::nan(""), 0.0)));
+  EXPECT_NEAR(r.update(1.03, 0.0), -0.07, 1e-15);  // a NaN left the state alone
+  r.reset();
+  EXPECT_DOUBLE_EQ(r.update(-3.0, 0.0), 0.0);
+}
+
+TEST(RestInputOperator, travelTorqueFollowsTheMovingMotorAndHoldsAtRest) {
+  est::RestInputOperator r(est::RestInput::kTravelTorque, 0.05);
+  EXPECT_DOUBLE_EQ(r.update(0.0, 0.2), 0.2);  // m_0 = Γ_0
+  double m = 0.2;
+  // Moving forward 0.01 rad a cycle at Γ = 0.1: a = 0.2, m → 0.1 geometrically.
+  for (int k = 1; k <= 40; ++k) {
+    m += 0.2 * (0.1 - m);
+    EXPECT_NEAR(r.update(0.01 * k, 0.1), m, 1e-15);
+  }
+  EXPECT_NEAR(m, 0.1, 1e-4);
+  // At rest the drive torque drops anywhere inside the friction band: the memory holds the moving torque.
+  for (int k = 0; k < 100; ++k) EXPECT_NEAR(r.update(0.4, -0.05 + 0.001 * k), m, 1e-15);
+  // One step of more than L takes Γ whole.
+  EXPECT_DOUBLE_EQ(r.update(0.5, -0.3), -0.3);
+  EXPECT_TRUE(std::isnan(r.update(0.6, std::numeric_limits<double>::infinity())));
+  EXPECT_DOUBLE_EQ(r.update(0.5, 0.7), -0.3);  // the state (Γ and q) survived the bad sample
+}
+
+TEST(GpFeatureBuilder, restInputIsLastAndKeepsItsStateOverLostCyclesUntilReset) {
+  for (const est::RestInput kind : {est::RestInput::kTravelTorque, est::RestInput::kPlay}) {
+    SCOPED_TRACE(est::toString(kind));
+    est::GpFeatureConfig c;
+    c.kind = est::EstimatorKind::kGp3;
+    c.rest_input = kind;
+    c.rest_travel_rad = 0.03;
+    est::GpFeatureBuilder b(c);
+    ASSERT_EQ(b.dims(), 4u);
+    // The reference: one operator per jaw fed only the cycles that arrived.
+    std::array<est::RestInputOperator, 2> ref{est::RestInputOperator(kind, 0.03),
+                                              est::RestInputOperator(kind, 0.03)};
+    est::CycleInput in;
+    in.dt_s = 1e-3;
+    std::array<GpVector, 2> x;
+    std::size_t allocations = 0;
+    for (int k = 0; k < 400; ++k) {
+      in.position_rad = {0.0, 0.1, 0.2 * std::sin(0.03 * k), -0.1 * std::sin(0.02 * k)};
+      in.torque_nm = {0.0, 0.0, 0.05 * std::cos(0.03 * k), 0.01 * k};
+      gripforce::test::AllocationScope scope;
+      if (k % 7 == 3) {
+        b.skip(1e-3);  // lost: the operators see nothing
+        allocations += scope.count();
+        continue;
+      }
+      b.build(in, x);
+      allocations += scope.count();
+      for (std::size_t j = 0; j < 2; ++j)
+        EXPECT_EQ(x[j][3], ref[j].update(in.position_rad[2 + j], in.torque_nm[2 + j])) << k;
+    }
+    EXPECT_EQ(allocations, 0u);
+    b.reset();
+    b.build(in, x);  // restarted: m_0 = Γ_0, or p_0 = q_0
+    EXPECT_DOUBLE_EQ(x[1][3], kind == est::RestInput::kPlay ? 0.0 : in.torque_nm[3]);
+    c.wrist_input = true;  // 5 inputs: more than a model holds
+    EXPECT_FALSE(c.fitsMaxDims());
+    c.kind = est::EstimatorKind::kGp2;
+    EXPECT_TRUE(c.fitsMaxDims());
+    EXPECT_EQ(c.dims(), 4u);
+  }
+  est::RestInput r;
+  EXPECT_TRUE(est::parseRestInput("play", r));
+  EXPECT_EQ(r, est::RestInput::kPlay);
+  EXPECT_TRUE(est::parseRestInput("torque", r));
+  EXPECT_EQ(r, est::RestInput::kTravelTorque);
+  EXPECT_FALSE(est::parseRestInput("none", r));
+  EXPECT_FALSE(est::parseRestInput("Play", r));
 }
 
 TEST(GpEstimator, stepIsAllocationFreeAndMatchesThePredictor) {

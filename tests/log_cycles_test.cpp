@@ -6,12 +6,14 @@
 #include <gtest/gtest.h>
 
 #include <unistd.h>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <string>
 
 #include "drivers/candump_log.hpp"
 #include "drivers/protocol.hpp"
+#include "estimators/gp_features.hpp"
 #include "tools/gp_dataset.hpp"
 
 namespace drv = gripforce::drv;
@@ -344,4 +346,53 @@ TEST(TrainingLogs, missingUnlabelledOrOffRateSecondLogThrowsNamingIt) {
   e = loadTrainingLogsError({good_path, bad.close()});
   EXPECT_NE(e.find("_bad.log"), std::string::npos) << e;
   EXPECT_EQ(e.find(good_path), std::string::npos) << "the good first log is not blamed: " << e;
+}
+
+TEST(GpDataset, restInputSkipsItsWarmUpAndKeepsItsStateOverAnIncompleteCycle) {
+  // The rest input of the training set must be what the run-time builder gives for the same cycles: the raw
+  // q_m and Γ of the complete cycles only (a lost cycle keeps the state), with the samples before the motor
+  // has travelled L left out of training.
+  LogBuilder log;
+  for (int k = 0; k < 200; ++k) {
+    const std::int64_t t = kT0_us + k * 1000;
+    if (k == 100) {  // incomplete: the right jaw's motor frame is lost
+      log.motor(t, 0, 100, 0.0, 0.0);
+      log.motor(t + 125, 1, 100, wristAt(k), 0.0);
+      log.motor(t + 250, 2, 100, jawAt(k), 0.0);
+      continue;
+    }
+    writeCycle(log, t, k, jawAt(k), wristAt(k));
+  }
+  const Recording rec = loadRecording(log.close());
+  for (const est::RestInput kind : {est::RestInput::kTravelTorque, est::RestInput::kPlay}) {
+    SCOPED_TRACE(est::toString(kind));
+    est::GpFeatureConfig f;
+    f.kind = est::EstimatorKind::kGp2;
+    f.coupling_compensation = true;
+    f.coupling_rad_rad = {0.5, -0.25};
+    f.rest_input = kind;
+    f.rest_travel_rad = 0.05;
+    const GpDataset ds = gripforce::cli::buildGpDataset(rec, f, 1);
+    EXPECT_EQ(ds.dims, 3u);
+    EXPECT_EQ(ds.cycles_skipped, 1u);
+    std::array<est::RestInputOperator, est::kJaws> ref{est::RestInputOperator(kind, 0.05),
+                                                       est::RestInputOperator(kind, 0.05)};
+    std::size_t i = 0, left_out = 0;
+    for (const auto& c : rec.cycles) {
+      if (!c.usable()) continue;
+      std::array<double, est::kJaws> r{};
+      for (std::size_t j = 0; j < est::kJaws; ++j)
+        r[j] = ref[j].update(c.position_rad[2 + j], c.torque_nm[2 + j]);
+      if (!(ref[0].warm() || ref[1].warm())) {
+        ++left_out;
+        continue;
+      }
+      ASSERT_LT(i, ds.size());
+      for (std::size_t j = 0; j < est::kJaws; ++j) EXPECT_EQ(ds.inputs[j][3 * i + 2], r[j]) << i;
+      ++i;
+    }
+    EXPECT_EQ(i, ds.size());
+    EXPECT_GT(left_out, 0u);  // the warm-up: a few cycles of a motor moving about 0.01 rad per cycle
+    EXPECT_LT(left_out, 20u);
+  }
 }

@@ -5,6 +5,7 @@
 #include <ctime>
 #include <string>
 
+#include "estimators/gp_features.hpp"
 #include "estimators/gp_model_format.hpp"
 #include "estimators/gp_predictor.hpp"
 #include "tools/cli.hpp"
@@ -24,6 +25,8 @@ std::string inputName(const est::GpFeatureConfig& f, std::size_t k) {
   if (k == 0) return f.coupling_compensation ? "q_m_minus_c_q_wrist_rad" : "q_m_rad";
   if (k == 1) return "tau_nm";
   if (k == 2 && gp3) return "qdot_m_rad_s";
+  if (f.rest_input != est::RestInput::kNone && k + 1 == f.dims())
+    return f.rest_input == est::RestInput::kPlay ? "rest_play_rad" : "rest_torque_nm";
   return "q_wrist_rad";
 }
 
@@ -124,6 +127,14 @@ void printText(const est::GpModel& model, const std::string& path, std::size_t b
   if (f.coupling_compensation)
     std::printf(", c = %.9g (left), %.9g (right) rad/rad", f.coupling_rad_rad[0], f.coupling_rad_rad[1]);
   std::printf("\nwrist input:      %s\n", f.wrist_input ? "yes" : "no");
+  if (f.rest_input == est::RestInput::kPlay)
+    std::printf("rest input:       play: travel since the last reversal, saturated at S = %.9g rad\n",
+                f.rest_travel_rad);
+  else if (f.rest_input == est::RestInput::kTravelTorque)
+    std::printf("rest input:       torque: tau averaged over the last L = %.9g rad of motor travel\n",
+                f.rest_travel_rad);
+  else
+    std::printf("rest input:       no\n");
   std::printf("motors:           jaw left %u, jaw right %u, wrist %u\n", f.instrument.jaw_motor[0],
               f.instrument.jaw_motor[1], f.instrument.wrist_motor);
   std::printf("velocity filter:  sample_period_s %.9g, accel_noise_rad_s2 %.9g, position_noise_rad %.9g\n",
@@ -170,6 +181,8 @@ void printJson(const est::GpModel& model, std::size_t bytes) {
   std::printf("],\"coupling_compensation\":%s,\"coupling_rad_rad\":[%.17g,%.17g],\"wrist_input\":%s,",
               f.coupling_compensation ? "true" : "false", f.coupling_rad_rad[0], f.coupling_rad_rad[1],
               f.wrist_input ? "true" : "false");
+  std::printf("\"rest_input\":\"%s\",\"rest_travel_rad\":%.17g,", est::toString(f.rest_input),
+              f.rest_travel_rad);
   std::printf("\"jaw_motor\":[%u,%u],\"wrist_motor\":%u,", f.instrument.jaw_motor[0],
               f.instrument.jaw_motor[1], f.instrument.wrist_motor);
   std::printf(

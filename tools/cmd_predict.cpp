@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "estimators/gp_features.hpp"
 #include "estimators/gp_predictor.hpp"
 #include "tools/cli.hpp"
 #include "tools/model_writer.hpp"
@@ -128,6 +129,10 @@ int runPredict(const PredictOptions& o) {
   }
   const std::vector<std::string> names = inputColumns(gp3, needs_wrist);
   const std::string expected = joined(names);
+  // The rest input is a function of the motor position history: rows are taken as consecutive cycles.
+  std::array<est::RestInputOperator, est::kJaws> rest{
+      est::RestInputOperator(f.rest_input, f.rest_travel_rad),
+      est::RestInputOperator(f.rest_input, f.rest_travel_rad)};
   std::string line;
   std::vector<double> v;
   RowError error;
@@ -169,6 +174,8 @@ int runPredict(const PredictOptions& o) {
       x[d++] = v[j * per_jaw + 1];
       if (gp3) x[d++] = v[j * per_jaw + 2];
       if (f.wrist_input) x[d++] = q_wrist;
+      if (f.rest_input != est::RestInput::kNone && d < est::kGpMaxDims)
+        x[d++] = rest[j].update(q_m, v[j * per_jaw + 1]);
       jaws[j].predict(x, p[j]);
     }
     if (o.flags)
@@ -189,6 +196,8 @@ void addPredictCommand(CLI::App& app) {
       "Predict grip forces with a GP model: CSV rows of raw inputs in SI units on stdin\n"
       "(GP2: q_m_left,tau_left,q_m_right,tau_right; GP3: q_m,tau,qdot_m per jaw, left then right;\n"
       "models with coupling compensation or wrist input take q_wrist [rad] as one more last column;\n"
+      "models with a rest input compute it from q_m and tau themselves, so their rows must be consecutive\n"
+      "cycles from the first (the operator starts at the first row);\n"
       "an optional first line may name those columns, as q_m_left,tau_left,q_m_right,tau_right, with\n"
       "qdot_m_left and qdot_m_right after each jaw's tau for GP3 and q_wrist last (docs/gp.md); any other\n"
       "line that does not parse is an error naming its line and column, exit 2),\n"

@@ -14,6 +14,7 @@
 
 #include "daemon/daemon_config.hpp"
 #include "drivers/output_file.hpp"
+#include "estimators/gp_features.hpp"
 #include "estimators/gp_model.hpp"
 #include "gripforce/version.hpp"
 #include "tools/cli.hpp"
@@ -22,6 +23,12 @@
 
 namespace gripforce::cli {
 namespace {
+
+std::string shortNumber(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
 
 struct TrainOptions {
   std::vector<std::string> logs;
@@ -33,6 +40,8 @@ struct TrainOptions {
   std::size_t decimate = 0;      // 0: to the seed's 10 Hz
   std::string coupling = "fit";  // docs/gp.md: compensation beat the wrist input in every simulated case
   bool wrist_input = false;
+  bool rest_input = false;  // --rest-input given (set from the option's count)
+  std::string rest;         // its value KIND[:RAD]; empty: torque with its default travel
   int restarts = 5;
   std::uint64_t seed = 1;
   double range_margin = 0.1;
@@ -122,6 +131,27 @@ class TrainConsole {
              : o.hyper == "cv"  ? HyperSearch::kCrossValidate
                                 : HyperSearch::kMaximiseLikelihood;  // CLI::IsMember allows only these
   to.wrist_input = o.wrist_input;
+  if (o.rest_input) {
+    const std::size_t colon = o.rest.find(':');
+    const std::string kind = o.rest.empty() ? "torque" : o.rest.substr(0, colon);
+    bool ok = est::parseRestInput(kind, to.rest_input);
+    if (ok && colon != std::string::npos) {
+      const std::string value = o.rest.substr(colon + 1);
+      std::size_t used = 0;
+      try {
+        to.rest_travel_rad = std::stod(value, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      ok = used == value.size() && to.rest_travel_rad > 0.0 && to.rest_travel_rad <= est::kGpMaxRestTravelRad;
+    }
+    if (!ok) {
+      std::fprintf(stderr,
+                   "train: --rest-input takes torque or play, optionally with :L_rad in (0, %g], not '%s'\n",
+                   est::kGpMaxRestTravelRad, o.rest.c_str());
+      return false;
+    }
+  }
   to.max_points = o.max_points;
   to.decimate = o.decimate;
   to.restarts = o.restarts;
@@ -245,6 +275,20 @@ void addTrainCommand(CLI::App& app) {
          "per jaw) or c [rad/rad]")
       ->capture_default_str();
   cmd->add_flag("--wrist-input", opts->wrist_input, "add the wrist motor position as one more GP input");
+  auto* rest =
+      cmd->add_option(
+             "--rest-input", opts->rest,
+             "add a rest input as the last GP input, for a jaw motor stopped inside its friction band, where "
+             "(q_m, tau) do not tell the force (docs/gp.md, 'The jaw at rest'). torque[:L]: the motor torque "
+             "averaged over the last L rad of motor travel, held while the motor is still (default, L = " +
+                 shortNumber(est::kGpDefaultRestTravelTorqueRad) +
+                 "); play[:S]: the signed motor travel since the last reversal, saturated at +-S rad (S = " +
+                 shortNumber(est::kGpDefaultRestPlayRad) + "); L, S in (0, " +
+                 shortNumber(est::kGpMaxRestTravelRad) +
+                 "]. Stored in the model. Not with --wrist-input for gp3 (5 inputs, the most is " +
+                 std::to_string(est::kGpMaxDims) + "); --estimator auto trains both kinds with it")
+          ->expected(0, 1)
+          ->type_name("[KIND[:RAD]]");
   cmd->add_option(
          "--restarts", opts->restarts,
          "--hyper optimize: random starts after the first (the first is the paper point): R makes R+1 "
@@ -263,7 +307,8 @@ void addTrainCommand(CLI::App& app) {
   cmd->add_option("--instrument", opts->instrument, "instrument name stored in the model")
       ->capture_default_str();
   cmd->add_flag("-q,--quiet", opts->quiet, "no progress line");
-  cmd->callback([opts] {
+  cmd->callback([opts, rest] {
+    opts->rest_input = rest->count() > 0;
     const int rc = runTrain(*opts);
     if (rc != 0) throw CLI::RuntimeError(rc);
   });

@@ -28,7 +28,7 @@ GpDataset buildGpDataset(const Recording& rec, const est::GpFeatureConfig& featu
     std::array<est::GpVector, est::kJaws> x;
     builder.build(c.input(dt_s), x);
     ++ds.cycles_used;
-    if (!c.has_force) continue;
+    if (!c.has_force || !builder.restWarm()) continue;  // a rest input's start guess is not a training input
     if (ds.labelled++ % decimate != 0) continue;
     for (std::size_t j = 0; j < est::kJaws; ++j) {
       for (std::size_t k = 0; k < ds.dims; ++k) ds.inputs[j].push_back(x[j][k]);

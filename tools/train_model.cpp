@@ -96,6 +96,15 @@ void checkOptions(const TrainingInput& in, const TrainModelOptions& o) {
     throw std::invalid_argument("the estimator must be GP2 or GP3");
   if (o.max_points < 2 || o.max_points > est::kGpMaxPoints)
     throw std::invalid_argument("max points must be 2.." + std::to_string(est::kGpMaxPoints));
+  if (o.rest_input != est::RestInput::kNone && o.rest_travel_rad != 0.0 &&
+      !(o.rest_travel_rad > 0.0 && o.rest_travel_rad <= est::kGpMaxRestTravelRad))
+    throw std::invalid_argument(
+        format("the rest input's travel must be in (0, %g] rad", est::kGpMaxRestTravelRad));
+  if (o.rest_input != est::RestInput::kNone && o.wrist_input && o.kind == est::EstimatorKind::kGp3)
+    throw std::invalid_argument(
+        format("gp3 with both the wrist input and the rest input needs 5 inputs; a model has "
+               "at most %zu (drop one of them, or train gp2)",
+               est::kGpMaxDims));
   if (o.coupling == CouplingMode::kFixed && !std::isfinite(o.coupling_rad_rad))
     throw std::invalid_argument("the coupling coefficient must be finite");
   // The same recording twice would double its weight in the pool: almost certainly an overlapping glob.
@@ -112,6 +121,11 @@ est::GpFeatureConfig featureConfig(const TrainingInput& in, const TrainModelOpti
   est::GpFeatureConfig f;
   f.kind = o.kind;
   f.wrist_input = o.wrist_input;
+  f.rest_input = o.rest_input;
+  f.rest_travel_rad = o.rest_input == est::RestInput::kNone   ? 0.0
+                      : o.rest_travel_rad != 0.0              ? o.rest_travel_rad
+                      : o.rest_input == est::RestInput::kPlay ? est::kGpDefaultRestPlayRad
+                                                              : est::kGpDefaultRestTravelTorqueRad;
   f.velocity.sample_period_s = in.logs.period_s;  // GP3's filter runs at the recordings' cycle rate
   f.instrument = in.protocol.instrument;  // the motors it reads: the daemon checks its map against this
   switch (o.coupling) {
@@ -194,10 +208,15 @@ std::vector<std::string> modelReport(
   const est::GpFeatureConfig& f = model.features;
   const bool gp3 = f.kind == est::EstimatorKind::kGp3;
   std::vector<std::string> lines;
-  lines.push_back(format("train: %s, %zu inputs (%s%s%s), decimation %zu, hyperparameters %s",
+  const std::string rest =
+      f.rest_input == est::RestInput::kNone ? ""
+      : f.rest_input == est::RestInput::kPlay
+          ? format(", rest_play (S=%.4g rad)", f.rest_travel_rad)
+          : format(", rest_torque (tau over the last L=%.4g rad of travel)", f.rest_travel_rad);
+  lines.push_back(format("train: %s, %zu inputs (%s%s%s%s), decimation %zu, hyperparameters %s",
                          kindName(f.kind), f.dims(), gp3 ? "q_m, tau, qdot_m" : "q_m, tau",
-                         f.wrist_input ? ", q_wrist" : "", f.coupling_compensation ? "; q_m - c*q_wrist" : "",
-                         decimate, hyperName(o.hyper)));
+                         f.wrist_input ? ", q_wrist" : "", rest.c_str(),
+                         f.coupling_compensation ? "; q_m - c*q_wrist" : "", decimate, hyperName(o.hyper)));
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     const est::GpJawModel& m = model.jaws[j];
     std::string line = format("  %-5s N=%zu  l=(", kJawName[j], m.size());

@@ -37,6 +37,8 @@ enum class HyperSearch : std::uint8_t {
 struct TrainModelOptions {
   est::EstimatorKind kind = est::EstimatorKind::kGp2;  ///< kGp2 or kGp3
   bool wrist_input = false;                            ///< the wrist motor position as one more input
+  est::RestInput rest_input = est::RestInput::kNone;   ///< the rest input as the last input (gp_features.hpp)
+  double rest_travel_rad = 0.0;  ///< its L or S, (0, kGpMaxRestTravelRad] [rad]; 0: the kind's default
   CouplingMode coupling = CouplingMode::kFit;
   double coupling_rad_rad = 0.0;  ///< c of CouplingMode::kFixed [rad/rad], finite
   HyperSearch hyper = HyperSearch::kCrossValidate;
