@@ -25,7 +25,9 @@ namespace gripforce::est {
 /// The rest input of one jaw, a function of the motor's (q_m, Γ) history that needs no velocity threshold:
 ///
 /// kTravelTorque, travel constant L: the drive torque averaged over the last L rad of motor travel,
-///   m_k = m_{k−1} + a_k (Γ_k − m_{k−1}),   a_k = min(1, |q_k − q_{k−1}| / L),   m_0 = Γ_0   [N·m].
+///   m_k = m_{k−1} + a_k (Γ_k − m_{k−1}),   a_k = min(1, |q_k − q_{k−1}| / min(t_k, L)),   m_0 = Γ_0   [N·m],
+///   t_k the motor travel since the start (a_k = 1 while t_k = 0): until t reaches L, the travel-weighted
+///   mean of Γ over all the travel so far (the present Γ before the motor has moved), then over the last L.
 ///   A first-order filter in travel instead of time: while the motor moves it follows Γ (lagging by about L
 ///   of travel); when the motor stops it holds the torque that moved it, which says which way friction acted
 ///   and how large the load was. Inside the stiction band Γ itself can lie anywhere between the two
@@ -72,7 +74,9 @@ class RestInputOperator {
     if (kind_ == RestInput::kPlay) {
       state_ = std::min(std::max(state_, q_rad - travel_rad_), q_rad + travel_rad_);
     } else {
-      state_ += std::min(1.0, step_rad / travel_rad_) * (tau_nm - state_);
+      // a = Δq / min(travel so far, L): the travel-weighted mean of Γ over all the travel until it reaches L
+      // (a = 1 before any: no memory yet, the present torque), then over the last L.
+      state_ += (travelled_rad_ > 0.0 ? std::min(1.0, step_rad / travelled_rad_) : 1.0) * (tau_nm - state_);
     }
     return kind_ == RestInput::kPlay ? q_rad - state_ : state_;
   }

@@ -801,20 +801,33 @@ TEST(RestInputOperator, playFollowsReversalsAndSaturatesAtTheHalfWidth) {
 
 TEST(RestInputOperator, travelTorqueFollowsTheMovingMotorAndHoldsAtRest) {
   est::RestInputOperator r(est::RestInput::kTravelTorque, 0.05);
-  EXPECT_DOUBLE_EQ(r.update(0.0, 0.2), 0.2);  // m_0 = Γ_0
-  double m = 0.2;
-  // Moving forward 0.01 rad a cycle at Γ = 0.1: a = 0.2, m → 0.1 geometrically.
-  for (int k = 1; k <= 40; ++k) {
-    m += 0.2 * (0.1 - m);
-    EXPECT_NEAR(r.update(0.01 * k, 0.1), m, 1e-15);
+  // Before the motor has moved there is no memory: the present torque.
+  EXPECT_DOUBLE_EQ(r.update(0.0, 0.2), 0.2);
+  EXPECT_DOUBLE_EQ(r.update(0.0, 0.3), 0.3);
+  EXPECT_FALSE(r.warm());
+  // Moving 0.01 rad a cycle at Γ_k = 0.1 k: the travel-weighted mean of Γ over the travel so far until L...
+  double sum = 0.0;
+  for (int k = 1; k <= 5; ++k) {
+    sum += 0.1 * k;
+    EXPECT_NEAR(r.update(0.01 * k, 0.1 * k), sum / k, 1e-12) << k;
+    EXPECT_EQ(r.warm(), k == 5) << k;
   }
-  EXPECT_NEAR(m, 0.1, 1e-4);
+  // ...then over the last L: a = 0.01 / 0.05, m → Γ geometrically.
+  double m = sum / 5;
+  for (int k = 6; k <= 60; ++k) {
+    m += 0.2 * (-0.1 - m);
+    EXPECT_NEAR(r.update(0.01 * k, -0.1), m, 1e-12) << k;
+  }
+  EXPECT_NEAR(m, -0.1, 1e-4);
   // At rest the drive torque drops anywhere inside the friction band: the memory holds the moving torque.
-  for (int k = 0; k < 100; ++k) EXPECT_NEAR(r.update(0.4, -0.05 + 0.001 * k), m, 1e-15);
+  for (int k = 0; k < 100; ++k) EXPECT_NEAR(r.update(0.6, -0.05 + 0.001 * k), m, 1e-15);
   // One step of more than L takes Γ whole.
-  EXPECT_DOUBLE_EQ(r.update(0.5, -0.3), -0.3);
-  EXPECT_TRUE(std::isnan(r.update(0.6, std::numeric_limits<double>::infinity())));
-  EXPECT_DOUBLE_EQ(r.update(0.5, 0.7), -0.3);  // the state (Γ and q) survived the bad sample
+  EXPECT_DOUBLE_EQ(r.update(0.7, -0.3), -0.3);
+  EXPECT_TRUE(std::isnan(r.update(0.8, std::numeric_limits<double>::infinity())));
+  EXPECT_DOUBLE_EQ(r.update(0.7, 0.7), -0.3);  // the state (Γ and q) survived the bad sample
+  r.reset();
+  EXPECT_FALSE(r.warm());
+  EXPECT_DOUBLE_EQ(r.update(2.0, 0.4), 0.4);
 }
 
 TEST(GpFeatureBuilder, restInputIsLastAndKeepsItsStateOverLostCyclesUntilReset) {
@@ -849,7 +862,7 @@ TEST(GpFeatureBuilder, restInputIsLastAndKeepsItsStateOverLostCyclesUntilReset) 
     }
     EXPECT_EQ(allocations, 0u);
     b.reset();
-    b.build(in, x);  // restarted: m_0 = Γ_0, or p_0 = q_0
+    b.build(in, x);  // restarted: m_0 = Γ_0, or p_0 = q_0 (output 0)
     EXPECT_DOUBLE_EQ(x[1][3], kind == est::RestInput::kPlay ? 0.0 : in.torque_nm[3]);
     c.wrist_input = true;  // 5 inputs: more than a model holds
     EXPECT_FALSE(c.fitsMaxDims());
