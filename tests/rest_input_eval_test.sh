@@ -44,7 +44,7 @@ b=$(split "$work/sim_base.csv" "$work/test.log.truth.csv")
 r=$(split "$work/sim_rest.csv" "$work/test.log.truth.csv")
 echo "sim without: $b"
 echo "sim with:    $r"
-# Measured 2026-12-23: mean over both jaws 0.304 N without, 0.256 N with.
+# Measured 2026-12-23: mean over both jaws 0.304 N without, 0.261 N with.
 check "sim: every cycle scored" "n == 20000" \
   n="$(($(value "$r" left cycles) + $(value "$r" right cycles)))"
 check "sim: overall mean with the rest input not worse than 1.10x without" "(l + r) <= 1.10 * (bl + br)" \
@@ -77,11 +77,14 @@ b=$(cat "$work/real_base.json")
 r=$(cat "$work/real_rest.json")
 echo "L_2 without: $b"
 echo "L_2 with:    $r"
-# Measured 2026-12-23: at rest 1.070 N without, 0.345 N with; overall 0.570 and 0.217 N; coverage 99.1, 100 %.
+# Measured 2026-12-23: at rest 1.070 N without, 0.330 N with; overall 0.570 and 0.224 N; coverage 99.1, 99.5 %;
+# at-rest share of the worst 1 % 99.5 and 66.5 %.
 check "L_2: at-rest mean with the rest input below 0.6x without" "r < 0.6 * b" \
   r="$(value "$r" left rest_mean_n)" b="$(value "$b" left rest_mean_n)"
 check "L_2: overall mean with the rest input below 0.8x without" "r < 0.8 * b" \
   r="$(value "$r" left mean_n)" b="$(value "$b" left mean_n)"
+check "L_2: fewer at-rest cycles in the worst 1 % (15 points or more)" "r < b - 15" \
+  r="$(value "$r" left worst1_rest_pct)" b="$(value "$b" left worst1_rest_pct)"
 check "L_2: the at-rest cycles are about 13 % of the test cycles" "10 < p < 16" p="$(value "$r" left rest_pct)"
 check "L_2: +-3 sigma coverage with the rest input at least 95 %" "c >= 95" c="$(value "$r" left in_3sigma_pct)"
 check "L_2: a real error, not a leak of the truth" "m > 0.05" m="$(value "$r" left mean_n)"

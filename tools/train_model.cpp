@@ -266,7 +266,13 @@ TrainedModel trainGpModel(const TrainingInput& in, const TrainModelOptions& o, c
   }
   out.dataset_lines = out.report.size();
   if (ds.size() < 2)
-    throw std::invalid_argument(format("only %zu samples after decimation by %zu", ds.size(), out.decimate));
+    throw std::invalid_argument(format(
+        "only %zu samples after decimation by %zu%s", ds.size(), out.decimate,
+        model.features.rest_input == est::RestInput::kNone
+            ? ""
+            : format(" (the rest input leaves out each log's cycles before a jaw motor has travelled %g rad)",
+                     model.features.rest_travel_rad)
+                  .c_str()));
 
   const est::GpTrainConfig tc = trainConfig(o, ds.dims);
   std::array<std::vector<std::size_t>, est::kJaws> selected_per_log;

@@ -87,12 +87,12 @@ def main():
                 record(0, 0x110, bytes(8), FD | 9), record(0, 0x110, bytes(8), EXTENDED | 8)]
         write("cycle_engine", "junk", b"".join(recs[:10] + junk + recs[10:]))
 
-        # gp_model (both targets): small GP2 and GP3 models, and the GP2 one cut short.
-        for estimator in ("gp2", "gp3"):
-            model = pathlib.Path(tmp) / f"{estimator}.gpm"
+        # gp_model (both targets): small GP2 and GP3 models, GP2 with the rest input, and the GP2 one cut short.
+        for name, estimator, extra in (("gp2", "gp2", []), ("gp3", "gp3", []), ("gp2_rest", "gp2", ["--rest-input=torque:0.001"])):
+            model = pathlib.Path(tmp) / f"{name}.gpm"
             subprocess.run([gripforce, "train", "--estimator", estimator, "--max-points", "6", "--hyper", "paper",
-                            "-o", model, log], check=True, stdout=subprocess.DEVNULL)
-            write("gp_model", estimator, model.read_bytes())
+                            *extra, "-o", model, log], check=True, stdout=subprocess.DEVNULL)
+            write("gp_model", name, model.read_bytes())
         gp2 = (CORPUS / "gp_model" / "gp2").read_bytes()
         write("gp_model", "gp2_truncated", gp2[: len(gp2) // 2])
 
