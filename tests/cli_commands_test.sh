@@ -69,6 +69,26 @@ chosen=$(printf '%s\n' "$out" | sed -n 's/^train: auto: chose \(gp[23]\): .*/\1/
 kind=$("$gripforce" inspect "$work/auto.gpm" | sed -n 's/^kind: *//p')
 [ "$kind" = "$chosen" ] || bad "train --estimator auto chose '$chosen' but wrote '$kind'"
 
+# train --rest-input[=torque[:L]|play[:S]]: bad values and GP3 + wrist + rest (5 inputs) refused with exit 2 and
+# no model; a valid one is stored and shown by inspect (docs/gp.md, "The jaw at rest").
+for arg in --rest-input=foo --rest-input=torque:0 --rest-input=play:x --rest-input=torque:101; do
+  err=$("$gripforce" train "$work/in.log" "$arg" -q -o "$work/rest.gpm" 2>&1 >/dev/null)
+  [ $? -eq 2 ] || bad "train $arg: want exit 2"
+  case $err in *"--rest-input takes torque or play"*) ;; *) bad "train $arg: message: $err" ;; esac
+done
+err=$("$gripforce" train "$work/in.log" --estimator gp3 --wrist-input --rest-input -q -o "$work/rest.gpm" 2>&1 >/dev/null)
+[ $? -eq 2 ] || bad "train gp3 --wrist-input --rest-input: want exit 2"
+case $err in *"needs 5 inputs"*) ;; *) bad "train gp3 --wrist-input --rest-input: message: $err" ;; esac
+[ ! -e "$work/rest.gpm" ] || bad "a refused --rest-input wrote a model"
+trainModel "$work/rest.gpm" --rest-input=play:0.002 --max-points 50
+"$gripforce" inspect "$work/rest.gpm" | grep -q '^inputs: *3 (.*, tau_nm, rest_play_rad)$' ||
+  bad "inspect: the play rest input is not the last input"
+"$gripforce" inspect "$work/rest.gpm" | grep -q '^rest input: *play: .* S = 0.002 rad$' ||
+  bad "inspect: no rest input line with S"
+"$gripforce" inspect --json "$work/rest.gpm" | grep -q '"rest_input":"play","rest_travel_rad":0.002' ||
+  bad "inspect --json: no rest input"
+"$gripforce" train --help | grep -q -- '--rest-input \[KIND\[:RAD\]\]' || bad "train --help does not list --rest-input"
+
 # A model records the version and the commit of the build that trained it.
 trainModel "$work/m.gpm" --coupling none --max-points 50
 tool=$("$gripforce" inspect "$work/m.gpm" | sed -n 's/^tool version: *//p')
