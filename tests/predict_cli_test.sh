@@ -66,4 +66,12 @@ for mode in float32 grid; do
 done
 "$gripforce" predict "$work/m.gpm" --variance float64 </dev/null >/dev/null 2>&1
 [ $? -eq 2 ] || bad "--variance float64: want exit 2"
+# A model with a rest input takes the same four columns: the rest input is computed from the rows in order.
+trainModel "$work/rest.gpm" --coupling none --rest-input=play:0.002 --max-points 50
+out=$(printf '0.1,0.01,0.1,0.01\n0.3,0.01,0.3,0.01\n0.2,0.0,0.2,0.0\n' | "$gripforce" predict "$work/rest.gpm" 2>&1)
+rc=$?
+[ "$rc" -eq 0 ] || bad "rest input model: exit $rc: $out"
+[ "$(printf '%s\n' "$out" | grep -c '^[-0-9.e+]*,[-0-9.e+]*,[-0-9.e+]*,[-0-9.e+]*$')" -eq 3 ] ||
+  bad "rest input model: want 3 prediction rows, got: $out"
+
 finish "predict inputs"
