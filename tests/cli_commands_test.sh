@@ -31,7 +31,10 @@ for args in "" "import" "-x" "import -x"; do
 done
 "$gripforce" --help >/dev/null || bad "--help: nonzero exit"
 "$gripforce" import --help >/dev/null || bad "import --help: nonzero exit"
-"$gripforce" train --help | grep -q -- '-c,--config' || bad "train --help does not list -c"
+# The help is read whole first: grep -q stops reading at its match, and under pipefail the writer's SIGPIPE
+# would fail the check.
+train_help=$("$gripforce" train --help)
+printf '%s\n' "$train_help" | grep -q -- '-c,--config' || bad "train --help does not list -c"
 
 # --version and version.
 for bin in "$gripforce" "$gripforced"; do
@@ -59,7 +62,7 @@ err=$("$gripforce" train "$work/in.log" --estimator foo -q -o "$work/foo.gpm" 2>
 [ $? -eq 2 ] || bad "train --estimator foo: want exit 2"
 case $err in *"--estimator"*"foo"*) ;; *) bad "train --estimator foo: message: $err" ;; esac
 [ ! -e "$work/foo.gpm" ] || bad "train --estimator foo wrote a model"
-"$gripforce" train --help | grep -q 'auto: trains both' || bad "train --help does not describe --estimator auto"
+printf '%s\n' "$train_help" | grep -q 'auto: trains both' || bad "train --help does not describe --estimator auto"
 out=$("$gripforce" train "$work/in.log" --estimator auto --hyper paper --max-points 20 -q -o "$work/auto.gpm")
 [ $? -eq 0 ] || bad "train --estimator auto failed: $out"
 [ "$(printf '%s\n' "$out" | grep -c '^train: auto: gp[23] \(left \|right\) jaw  blocked-CV RMSE [0-9.]* N')" -eq 4 ] ||
@@ -81,13 +84,13 @@ err=$("$gripforce" train "$work/in.log" --estimator gp3 --wrist-input --rest-inp
 case $err in *"needs 5 inputs"*) ;; *) bad "train gp3 --wrist-input --rest-input: message: $err" ;; esac
 [ ! -e "$work/rest.gpm" ] || bad "a refused --rest-input wrote a model"
 trainModel "$work/rest.gpm" --rest-input=play:0.002 --max-points 50
-"$gripforce" inspect "$work/rest.gpm" | grep -q '^inputs: *3 (.*, tau_nm, rest_play_rad)$' ||
+rest_text=$("$gripforce" inspect "$work/rest.gpm")
+rest_json=$("$gripforce" inspect --json "$work/rest.gpm")
+printf '%s\n' "$rest_text" | grep -q '^inputs: *3 (.*, tau_nm, rest_play_rad)$' ||
   bad "inspect: the play rest input is not the last input"
-"$gripforce" inspect "$work/rest.gpm" | grep -q '^rest input: *play: .* S = 0.002 rad$' ||
-  bad "inspect: no rest input line with S"
-"$gripforce" inspect --json "$work/rest.gpm" | grep -q '"rest_input":"play","rest_travel_rad":0.002' ||
-  bad "inspect --json: no rest input"
-"$gripforce" train --help | grep -q -- '--rest-input \[KIND\[:RAD\]\]' || bad "train --help does not list --rest-input"
+printf '%s\n' "$rest_text" | grep -q '^rest input: *play: .* S = 0.002 rad$' || bad "inspect: no rest input line with S"
+printf '%s\n' "$rest_json" | grep -q '"rest_input":"play","rest_travel_rad":0.002' || bad "inspect --json: no rest input"
+printf '%s\n' "$train_help" | grep -q -- '--rest-input \[KIND\[:RAD\]\]' || bad "train --help does not list --rest-input"
 
 # A model records the version and the commit of the build that trained it.
 trainModel "$work/m.gpm" --coupling none --max-points 50

@@ -38,7 +38,8 @@ for m in base rest; do
   "$gripforce" eval "$work/test.log" --model "$work/sim_$m.gpm" --estimator gp2 --write-csv "$work/sim_$m.csv" \
     >/dev/null
 done
-"$gripforce" inspect "$work/sim_rest.gpm" | grep -q '^rest input: *torque: tau averaged over the last L = 0.05 rad' ||
+shown=$("$gripforce" inspect "$work/sim_rest.gpm")
+printf '%s\n' "$shown" | grep -q '^rest input: *torque: tau averaged over the last L = 0.05 rad' ||
   { echo "FAIL: inspect does not show the rest input"; fail=1; }
 b=$(split "$work/sim_base.csv" "$work/test.log.truth.csv")
 r=$(split "$work/sim_rest.csv" "$work/test.log.truth.csv")
