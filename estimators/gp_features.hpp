@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "estimators/estimator.hpp"
@@ -61,7 +62,7 @@ class RestInputOperator {
 
   /// The rest input for motor position q_rad [rad] and torque tau_nm [N·m].
   [[nodiscard]] double update(double q_rad, double tau_nm) noexcept {
-    if (!std::isfinite(q_rad) || !std::isfinite(tau_nm)) return std::nan("");
+    if (!std::isfinite(q_rad) || !std::isfinite(tau_nm)) return std::numeric_limits<double>::quiet_NaN();
     if (!started_) {
       state_ = kind_ == RestInput::kPlay ? q_rad : tau_nm;
       q_prev_rad_ = q_rad;
