@@ -50,33 +50,13 @@ DaemonConfig fromTable(drv::ConfigTable root) {
   {
     // One set of physical parameters for both jaws (the instrument is symmetric), keys as the struct fields.
     drv::ConfigTable t = root.table("dynamic_ukf");
-    est::JawModelParams& p = c.dynamic_ukf.jaw[0];
-    t.read("motor_inertia_kg_m2", p.motor_inertia_kg_m2, 1e-9, 1.0);
-    t.read("motor_coulomb_nm", p.motor_coulomb_nm, 0.0, 10.0);
-    t.read("motor_viscous_nm_s", p.motor_viscous_nm_s, 0.0, 10.0);
-    t.read("motor_radius_m", p.motor_radius_m, 1e-4, 0.1);
-    t.read("link_radius_m", p.link_radius_m, 1e-4, 0.1);
-    t.read("link_inertia_kg_m2", p.link_inertia_kg_m2, 1e-9, 1.0);
-    t.read("link_coulomb_nm", p.link_coulomb_nm, 0.0, 10.0);
-    t.read("link_viscous_nm_s", p.link_viscous_nm_s, 0.0, 10.0);
-    t.read("cable_stiffness_n_m", p.cable_stiffness_n_m, 1.0, 1e7);
-    t.read("cable_damping_n_s_m", p.cable_damping_n_s_m, 0.0, 1e6);
-    t.read("coulomb_speed_rad_s", p.coulomb_speed_rad_s, 1e-6, 10.0);
-    t.read("contact_lever_m", p.contact_lever_m, 1e-4, 0.1);
-    t.read("force_direction", p.force_direction, -1.0, 1.0);
-    c.dynamic_ukf.jaw[1] = p;
-    est::JawNoiseConfig& n = c.dynamic_ukf.noise[0];
-    t.read("force_rw_n_per_sqrt_s", n.force_rw_n_per_sqrt_s, 1e-6, 1e3);
-    t.read("motor_pos_meas_rad", n.motor_pos_meas_rad, 1e-9, 1.0);
-    c.dynamic_ukf.noise[1] = n;
-    double coupling = c.dynamic_ukf.wrist_motor_coupling[0];
-    t.read("wrist_motor_coupling", coupling, -10.0, 10.0);
-    c.dynamic_ukf.wrist_motor_coupling = {coupling, coupling};
+    forEachDynamicUkfNumber(c.dynamic_ukf, [&t](const char* key, double& value, double min, double max) {
+      t.read(key, value, min, max);
+    });
     t.read("bounding_enabled", c.dynamic_ukf.bounding.enabled);
-    t.read("bounding_eta", c.dynamic_ukf.bounding.eta, 0.0, 10.0);
-    t.read("bounding_omega", c.dynamic_ukf.bounding.omega, 0.0, 1.0);
-    t.read("bounding_torque_lowpass_s", c.dynamic_ukf.bounding.torque_lowpass_s, 0.0, 10.0);
-    t.read("max_dt_s", c.dynamic_ukf.max_dt_s, 1e-4, 10.0);
+    c.dynamic_ukf.jaw[1] = c.dynamic_ukf.jaw[0];
+    c.dynamic_ukf.noise[1] = c.dynamic_ukf.noise[0];
+    c.dynamic_ukf.wrist_motor_coupling[1] = c.dynamic_ukf.wrist_motor_coupling[0];
     if (const std::string why = est::validateDynamicUkfConfig(c.dynamic_ukf); !why.empty()) {
       throw drv::ConfigError(t.where("") + ": " + why);
     }
@@ -138,6 +118,17 @@ std::size_t recorderCapacityFrames(const RecorderConfig& recorder, const LoopCon
   const double cycles_per_s = 1e6 / static_cast<double>(loop.control_period_us);
   const auto frames_per_cycle = static_cast<double>(drv::kMotorCount + drv::kJawCount);
   return static_cast<std::size_t>(recorder.duration_s * cycles_per_s * frames_per_cycle);
+}
+
+std::string dynamicUkfToml(const est::DynamicUkfConfig& c) {
+  std::string out = "[dynamic_ukf]\n";
+  forEachDynamicUkfNumber(c, [&out](const char* key, const double& value, double, double) {
+    char line[128];
+    std::snprintf(line, sizeof line, "%s = %.17g\n", key, value);
+    out += line;
+  });
+  out += std::string("bounding_enabled = ") + (c.bounding.enabled ? "true" : "false") + "\n";
+  return out;
 }
 
 DaemonConfig loadDaemonConfig(const std::string& path) {

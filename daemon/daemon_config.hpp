@@ -75,6 +75,40 @@ struct DaemonConfig {
 /// Frames the flight-recorder ring holds: duration_s of every motor and force frame at the control rate.
 [[nodiscard]] std::size_t recorderCapacityFrames(const RecorderConfig& recorder, const LoopConfig& loop);
 
+/// Visits every number of the `[dynamic_ukf]` table as f(key, value&, min, max): the one key list that the
+/// parser reads and `gripforce identify` writes (dynamicUkfToml). One set for both jaws (the instrument is
+/// symmetric): the keys refer to jaw 0 and the parser copies them to jaw 1. `bounding_enabled`, the one
+/// boolean, is handled beside it. Works on a const or a mutable config.
+template <typename Config, typename F>
+void forEachDynamicUkfNumber(Config& c, F&& f) {
+  auto& p = c.jaw[0];
+  f("motor_inertia_kg_m2", p.motor_inertia_kg_m2, 1e-9, 1.0);
+  f("motor_coulomb_nm", p.motor_coulomb_nm, 0.0, 10.0);
+  f("motor_viscous_nm_s", p.motor_viscous_nm_s, 0.0, 10.0);
+  f("motor_radius_m", p.motor_radius_m, 1e-4, 0.1);
+  f("link_radius_m", p.link_radius_m, 1e-4, 0.1);
+  f("link_inertia_kg_m2", p.link_inertia_kg_m2, 1e-9, 1.0);
+  f("link_coulomb_nm", p.link_coulomb_nm, 0.0, 10.0);
+  f("link_viscous_nm_s", p.link_viscous_nm_s, 0.0, 10.0);
+  f("cable_stiffness_n_m", p.cable_stiffness_n_m, 1.0, 1e7);
+  f("cable_damping_n_s_m", p.cable_damping_n_s_m, 0.0, 1e6);
+  f("coulomb_speed_rad_s", p.coulomb_speed_rad_s, 1e-6, 10.0);
+  f("contact_lever_m", p.contact_lever_m, 1e-4, 0.1);
+  f("force_direction", p.force_direction, -1.0, 1.0);
+  auto& n = c.noise[0];
+  f("force_rw_n_per_sqrt_s", n.force_rw_n_per_sqrt_s, 1e-6, 1e3);
+  f("motor_pos_meas_rad", n.motor_pos_meas_rad, 1e-9, 1.0);
+  f("wrist_motor_coupling", c.wrist_motor_coupling[0], -10.0, 10.0);
+  f("bounding_eta", c.bounding.eta, 0.0, 10.0);
+  f("bounding_omega", c.bounding.omega, 0.0, 1.0);
+  f("bounding_torque_lowpass_s", c.bounding.torque_lowpass_s, 0.0, 10.0);
+  f("max_dt_s", c.max_dt_s, 1e-4, 10.0);
+}
+
+/// The `[dynamic_ukf]` table of `c` (jaw 0's values, every key of forEachDynamicUkfNumber and
+/// bounding_enabled) as TOML text that loadDaemonConfig reads back to the same doubles (17 digits).
+[[nodiscard]] std::string dynamicUkfToml(const est::DynamicUkfConfig& c);
+
 /// Parse a TOML file strictly; throws drv::ConfigError ("file:line:col: key: message").
 [[nodiscard]] DaemonConfig loadDaemonConfig(const std::string& path);
 /// The same from text (tests).

@@ -16,6 +16,7 @@ target_link_libraries(gripforce_sim PUBLIC gripforce_drivers gripforce_options P
 add_library(gripforce_cli STATIC
   log_cycles.cpp
   gp_dataset.cpp
+  dynamic_identification.cpp
   evaluation.cpp
   eval_report.cpp
   import/mrdlab.cpp
@@ -37,6 +38,7 @@ add_executable(gripforce
   cmd_inspect.cpp
   cmd_eval.cpp
   cmd_retime.cpp
+  cmd_identify.cpp
 )
 target_link_libraries(gripforce PRIVATE gripforce_cli gripforce_sim gripforce_version CLI11::CLI11 fmt::fmt
                                         gripforce_options)

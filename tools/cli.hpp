@@ -28,5 +28,6 @@ void addPredictCommand(CLI::App& app);
 void addInspectCommand(CLI::App& app);
 void addEvalCommand(CLI::App& app);
 void addRetimeCommand(CLI::App& app);
+void addIdentifyCommand(CLI::App& app);
 
 }  // namespace gripforce::cli

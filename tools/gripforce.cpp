@@ -72,6 +72,7 @@ int run(int argc, char** argv) {
   gripforce::cli::addInspectCommand(app);
   gripforce::cli::addEvalCommand(app);
   gripforce::cli::addRetimeCommand(app);
+  gripforce::cli::addIdentifyCommand(app);
   app.set_version_flag("--version", std::string("gripforce ") + gripforce::kVersion + " (commit " +
                                         gripforce::kGitCommit + ")");
   if (const std::string problem = commandProblem(app, argc, argv); !problem.empty()) {
