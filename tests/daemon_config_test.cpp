@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "support/config_error.hpp"
 
 #include "drivers/config_toml.hpp"
@@ -40,6 +42,33 @@ TEST(DaemonConfig, emptyFileGivesDefaults) {
   const DaemonConfig c = parseDaemonConfig("", "empty.toml");
   EXPECT_EQ(c.can.interface, "can0");
   EXPECT_EQ(c.estimator.kind, est::EstimatorKind::kGp2);
+}
+
+TEST(DaemonConfig, dynamicUkfTomlReadsBackToTheSameValues) {
+  // `gripforce identify` writes this table; the parser must read back every key to the same double.
+  est::DynamicUkfConfig written;
+  double v = 0.123456789012345678;
+  forEachDynamicUkfNumber(written, [&v](const char*, double& value, double min, double max) {
+    value = min + (max - min) * v;  // inside every key's range, not a round number
+    v = std::fmod(v * 7.3 + 0.1, 0.9) + 0.05;
+  });
+  written.jaw[0].force_direction = -1.0;
+  written.bounding.enabled = false;
+  const std::string text = dynamicUkfToml(written);
+  const DaemonConfig c = parseDaemonConfig(text, "identified.toml");
+  int keys = 0;
+  forEachDynamicUkfNumber(written, [&](const char* key, const double& value, double, double) {
+    double read = 0.0;
+    forEachDynamicUkfNumber(c.dynamic_ukf, [&](const char* k, const double& r, double, double) {
+      if (std::string(k) == key) read = r;
+    });
+    EXPECT_EQ(read, value) << key;
+    ++keys;
+  });
+  EXPECT_EQ(keys, 20);
+  EXPECT_FALSE(c.dynamic_ukf.bounding.enabled);
+  EXPECT_EQ(c.dynamic_ukf.jaw[1].contact_lever_m, written.jaw[0].contact_lever_m);  // both jaws share it
+  EXPECT_EQ(c.dynamic_ukf.wrist_motor_coupling[1], written.wrist_motor_coupling[0]);
 }
 
 TEST(DaemonConfig, readsEverySection) {

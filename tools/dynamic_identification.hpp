@@ -48,10 +48,10 @@ struct JawSeries {
 };
 
 struct IdentifyOptions {
-  std::size_t half_window = 25;      ///< Savitzky–Golay half window h (window 2h + 1 samples)
+  std::size_t half_window = 10;      ///< Savitzky–Golay half window h (window 2h + 1 samples)
   double min_moving_fraction = 0.1;  ///< fewer rows with |q̇_m| > 2.3 v_c than this: refused [-]
   std::size_t min_rows = 200;        ///< fewer regression rows than this: refused
-  double max_condition = 1e8;        ///< condition number of the column-scaled regressor above: refused [-]
+  double max_condition = 1e5;        ///< condition number of the column-scaled regressor above: refused [-]
   /// Lower bound on A_m as a fraction of the given value: the filter's stiffness radius, hence its RK4
   /// sub-steps per cycle, grows as 1/A_m (estimators/dynamic_ukf.hpp, kMaxSubsteps) [-].
   double min_inertia_fraction = 0.2;
