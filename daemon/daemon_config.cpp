@@ -57,6 +57,7 @@ DaemonConfig fromTable(drv::ConfigTable root) {
     c.dynamic_ukf.jaw[1] = c.dynamic_ukf.jaw[0];
     c.dynamic_ukf.noise[1] = c.dynamic_ukf.noise[0];
     c.dynamic_ukf.wrist_motor_coupling[1] = c.dynamic_ukf.wrist_motor_coupling[0];
+    c.dynamic_ukf.torque_sign[1] = c.dynamic_ukf.torque_sign[0];
     if (const std::string why = est::validateDynamicUkfConfig(c.dynamic_ukf); !why.empty()) {
       throw drv::ConfigError(t.where("") + ": " + why);
     }

@@ -99,6 +99,7 @@ void forEachDynamicUkfNumber(Config& c, F&& f) {
   f("force_rw_n_per_sqrt_s", n.force_rw_n_per_sqrt_s, 1e-6, 1e3);
   f("motor_pos_meas_rad", n.motor_pos_meas_rad, 1e-9, 1.0);
   f("wrist_motor_coupling", c.wrist_motor_coupling[0], -10.0, 10.0);
+  f("torque_sign", c.torque_sign[0], -1.0, 1.0);
   f("bounding_eta", c.bounding.eta, 0.0, 10.0);
   f("bounding_omega", c.bounding.omega, 0.0, 1.0);
   f("bounding_torque_lowpass_s", c.bounding.torque_lowpass_s, 0.0, 10.0);

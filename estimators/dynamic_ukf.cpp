@@ -47,6 +47,8 @@ std::string validateDynamicUkfConfig(const DynamicUkfConfig& c) {
     if (std::string m = validateNoise(c.noise[j]); !m.empty()) return prefixed("noise", j, m);
     if (!std::isfinite(c.wrist_motor_coupling[j]))
       return prefixed("wrist_motor_coupling", j, "must be finite");
+    if (c.torque_sign[j] != 1.0 && c.torque_sign[j] != -1.0)
+      return prefixed("torque_sign", j, "must be +1 or -1");
   }
   const BoundingFilterConfig& b = c.bounding;
   if (!positiveFinite(b.eta)) return "bounding.eta must be > 0";
@@ -172,7 +174,7 @@ void DynamicUkf::step(const CycleInput& in, CycleOutput& out) noexcept {
   for (std::size_t j = 0; j < kJaws; ++j) {
     Jaw& jaw = jaws_[j];
     const double z = measuredMotor(j, in);
-    const double torque = in.torque_nm[instrument_.jaw_motor[j]];
+    const double torque = config_.torque_sign[j] * in.torque_nm[instrument_.jaw_motor[j]];
     if (!std::isfinite(z) || !(std::abs(torque) <= config_.max_abs_torque_nm) || !std::isfinite(in.dt_s) ||
         in.dt_s <= 0.0) {
       out[j] = JawEstimate{jaw.force_n, -1.0, est_flags::kDegraded};  // unusable input: hold, never valid

@@ -67,6 +67,10 @@ struct DynamicUkfConfig {
   std::array<JawModelParams, kJaws> jaw{};                   ///< left, right
   std::array<JawNoiseConfig, kJaws> noise{};                 ///< left, right
   std::array<double, kJaws> wrist_motor_coupling{0.0, 0.0};  ///< jaw capstan rad per wrist-motor rad [-]
+  /// +1: a positive reported motor torque turns the motor towards +q_m (the model's convention, the
+  /// simulator's); −1: the drive reports torque the other way round (the MRDLab bench, docs/real-data.md).
+  /// The filter uses torque_sign × the reported torque throughout. `gripforce identify` finds it.
+  std::array<double, kJaws> torque_sign{1.0, 1.0};
   BoundingFilterConfig bounding{};
   UnscentedParams unscented{};      ///< α, β, κ (defaults 1, 2, 0: see ukf.hpp)
   double max_dt_s = 0.05;           ///< longer gaps re-initialise instead of predicting [s]

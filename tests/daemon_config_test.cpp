@@ -53,6 +53,7 @@ TEST(DaemonConfig, dynamicUkfTomlReadsBackToTheSameValues) {
     v = std::fmod(v * 7.3 + 0.1, 0.9) + 0.05;
   });
   written.jaw[0].force_direction = -1.0;
+  written.torque_sign[0] = -1.0;
   written.bounding.enabled = false;
   const std::string text = dynamicUkfToml(written);
   const DaemonConfig c = parseDaemonConfig(text, "identified.toml");
@@ -65,7 +66,7 @@ TEST(DaemonConfig, dynamicUkfTomlReadsBackToTheSameValues) {
     EXPECT_EQ(read, value) << key;
     ++keys;
   });
-  EXPECT_EQ(keys, 20);
+  EXPECT_EQ(keys, 21);
   EXPECT_FALSE(c.dynamic_ukf.bounding.enabled);
   EXPECT_EQ(c.dynamic_ukf.jaw[1].contact_lever_m, written.jaw[0].contact_lever_m);  // both jaws share it
   EXPECT_EQ(c.dynamic_ukf.wrist_motor_coupling[1], written.wrist_motor_coupling[0]);

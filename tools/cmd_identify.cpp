@@ -26,8 +26,8 @@ struct IdentifyCliOptions {
   std::string config;
   std::size_t half_window = IdentifyOptions{}.half_window;
   double coverage_target = 0.99;
-  std::vector<double> force_rw_grid = {0.05, 0.07, 0.1, 0.15, 0.2, 0.3,  0.5,  0.7, 1.0,
-                                       1.5,  2.0,  3.0, 5.0,  7.0, 10.0, 20.0, 50.0};
+  /// Stage 2's force random-walk grid [N/√s], refined by two geometric bisections.
+  std::vector<double> force_rw_grid = {0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0};
   bool no_noise = false;
 };
 
@@ -81,6 +81,7 @@ int runIdentify(const IdentifyCliOptions& o) {
   est::DynamicUkfConfig out_config = config.dynamic_ukf;
   out_config.jaw = {fit.params, fit.params};
   out_config.wrist_motor_coupling = {fit.coupling, fit.coupling};
+  out_config.torque_sign = {fit.torque_sign, fit.torque_sign};
   if (const std::string why = est::validateDynamicUkfConfig(out_config); !why.empty()) {
     std::fprintf(stderr, "identify: the fitted parameters are not usable: %s\n", why.c_str());
     return kExitBadInput;
@@ -102,6 +103,13 @@ int runIdentify(const IdentifyCliOptions& o) {
       2 * o.half_window + 1, logs.period_s * 1e3);
   std::printf("stage 1, least squares on the equation of motion (value +- standard error):\n");
   for (const FittedQuantity& q : fit.quantities) std::printf("  %s\n", quantityLine(q).c_str());
+  if (!fit.coupling_fitted)
+    std::printf("  wrist_motor_coupling %g rad/rad as given: the wrist does not move in the logs\n",
+                fit.coupling);
+  std::printf("  torque_sign %+g: %s\n", fit.torque_sign,
+              fit.torque_sign > 0 ? "positive drive torque turns the motor towards +q_m"
+                                  : "the drive reports torque against its position's direction (the fit with "
+                                    "+1 needs negative friction)");
   std::printf("  residual torque RMS %.4g N m of %.4g N m (R^2 %.4f), condition number %.3g\n",
               fit.residual_rms_nm, fit.torque_rms_nm,
               1.0 - fit.residual_rms_nm * fit.residual_rms_nm / (fit.torque_rms_nm * fit.torque_rms_nm),
@@ -121,17 +129,34 @@ int runIdentify(const IdentifyCliOptions& o) {
     bool reached = false;
     UkfScore best{};
     double best_rw = o.force_rw_grid.back();
-    for (const double rw : o.force_rw_grid) {
+    const auto score = [&](double rw) {
       est::DynamicUkfConfig c = out_config;
       for (auto& n : c.noise) n.force_rw_n_per_sqrt_s = rw;
       const UkfScore s = scoreDynamicUkf(c, instrument, logs.recordings, jaws);
-      std::printf("  force_rw %-7g N/sqrt(s): mean |e| %.4f N, +-3 sigma coverage %.2f %% (%zu cycles)\n", rw,
-                  s.mean_abs_n, 100.0 * s.coverage, s.cycles);
+      std::printf("  force_rw %-8.4g N/sqrt(s): mean |e| %.4f N, +-3 sigma coverage %.2f %% (%zu cycles)\n",
+                  rw, s.mean_abs_n, 100.0 * s.coverage, s.cycles);
+      return s;
+    };
+    double below = 0.0;  // largest grid value below the target
+    for (const double rw : o.force_rw_grid) {
+      const UkfScore s = score(rw);
       best = s;
       best_rw = rw;
       if (s.coverage >= o.coverage_target) {
         reached = true;
         break;
+      }
+      below = rw;
+    }
+    // Two bisections (geometric) between the last value below the target and the first above it.
+    for (int it = 0; reached && below > 0.0 && it < 2; ++it) {
+      const double mid = std::sqrt(below * best_rw);
+      const UkfScore s = score(mid);
+      if (s.coverage >= o.coverage_target) {
+        best = s;
+        best_rw = mid;
+      } else {
+        below = mid;
       }
     }
     for (auto& n : out_config.noise) n.force_rw_n_per_sqrt_s = best_rw;

@@ -84,20 +84,20 @@ Eigen::Matrix<double, kPhysical, 1> physicalColumns(const RawRow& r, double c, d
       r.f;
   return x;
 }
-double targetOf(const RawRow& r, double c, double rho, double link_inertia) {
-  return r.tau - rho * rho * link_inertia * (r.qdd_m - c * r.qdd_w);
+double targetOf(const RawRow& r, double c, double sign, double rho, double link_inertia) {
+  return sign * r.tau - rho * rho * link_inertia * (r.qdd_m - c * r.qdd_w);
 }
 
 /// Bounded least squares (active set on the lower bounds) of the rows in the parametrisation.
-Solution solve(const std::vector<RawRow>& rows, double c, double rho, double vc, double link_inertia,
-               const Parametrisation& par) {
+Solution solve(const std::vector<RawRow>& rows, double c, double sign, double rho, double vc,
+               double link_inertia, const Parametrisation& par) {
   const auto k = static_cast<Eigen::Index>(par.lower.size());
   Eigen::MatrixXd ata = Eigen::MatrixXd::Zero(k, k);
   Eigen::VectorXd atb = Eigen::VectorXd::Zero(k);
   double btb = 0.0;
   for (const RawRow& r : rows) {
     const Eigen::VectorXd a = par.s.transpose() * physicalColumns(r, c, rho, vc);
-    const double b = targetOf(r, c, rho, link_inertia);
+    const double b = targetOf(r, c, sign, rho, link_inertia);
     ata.selfadjointView<Eigen::Lower>().rankUpdate(a);
     atb += a * b;
     btb += b * b;
@@ -230,14 +230,16 @@ LinearFitResult fitJawModel(std::span<const JawSeries> series, const est::JawMod
   LinearFitResult result;
   result.rows = n;
   result.moving_rows = moving;
-  double c = options.coupling;
   const bool search = options.fit_coupling && wrist_rms >= est::kMinWristRmsRad;
-  if (!search && options.fit_coupling) c = 0.0;
-  const auto rss_at = [&](double cc) { return solve(rows, cc, rho, vc, link_inertia, combined).rss; };
-  double c_se = 0.0;
-  if (search) {
-    // Grid over [−2, 2] rad/rad (the coupling of a jaw cable over the wrist idlers is below 1), then golden
-    // section in the best cell.
+  // The coupling c for one torque sign: searched (grid over [−2, 2] rad/rad, the coupling of a jaw cable
+  // over the wrist idlers being below 1, then golden section in the best cell) or as given; its SE from the
+  // curvature of the residual sum of squares, rss(c) ≈ rss* + ½ rss'' δ², var(c) = 2 σ² / rss'' (× the
+  // window inflation).
+  const auto fit_coupling = [&](double sign, double& c, double& c_se) {
+    c = search || !options.fit_coupling ? options.coupling : 0.0;
+    c_se = 0.0;
+    const auto rss_at = [&](double cc) { return solve(rows, cc, sign, rho, vc, link_inertia, combined).rss; };
+    if (!search) return rss_at(c);
     constexpr double kRange = 2.0, kStep = 0.05;
     double best = kInf;
     for (double cc = -kRange; cc <= kRange + 1e-12; cc += kStep) {
@@ -255,13 +257,25 @@ LinearFitResult fitJawModel(std::span<const JawSeries> series, const est::JawMod
       }
     }
     c = 0.5 * (a + b);
-    // SE from the curvature: rss(c) ≈ rss* + ½ rss'' δ², var(c) = 2 σ² / rss'' (× the window inflation).
     const double dc = 1e-3;
     const double r0 = rss_at(c), curv = (rss_at(c + dc) - 2.0 * r0 + rss_at(c - dc)) / (dc * dc);
     if (curv > 0.0) c_se = std::sqrt(2.0 * (r0 / nd) * static_cast<double>(2 * h + 1) / curv);
+    return r0;
+  };
+  // The torque sign: friction opposes motion, so with the wrong sign the bounded fit (friction ≥ 0) cannot
+  // explain the torque; the sign with the smaller residual is the drive's convention.
+  double c = 0.0, c_se = 0.0, sign = 1.0;
+  {
+    double c_neg = 0.0, se_neg = 0.0;
+    const double rss_pos =
+        options.fit_torque_sign || options.torque_sign > 0.0 ? fit_coupling(1.0, c, c_se) : kInf;
+    const double rss_neg =
+        options.fit_torque_sign || options.torque_sign < 0.0 ? fit_coupling(-1.0, c_neg, se_neg) : kInf;
+    if (rss_neg < rss_pos) c = c_neg, c_se = se_neg, sign = -1.0;
   }
+  result.torque_sign = sign;
   result.coupling = c;
-  const Solution sol = solve(rows, c, rho, vc, link_inertia, combined);
+  const Solution sol = solve(rows, c, sign, rho, vc, link_inertia, combined);
   const Parametrisation* par = &combined;
   result.condition = sol.condition;
   if (!(sol.condition <= options.max_condition)) {
@@ -275,7 +289,7 @@ LinearFitResult fitJawModel(std::span<const JawSeries> series, const est::JawMod
   const Eigen::Matrix<double, kPhysical, 1> theta = par->s * sol.phi;
   double rss = 0.0, tss = 0.0;
   for (const RawRow& r : rows) {
-    const double b = targetOf(r, c, rho, link_inertia);
+    const double b = targetOf(r, c, sign, rho, link_inertia);
     const double e = b - physicalColumns(r, c, rho, vc).dot(theta);
     rss += e * e;
     tss += r.tau * r.tau;
@@ -322,7 +336,8 @@ LinearFitResult fitJawModel(std::span<const JawSeries> series, const est::JawMod
   add("link_coulomb_nm", "N m", theta(3), se(3), 0.0, bound[3]);
   add("link_viscous_nm_s", "N m s/rad", theta(4), se(4), 0.0, bound[4]);
   add("contact_lever_m", "m", p.contact_lever_m, g_se / rho, lower[5], false);
-  add("wrist_motor_coupling", "rad/rad", c, c_se, search ? -2.0 : c, !search);
+  if (search) add("wrist_motor_coupling", "rad/rad", c, c_se, -2.0, false);
+  result.coupling_fitted = search;
   return result;
 }
 

@@ -55,8 +55,10 @@ struct IdentifyOptions {
   /// Lower bound on A_m as a fraction of the given value: the filter's stiffness radius, hence its RK4
   /// sub-steps per cycle, grows as 1/A_m (estimators/dynamic_ukf.hpp, kMaxSubsteps) [-].
   double min_inertia_fraction = 0.2;
-  bool fit_coupling = true;  ///< search c; false: keep `coupling` below
-  double coupling = 0.0;     ///< c when not searched [rad/rad]
+  bool fit_torque_sign = true;  ///< choose the drive's torque sign by the residual; false: `torque_sign`
+  double torque_sign = 1.0;     ///< the torque sign when not chosen (+1 or −1)
+  bool fit_coupling = true;     ///< search c; false: keep `coupling` below
+  double coupling = 0.0;        ///< c when not searched [rad/rad]
 };
 
 /// One fitted quantity with its standard error and bounds, for the printed table and the TOML header.
@@ -73,6 +75,8 @@ struct FittedQuantity {
 struct LinearFitResult {
   est::JawModelParams params;              ///< nominal with the fitted quantities applied
   double coupling = 0.0;                   ///< c, wrist_motor_coupling [rad/rad]
+  bool coupling_fitted = false;            ///< c was searched (the wrist moved), else as given
+  double torque_sign = 1.0;                ///< the drive's torque sign (DynamicUkfConfig::torque_sign)
   std::vector<FittedQuantity> quantities;  ///< every fitted parameter
   std::size_t rows = 0;                    ///< regression rows used
   std::size_t moving_rows = 0;             ///< of them with |q̇_m| > 2.3 v_c
