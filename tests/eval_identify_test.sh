@@ -5,7 +5,7 @@
 # dynamic UKF on the training log and `eval -c` scores it on the held-out log against the nominal parameters.
 # Bounded on both sides: the identified mean |error| per jaw below the nominal one's and in [0.02, 0.15] N,
 # its +-3 sigma coverage in [95, 100] %; the fitted contact lever within 5 % of the simulator's 10 mm sensor
-# lever. Measured 2026-12-23: nominal 0.17 / 0.17 N, identified 0.08 / 0.07 N, coverage 99.9 / 100 %.
+# lever. Measured 2026-12-23: nominal 0.160 / 0.173 N, identified 0.090 / 0.076 N, coverage 100 / 100 %.
 # A log without a force (free scenario) and a missing log are refused with exit code 2 and a message.
 #   tests/eval_identify_test.sh GRIPFORCE_BINARY
 set -euo pipefail

@@ -120,7 +120,8 @@ int runIdentify(const IdentifyCliOptions& o) {
       nominal.cable_stiffness_n_m, nominal.cable_damping_n_s_m, nominal.coulomb_speed_rad_s,
       nominal.link_inertia_kg_m2, nominal.motor_radius_m, nominal.link_radius_m);
 
-  // Stage 2: the force random walk, smallest on the grid with the target coverage on the training logs.
+  // Stage 2: the force random walk, smallest on the grid with the target coverage on the training logs (if
+  // none reaches it, the one with the smallest training mean error, and a warning).
   std::string noise_note = "force_rw_n_per_sqrt_s as given (--no-noise)";
   const std::array<bool, est::kJaws> jaws = use;
   if (!o.no_noise) {
@@ -138,10 +139,13 @@ int runIdentify(const IdentifyCliOptions& o) {
       return s;
     };
     double below = 0.0;  // largest grid value below the target
+    UkfScore lowest{};   // the grid value with the smallest training mean error
+    double lowest_rw = 0.0;
     for (const double rw : o.force_rw_grid) {
       const UkfScore s = score(rw);
       best = s;
       best_rw = rw;
+      if (lowest_rw == 0.0 || s.mean_abs_n < lowest.mean_abs_n) lowest = s, lowest_rw = rw;
       if (s.coverage >= o.coverage_target) {
         reached = true;
         break;
@@ -159,16 +163,20 @@ int runIdentify(const IdentifyCliOptions& o) {
         below = mid;
       }
     }
+    // No value reaches the target: more random walk buys coverage with accuracy; keep the most accurate.
+    if (!reached) best = lowest, best_rw = lowest_rw;
     for (auto& n : out_config.noise) n.force_rw_n_per_sqrt_s = best_rw;
-    char buf[200];
+    char buf[240];
     std::snprintf(buf, sizeof buf, "force_rw_n_per_sqrt_s %g: training mean |e| %.4f N, coverage %.2f %%%s",
                   best_rw, best.mean_abs_n, 100.0 * best.coverage,
-                  reached ? "" : " (BELOW the target: the largest on the grid)");
+                  reached ? "" : " (no grid value reaches the target: the one with the smallest mean error)");
     noise_note = buf;
     if (!reached)
-      std::fprintf(stderr,
-                   "identify: warning: +-3 sigma coverage %.2f %% on the training logs stays below %.1f %%\n",
-                   100.0 * best.coverage, 100.0 * o.coverage_target);
+      std::fprintf(
+          stderr,
+          "identify: warning: +-3 sigma coverage on the training logs stays below %.1f %% on the whole "
+          "grid; kept force_rw %g N/sqrt(s), the smallest mean error (coverage %.2f %%)\n",
+          100.0 * o.coverage_target, best_rw, 100.0 * best.coverage);
   }
 
   drv::OutputFile out;
