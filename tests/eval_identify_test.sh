@@ -6,7 +6,8 @@
 # Bounded on both sides: the identified mean |error| per jaw below the nominal one's and in [0.02, 0.15] N,
 # its +-3 sigma coverage in [95, 100] %; the fitted contact lever within 5 % of the simulator's 10 mm sensor
 # lever. Measured 2026-12-23: nominal 0.160 / 0.173 N, identified 0.090 / 0.076 N, coverage 100 / 100 %.
-# A log without a force (free scenario) and a missing log are refused with exit code 2 and a message.
+# With -o - the table alone goes to standard output. A log without a force (free scenario) and a missing log are
+# refused with exit code 2 and a message.
 #   tests/eval_identify_test.sh GRIPFORCE_BINARY
 set -euo pipefail
 gripforce=$1
@@ -41,6 +42,10 @@ if ! awk -v nl="$nl" -v nr="$nr" -v il="$il" -v ir="$ir" -v cl="$cl" -v cr="$cr"
        exit ok ? 0 : 1 }'; then
   echo "FAIL: identified dynamic UKF out of bounds"; fail=1
 fi
+
+# -o -: the table alone on standard output (the report on standard error).
+first=$("$gripforce" identify "$work/train.log" --no-noise -o - 2>/dev/null | grep -v '^#' | head -n 1)
+[ "$first" = "[dynamic_ukf]" ] || { echo "FAIL: -o -: standard output starts with '$first'"; fail=1; }
 
 # Refusals: no force in the log (free motion, true force 0 but sensor noise: the grip never shows in the
 # torque), and a missing log.

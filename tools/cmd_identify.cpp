@@ -41,6 +41,8 @@ std::string quantityLine(const FittedQuantity& q) {
 }
 
 int runIdentify(const IdentifyCliOptions& o) {
+  // The report goes to standard error when the table itself goes to standard output (-o -).
+  std::FILE* const report = drv::isStdoutPath(o.output) ? stderr : stdout;
   std::vector<std::string> inputs = o.logs;
   if (!o.config.empty()) inputs.push_back(o.config);
   if (const std::string problem = drv::outputProblem(o.output, inputs); !problem.empty()) {
@@ -96,36 +98,39 @@ int runIdentify(const IdentifyCliOptions& o) {
     return kExitBadInput;
   }
 
-  std::printf(
+  std::fprintf(
+      report,
       "identify: %zu logs, jaws used:%s%s, %zu regression rows (%zu moving), Savitzky-Golay window %zu "
       "cycles at %.4f ms\n",
       o.logs.size(), use[0] ? " left" : "", use[1] ? " right" : "", fit.rows, fit.moving_rows,
       2 * o.half_window + 1, logs.period_s * 1e3);
-  std::printf("stage 1, least squares on the equation of motion (value +- standard error):\n");
-  for (const FittedQuantity& q : fit.quantities) std::printf("  %s\n", quantityLine(q).c_str());
+  std::fprintf(report, "stage 1, least squares on the equation of motion (value +- standard error):\n");
+  for (const FittedQuantity& q : fit.quantities) std::fprintf(report, "  %s\n", quantityLine(q).c_str());
   if (!fit.coupling_fitted)
-    std::printf("  wrist_motor_coupling %g rad/rad as given: the wrist does not move in the logs\n",
-                fit.coupling);
-  std::printf("  torque_sign %+g: %s\n", fit.torque_sign,
-              fit.torque_sign > 0 ? "positive drive torque turns the motor towards +q_m"
-                                  : "the drive reports torque against its position's direction (the fit with "
-                                    "+1 needs negative friction)");
-  std::printf("  residual torque RMS %.4g N m of %.4g N m (R^2 %.4f), condition number %.3g\n",
-              fit.residual_rms_nm, fit.torque_rms_nm,
-              1.0 - fit.residual_rms_nm * fit.residual_rms_nm / (fit.torque_rms_nm * fit.torque_rms_nm),
-              fit.condition);
-  std::printf(
-      "  kept as given (not observable without the jaw angle): cable_stiffness_n_m %g, "
-      "cable_damping_n_s_m %g, coulomb_speed_rad_s %g, link_inertia_kg_m2 %g, radii %g / %g m\n",
-      nominal.cable_stiffness_n_m, nominal.cable_damping_n_s_m, nominal.coulomb_speed_rad_s,
-      nominal.link_inertia_kg_m2, nominal.motor_radius_m, nominal.link_radius_m);
+    std::fprintf(report, "  wrist_motor_coupling %g rad/rad as given: the wrist does not move in the logs\n",
+                 fit.coupling);
+  std::fprintf(report, "  torque_sign %+g: %s\n", fit.torque_sign,
+               fit.torque_sign > 0
+                   ? "positive drive torque turns the motor towards +q_m"
+                   : "the drive reports torque against its position's direction (the fit with "
+                     "+1 needs negative friction)");
+  std::fprintf(report, "  residual torque RMS %.4g N m of %.4g N m (R^2 %.4f), condition number %.3g\n",
+               fit.residual_rms_nm, fit.torque_rms_nm,
+               1.0 - fit.residual_rms_nm * fit.residual_rms_nm / (fit.torque_rms_nm * fit.torque_rms_nm),
+               fit.condition);
+  std::fprintf(report,
+               "  kept as given (not observable without the jaw angle): cable_stiffness_n_m %g, "
+               "cable_damping_n_s_m %g, coulomb_speed_rad_s %g, link_inertia_kg_m2 %g, radii %g / %g m\n",
+               nominal.cable_stiffness_n_m, nominal.cable_damping_n_s_m, nominal.coulomb_speed_rad_s,
+               nominal.link_inertia_kg_m2, nominal.motor_radius_m, nominal.link_radius_m);
 
   // Stage 2: the force random walk, smallest on the grid with the target coverage on the training logs (if
   // none reaches it, the one with the smallest training mean error, and a warning).
   std::string noise_note = "force_rw_n_per_sqrt_s as given (--no-noise)";
   const std::array<bool, est::kJaws> jaws = use;
   if (!o.no_noise) {
-    std::printf(
+    std::fprintf(
+        report,
         "stage 2, force random walk (UKF on the training logs, scored against the measured force):\n");
     bool reached = false;
     UkfScore best{};
@@ -134,8 +139,9 @@ int runIdentify(const IdentifyCliOptions& o) {
       est::DynamicUkfConfig c = out_config;
       for (auto& n : c.noise) n.force_rw_n_per_sqrt_s = rw;
       const UkfScore s = scoreDynamicUkf(c, instrument, logs.recordings, jaws);
-      std::printf("  force_rw %-8.4g N/sqrt(s): mean |e| %.4f N, +-3 sigma coverage %.2f %% (%zu cycles)\n",
-                  rw, s.mean_abs_n, 100.0 * s.coverage, s.cycles);
+      std::fprintf(report,
+                   "  force_rw %-8.4g N/sqrt(s): mean |e| %.4f N, +-3 sigma coverage %.2f %% (%zu cycles)\n",
+                   rw, s.mean_abs_n, 100.0 * s.coverage, s.cycles);
       return s;
     };
     double below = 0.0;  // largest grid value below the target
@@ -202,7 +208,7 @@ int runIdentify(const IdentifyCliOptions& o) {
     std::fprintf(stderr, "identify: %s\n", out.error().c_str());
     return kExitBadInput;
   }
-  std::fprintf(drv::isStdoutPath(o.output) ? stderr : stdout, "identify: wrote %s\n", o.output.c_str());
+  std::fprintf(report, "identify: wrote %s\n", o.output.c_str());
   return 0;
 }
 
