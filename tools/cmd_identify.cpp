@@ -29,6 +29,7 @@ struct IdentifyCliOptions {
   /// Stage 2's force random-walk grid [N/√s], refined by two geometric bisections.
   std::vector<double> force_rw_grid = {0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0};
   bool no_noise = false;
+  std::string torque_sign = "auto";
 };
 
 constexpr const char* kJawName[est::kJaws] = {"left", "right"};
@@ -77,6 +78,8 @@ int runIdentify(const IdentifyCliOptions& o) {
   }
   IdentifyOptions io;
   io.half_window = o.half_window;
+  io.fit_torque_sign = o.torque_sign == "auto";  // CLI::IsMember allows auto, +1, 1, -1 only
+  io.torque_sign = o.torque_sign == "-1" ? -1.0 : 1.0;
   const est::JawModelParams& nominal = config.dynamic_ukf.jaw[0];
   const LinearFitResult fit = fitJawModel(series, nominal, io);
 
@@ -109,11 +112,12 @@ int runIdentify(const IdentifyCliOptions& o) {
   if (!fit.coupling_fitted)
     std::fprintf(report, "  wrist_motor_coupling %g rad/rad as given: the wrist does not move in the logs\n",
                  fit.coupling);
-  std::fprintf(report, "  torque_sign %+g: %s\n", fit.torque_sign,
-               fit.torque_sign > 0
-                   ? "positive drive torque turns the motor towards +q_m"
-                   : "the drive reports torque against its position's direction (the fit with "
-                     "+1 needs negative friction)");
+  std::fprintf(report, "  torque_sign %+g: %s%s\n", fit.torque_sign,
+               fit.torque_sign > 0 ? "positive drive torque turns the motor towards +q_m"
+                                   : "the drive reports torque against its position's direction",
+               o.torque_sign != "auto" ? " (given)"
+               : fit.torque_sign < 0   ? " (the residual is smaller than with +1)"
+                                       : "");
   std::fprintf(report, "  residual torque RMS %.4g N m of %.4g N m (R^2 %.4f), condition number %.3g\n",
                fit.residual_rms_nm, fit.torque_rms_nm,
                1.0 - fit.residual_rms_nm * fit.residual_rms_nm / (fit.torque_rms_nm * fit.torque_rms_nm),
@@ -240,6 +244,11 @@ void addIdentifyCommand(CLI::App& app) {
       ->check(CLI::Range(0.5, 0.9999))
       ->capture_default_str();
   cmd->add_flag("--no-noise", o->no_noise, "Skip stage 2: keep force_rw_n_per_sqrt_s as given");
+  cmd->add_option(
+         "--torque-sign", o->torque_sign,
+         "The drive's torque sign (torque_sign): auto = the one with the smaller residual, or +1 / -1")
+      ->check(CLI::IsMember({"auto", "+1", "1", "-1"}))
+      ->capture_default_str();
   cmd->callback([o] {
     int rc = 0;
     try {
