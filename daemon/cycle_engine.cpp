@@ -3,6 +3,8 @@
 
 #include <cmath>
 
+#include "estimators/session_offset.hpp"
+
 namespace gripforce::daemon {
 
 // Order matters for a lock-free hand-over. The loop publishes in_use_ before it clears offered_, so the other
@@ -113,7 +115,11 @@ void CycleEngine::takeOffered() noexcept {
   if (exchange_ == nullptr) return;
   est::Estimator* next = exchange_->take();
   if (next == nullptr) return;
+  const est::Estimator* previous = processor_.estimator();
   processor_.setEstimator(next);
+  // A reload keeps the session's calibration (the jaw may be closed now: no new start-up window).
+  if (previous != nullptr && previous->sessionOffset() != nullptr)
+    next->continueSession(*previous->sessionOffset());
   ++counters_.model_swaps;
 }
 

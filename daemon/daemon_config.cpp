@@ -71,6 +71,19 @@ DaemonConfig fromTable(drv::ConfigTable root) {
     t.read("force_rw_n_per_sqrt_s", c.gp_ukf.force_rw_n_per_sqrt_s, 1e-6, 1e3);
   }
   {
+    drv::ConfigTable t = root.table("session_offset");
+    const std::vector<std::string_view> modes = {est::toString(est::SessionOffsetMode::kOff),
+                                                 est::toString(est::SessionOffsetMode::kFixed),
+                                                 est::toString(est::SessionOffsetMode::kStartup)};
+    c.session_offset.mode = static_cast<est::SessionOffsetMode>(
+        t.readChoice("mode", modes, static_cast<std::size_t>(c.session_offset.mode)));
+    est::forEachSessionOffsetNumber(c.session_offset, [&t](const char* key, double& value, double min,
+                                                           double max) { t.read(key, value, min, max); });
+    t.read("min_cycles_per_direction", c.session_offset.min_cycles_per_direction, 10, 10'000'000);
+    if (const std::string why = est::validateSessionOffsetConfig(c.session_offset); !why.empty())
+      throw drv::ConfigError(t.where("") + ": " + why);
+  }
+  {
     drv::ConfigTable t = root.table("loop");
     t.read("control_period_us", c.loop.control_period_us, 100, 100000);
     t.read("deadline_periods", c.loop.deadline_periods, 0.5, 100.0);
@@ -129,6 +142,18 @@ std::string dynamicUkfToml(const est::DynamicUkfConfig& c) {
     out += line;
   });
   out += std::string("bounding_enabled = ") + (c.bounding.enabled ? "true" : "false") + "\n";
+  return out;
+}
+
+std::string sessionOffsetToml(const est::SessionOffsetConfig& c) {
+  std::string out = "[session_offset]\n";
+  out += std::string("mode = \"") + est::toString(c.mode) + "\"\n";
+  est::forEachSessionOffsetNumber(c, [&out](const char* key, const double& value, double, double) {
+    char line[128];
+    std::snprintf(line, sizeof line, "%s = %.17g\n", key, value);
+    out += line;
+  });
+  out += "min_cycles_per_direction = " + std::to_string(c.min_cycles_per_direction) + "\n";
   return out;
 }
 

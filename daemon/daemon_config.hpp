@@ -10,6 +10,7 @@
 #include "estimators/dynamic_ukf.hpp"
 #include "estimators/gp_predictor.hpp"
 #include "estimators/gp_ukf.hpp"
+#include "estimators/session_offset.hpp"
 
 namespace gripforce::daemon {
 
@@ -64,8 +65,9 @@ struct DaemonConfig {
   CanConfig can;
   drv::ProtocolConfig protocol;
   EstimatorConfig estimator;
-  est::DynamicUkfConfig dynamic_ukf;  ///< [dynamic_ukf]: physical parameters (docs/estimators.md)
-  est::GpUkfConfig gp_ukf;            ///< [gp_ukf]: input noise and force random walk
+  est::DynamicUkfConfig dynamic_ukf;        ///< [dynamic_ukf]: physical parameters (docs/estimators.md)
+  est::GpUkfConfig gp_ukf;                  ///< [gp_ukf]: input noise and force random walk
+  est::SessionOffsetConfig session_offset;  ///< [session_offset]: drive-torque offset of this session
   LoopConfig loop;
   RealtimeConfig realtime;
   StatisticsConfig statistics;
@@ -109,6 +111,10 @@ void forEachDynamicUkfNumber(Config& c, F&& f) {
 /// The `[dynamic_ukf]` table of `c` (jaw 0's values, every key of forEachDynamicUkfNumber and
 /// bounding_enabled) as TOML text that loadDaemonConfig reads back to the same doubles (17 digits).
 [[nodiscard]] std::string dynamicUkfToml(const est::DynamicUkfConfig& c);
+
+/// The `[session_offset]` table of `c` (mode and every key of est::forEachSessionOffsetNumber) as TOML text
+/// that loadDaemonConfig reads back to the same doubles (17 digits); `gripforce offset` writes it.
+[[nodiscard]] std::string sessionOffsetToml(const est::SessionOffsetConfig& c);
 
 /// Parse a TOML file strictly; throws drv::ConfigError ("file:line:col: key: message").
 [[nodiscard]] DaemonConfig loadDaemonConfig(const std::string& path);

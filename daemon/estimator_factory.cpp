@@ -1,10 +1,12 @@
 // SPDX-License-Identifier: MIT
 #include "daemon/estimator_factory.hpp"
 
+#include "daemon/cycle_engine.hpp"
 #include "drivers/model_file.hpp"
 #include "estimators/dynamic_ukf.hpp"
 #include "estimators/gp_estimator.hpp"
 #include "estimators/gp_ukf.hpp"
+#include "estimators/session_offset.hpp"
 
 namespace gripforce::daemon {
 
@@ -38,8 +40,10 @@ est::GpVarianceMode varianceMode(const DaemonConfig& config) { return config.est
 
 }  // namespace
 
-std::unique_ptr<est::Estimator> buildEstimator(const DaemonConfig& config, const std::string& model_path,
-                                               std::string& error) {
+namespace {
+
+std::unique_ptr<est::Estimator> buildBareEstimator(const DaemonConfig& config, const std::string& model_path,
+                                                   std::string& error) {
   if (config.estimator.kind == est::EstimatorKind::kDynamicUkf) {
     // Physical parameters from [dynamic_ukf]; no model file.
     if (const std::string why = est::validateDynamicUkfConfig(config.dynamic_ukf); !why.empty()) {
@@ -65,6 +69,17 @@ std::unique_ptr<est::Estimator> buildEstimator(const DaemonConfig& config, const
     return nullptr;
   }
   return gp;
+}
+
+}  // namespace
+
+std::unique_ptr<est::Estimator> buildEstimator(const DaemonConfig& config, const std::string& model_path,
+                                               std::string& error) {
+  std::unique_ptr<est::Estimator> e = buildBareEstimator(config, model_path, error);
+  if (e == nullptr || config.session_offset.mode == est::SessionOffsetMode::kOff) return e;
+  // The session-offset correction sits in front of every estimator alike (estimators/session_offset.hpp).
+  return std::make_unique<est::SessionOffsetEstimator>(
+      std::move(e), config.session_offset, config.protocol.instrument, rt::cycleTiming(config.loop).period_s);
 }
 
 }  // namespace gripforce::daemon

@@ -98,6 +98,9 @@ struct LoopSnapshot {
   std::uint64_t wakeups = 0;              ///< loop iterations
   std::uint64_t syscalls = 0;     ///< system calls of the loop thread in run() (socket re-opens aside)
   std::uint64_t clock_reads = 0;  ///< clock_gettime calls of the loop thread
+  /// Per jaw (left, right): est::SessionOffsetState of the estimator in use (0 off), as a seqlock word.
+  std::array<std::uint64_t, 2> session_offset_state{};
+  std::array<double, 2> session_offset_nm{};  ///< δ subtracted from each jaw's drive torque now [N·m]
 };
 
 /// A single-writer seqlock over a value made of 64-bit words. The writer never waits; a reader retries while

@@ -27,6 +27,7 @@
 #include "drivers/can_socket.hpp"
 #include "drivers/config_toml.hpp"
 #include "drivers/link_monitor.hpp"
+#include "estimators/session_offset.hpp"
 #include "gripforce/version.hpp"
 
 namespace gd = gripforce::daemon;
@@ -93,6 +94,28 @@ std::string headline(const Shared& s, const gd::LoopSnapshot& c) {
       static_cast<long long>(lat.p99_us), static_cast<long long>(lat.p999_us),
       static_cast<long long>(lat.max_us), s.degraded.load() ? " DEGRADED" : "");
   return buf;
+}
+
+// The session-offset calibration (estimators/session_offset.hpp) when it changes: calibrating at start, then
+// calibrated with its δ or failed (that jaw never valid until a restart).
+void logSessionOffsetChange(const gd::LoopSnapshot& c, std::array<std::uint64_t, 2>& last) {
+  if (c.session_offset_state == last) return;
+  last = c.session_offset_state;
+  std::string text;
+  for (std::size_t j = 0; j < 2; ++j) {
+    const auto state = static_cast<est::SessionOffsetState>(c.session_offset_state[j]);
+    text += fmt::format("{}{} {}", j == 0 ? "" : "; ", j == 0 ? "left" : "right", est::toString(state));
+    if (state == est::SessionOffsetState::kCalibrated || state == est::SessionOffsetState::kFixed)
+      text += fmt::format(", offset {:+.5f} N·m", c.session_offset_nm[j]);
+    if (state == est::SessionOffsetState::kFailed) text += " (flag bit7, never valid until a restart)";
+  }
+  const bool failed =
+      c.session_offset_state[0] == static_cast<std::uint64_t>(est::SessionOffsetState::kFailed) ||
+      c.session_offset_state[1] == static_cast<std::uint64_t>(est::SessionOffsetState::kFailed);
+  if (failed)
+    spdlog::warn("session offset: {}", text);
+  else
+    spdlog::info("session offset: {}", text);
 }
 
 void logFullStatistics(const Shared& s) {
@@ -183,6 +206,7 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
   std::uint64_t watchdog_usec = 0;
   const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
   std::uint64_t last_wakeups = 0;
+  std::array<std::uint64_t, 2> last_offset_state{};  // est::SessionOffsetState per jaw, as published
   for (;;) {
     timespec tick{0, 100'000'000};  // 100 ms: the loop's heartbeat period
     siginfo_t info{};
@@ -211,6 +235,7 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
         break;
     }
     if (supervised) superviseLink(link);
+    logSessionOffsetChange(s.status.read(), last_offset_state);
     const std::uint64_t wakeups = s.status.read().wakeups;
     if (watchdog && wakeups != last_wakeups) sd_notify(0, "WATCHDOG=1");  // only while the loop advances
     last_wakeups = wakeups;

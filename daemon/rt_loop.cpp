@@ -14,6 +14,7 @@
 #include <limits>
 
 #include "drivers/can_error.hpp"
+#include "estimators/session_offset.hpp"
 
 namespace gripforce::daemon {
 namespace {
@@ -229,6 +230,13 @@ void Loop::publish() noexcept {
   snap.wakeups = io_.wakeups;
   snap.syscalls = io_.syscalls + s.syscalls - socket_syscalls_at_start_;
   snap.clock_reads = io_.clock_reads;
+  if (const est::Estimator* est = engine_.estimator(); est != nullptr && est->sessionOffset() != nullptr) {
+    const est::SessionOffsetStatus& so = *est->sessionOffset();
+    for (std::size_t j = 0; j < est::kJaws; ++j) {
+      snap.session_offset_state[j] = static_cast<std::uint64_t>(so.state[j]);
+      snap.session_offset_nm[j] = so.offset_nm[j];
+    }
+  }
   parts_.status.publish(snap);
 }
 

@@ -12,6 +12,7 @@ add_library(gripforce_estimators STATIC
   gp_predictor.cpp
   gp_estimator.cpp
   gp_model_format.cpp
+  session_offset.cpp
 )
 target_include_directories(gripforce_estimators PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(gripforce_estimators PUBLIC Eigen3::Eigen gripforce_options)

@@ -54,19 +54,22 @@ inline constexpr std::uint8_t kClamped = 1u << 3;   ///< bounded by a filter or 
 inline constexpr std::uint8_t kDegraded = 1u << 4;  ///< no model, a drive not ready, or a failed step
 inline constexpr std::uint8_t kOverrun = 1u << 5;   ///< the previous cycle overran its deadline (the loop)
 inline constexpr std::uint8_t kInconsistent = 1u << 6;  ///< a motor sent two different frames for the cycle
+/// The session-offset calibration (estimators/session_offset.hpp) is running or failed: never valid.
+inline constexpr std::uint8_t kUncalibrated = 1u << 7;
 /// A bit and its name, as reports and CSV columns spell it.
 struct FlagName {
   std::uint8_t bit;
   const char* name;
 };
 /// Every bit above, in bit order.
-inline constexpr std::array<FlagName, 7> kNames{{{kValid, "valid"},
+inline constexpr std::array<FlagName, 8> kNames{{{kValid, "valid"},
                                                  {kStale, "stale"},
                                                  {kOutOfDistribution, "ood"},
                                                  {kClamped, "clamped"},
                                                  {kDegraded, "degraded"},
                                                  {kOverrun, "overrun"},
-                                                 {kInconsistent, "inconsistent"}}};
+                                                 {kInconsistent, "inconsistent"},
+                                                 {kUncalibrated, "uncalibrated"}}};
 }  // namespace est_flags
 
 /// One control cycle of motor feedback, in SI units, with motors indexed as in the protocol.
@@ -87,6 +90,8 @@ using CycleOutput = std::array<JawEstimate, kJaws>;
 /// Per-jaw est_flags bits.
 using JawFlags = std::array<std::uint8_t, kJaws>;
 
+struct SessionOffsetStatus;  // estimators/session_offset.hpp
+
 class Estimator {
  public:
   virtual ~Estimator() = default;
@@ -100,6 +105,11 @@ class Estimator {
   /// and never valid. Returns per jaw the flags the step raised (kDegraded if a filter failed and restarts at
   /// the next measurement). Real-time safe.
   [[nodiscard]] virtual JawFlags skip(double dt_s) noexcept = 0;
+  /// The session-offset calibration this estimator applies (a SessionOffsetEstimator), else nullptr.
+  [[nodiscard]] virtual const SessionOffsetStatus* sessionOffset() const noexcept { return nullptr; }
+  /// Hot reload: take over the previous estimator's session state (its finished calibration). Real-time
+  /// safe. Estimators without session state ignore it.
+  virtual void continueSession(const SessionOffsetStatus& /*previous*/) noexcept {}
 };
 
 }  // namespace gripforce::est

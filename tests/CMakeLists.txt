@@ -52,6 +52,7 @@ endfunction()
 
 # --- unit ---------------------------------------------------------------------------------------------------
 gripforce_unit_test(velocity_filter LIBS gripforce_estimators)
+gripforce_unit_test(session_offset LIBS gripforce_estimators)
 gripforce_unit_test(ukf LIBS gripforce_estimators)
 gripforce_unit_test(rk4 LIBS gripforce_estimators)
 gripforce_unit_test(dynamic_model LIBS gripforce_estimators)
@@ -170,6 +171,8 @@ set_tests_properties(rest_input_eval PROPERTIES LABELS eval TIMEOUT 180)
 # The σ of the true force, its calibration, eval's matching σ and the OOD flag's catch/false-flag rates
 add_test(NAME eval_sigma COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_sigma_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(eval_sigma PROPERTIES LABELS eval TIMEOUT 180)
+add_test(NAME eval_session_offset COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_session_offset_test.sh $<TARGET_FILE:gripforce>)
+set_tests_properties(eval_session_offset PROPERTIES LABELS eval TIMEOUT 180)
 add_test(NAME eval_identify COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_identify_test.sh $<TARGET_FILE:gripforce>)
 set_tests_properties(eval_identify PROPERTIES LABELS eval TIMEOUT 240)
 add_test(NAME eval_report_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_report_cli_test.sh $<TARGET_FILE:gripforce>)

@@ -14,7 +14,7 @@ gripforced=$2
 err=$("$gripforce" frobnicate 2>&1 >/dev/null)
 rc=$?
 [ "$rc" -eq 2 ] || bad "frobnicate: exit $rc, want 2"
-case $err in *"unknown command 'frobnicate'; commands: version, sim, import, train, predict, inspect, eval, retime, identify"*) ;;
+case $err in *"unknown command 'frobnicate'; commands: version, sim, import, train, predict, inspect, eval, retime, identify, offset"*) ;;
   *) bad "frobnicate: message: $err" ;;
 esac
 err=$("$gripforce" import frob x 2>&1 >/dev/null)

@@ -63,7 +63,7 @@ case $err in *"beyond the offline tools' clock"*) ;; *) bad "retime past the clo
 
 # A symbolic link at the output path: refused, the link and its target unchanged.
 echo precious >"$work/victim"
-for cmd in "sim --duration-s 0.1 -o" "retime $work/in.log -o" "identify $work/in.log -o" \
+for cmd in "sim --duration-s 0.1 -o" "retime $work/in.log -o" "identify $work/in.log -o" "offset $work/in.log -o" \
   "train $work/in.log --estimator gp2 --hyper paper --max-points 50 -q -o" \
   "eval $work/in.log -m $work/m.gpm --write-csv" "eval $work/in.log -m $work/m.gpm --write-forces"; do
   ln -sfn "$work/victim" "$work/link"

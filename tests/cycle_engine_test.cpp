@@ -9,6 +9,7 @@
 #include <random>
 #include <vector>
 
+#include "estimators/session_offset.hpp"
 #include "support/alloc_counter.hpp"
 
 using namespace gripforce;
@@ -262,6 +263,33 @@ TEST(CycleEngine, offeredEstimatorIsTakenOnlyBetweenCycles) {
   EXPECT_EQ(b.steps, 1);
   EXPECT_EQ(c.steps, 1);
   EXPECT_EQ(e.counters().model_swaps, 2u);
+}
+
+TEST(CycleEngine, aReloadedEstimatorContinuesTheSessionOffsetCalibration) {
+  est::SessionOffsetConfig so;
+  so.mode = est::SessionOffsetMode::kStartup;
+  so.window_s = 0.05;  // 50 cycles
+  auto wrapped = [&so] {
+    return est::SessionOffsetEstimator(std::make_unique<FakeEstimator>(), so, est::InstrumentMap{}, 1e-3);
+  };
+  est::SessionOffsetEstimator a = wrapped(), b = wrapped();
+  EstimatorExchange exchange;
+  exchange.setInitial(&a);
+  CycleEngine e(config(), &exchange);
+  e.setEstimator(exchange.inUse());
+  // The motors never move: the start-up fit fails, and both jaws stay uncalibrated, never valid.
+  std::uint8_t seq = 0;
+  for (int k = 0; k < 60; ++k, ++seq) ASSERT_EQ(feed(e, seq, kT0Ns + k * kMs), CycleEvent::kComplete);
+  ASSERT_EQ(a.sessionOffset()->state[0], est::SessionOffsetState::kFailed);
+  // A hot reload must not open a second window (the jaw may grip by now): the new estimator takes the state.
+  ASSERT_TRUE(exchange.offer(&b));
+  EXPECT_EQ(e.onTick(kT0Ns + 60 * kMs), CycleEvent::kNone);
+  ASSERT_EQ(e.estimator(), &b);
+  EXPECT_EQ(b.sessionOffset()->state, a.sessionOffset()->state);
+  ASSERT_EQ(feed(e, seq, kT0Ns + 61 * kMs), CycleEvent::kComplete);
+  const drv::ForceEstimate fe = decode(e.outbox().frames[0]);
+  EXPECT_TRUE(fe.flags & est::est_flags::kUncalibrated);
+  EXPECT_FALSE(fe.flags & est::est_flags::kValid);
 }
 
 TEST(CycleEngine, overrunSetsFlagBit5OnTheNextCycleOnly) {

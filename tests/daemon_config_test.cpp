@@ -36,6 +36,34 @@ TEST(DaemonConfig, shippedConfigParsesToTheDefaults) {
   EXPECT_EQ(c.recorder.max_total_mib, d.recorder.max_total_mib);
   EXPECT_EQ(c.protocol.motor_base_id, d.protocol.motor_base_id);
   EXPECT_EQ(c.protocol.torque_scale_nm, d.protocol.torque_scale_nm);
+  EXPECT_EQ(c.session_offset.mode, d.session_offset.mode);
+  gripforce::est::forEachSessionOffsetNumber(
+      c.session_offset, [&d](const char* key, const double& v, double, double) {
+        double want = 0.0;
+        gripforce::est::forEachSessionOffsetNumber(d.session_offset,
+                                                   [&](const char* k, const double& x, double, double) {
+                                                     if (std::string(k) == key) want = x;
+                                                   });
+        EXPECT_EQ(v, want) << key;
+      });
+  EXPECT_EQ(c.session_offset.min_cycles_per_direction, d.session_offset.min_cycles_per_direction);
+}
+
+TEST(DaemonConfig, sessionOffsetTableRoundTripsAndRejectsABadMode) {
+  gripforce::est::SessionOffsetConfig so;
+  so.mode = gripforce::est::SessionOffsetMode::kStartup;
+  so.reference_offset_nm = {0.0012345678901234567, -0.002};
+  so.window_s = 4.5;
+  const DaemonConfig c = parseDaemonConfig(sessionOffsetToml(so), "so.toml");
+  EXPECT_EQ(c.session_offset.mode, so.mode);
+  EXPECT_EQ(c.session_offset.reference_offset_nm, so.reference_offset_nm);
+  EXPECT_EQ(c.session_offset.window_s, 4.5);
+  const std::string bad =
+      configErrorOf([] { (void)parseDaemonConfig("[session_offset]\nmode = \"auto\"\n", "so.toml"); });
+  EXPECT_NE(bad.find("mode"), std::string::npos) << bad;
+  const std::string range =
+      configErrorOf([] { (void)parseDaemonConfig("[session_offset]\nmax_offset_nm = 1.0\n", "so.toml"); });
+  EXPECT_NE(range.find("max_offset_nm"), std::string::npos) << range;
 }
 
 TEST(DaemonConfig, emptyFileGivesDefaults) {

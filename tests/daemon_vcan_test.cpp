@@ -30,6 +30,7 @@
 #include "daemon/daemon_config.hpp"
 #include "daemon/estimator_factory.hpp"
 #include "drivers/candump_log.hpp"
+#include "estimators/session_offset.hpp"
 #include "support/temp_dir.hpp"
 #include "tools/evaluation.hpp"
 
@@ -102,14 +103,15 @@ void copyFile(const std::string& from, const std::string& to) {
 
 /// The test configuration; `realtime` and `recorder` are the keys of those sections (lines "key = value").
 std::string writeConfig(const std::string& model, const std::string& realtime = "priority = 0\n",
-                        const std::string& recorder = "", const std::string& name = "gripforced.toml") {
+                        const std::string& recorder = "", const std::string& name = "gripforced.toml",
+                        const std::string& tables = "") {
   const std::string path = tempDir() + "/" + name;
   std::ofstream out(path);
   out << "[can]\ninterface = \"vcan0\"\n[estimator]\nkind = \"gp2\"\nmodel_path = \"" << model << "\"\n"
       << "[loop]\ncontrol_period_us = " << kPeriodUs << "\n[realtime]\n"
       << realtime << "[statistics]\nsummary_rate_hz = 0\n[recorder]\ndirectory = \"" << tempDir()
       << "/recorder\"\n"
-      << recorder;
+      << recorder << tables;
   return path;
 }
 
@@ -216,12 +218,14 @@ std::string pacedLog() {
 }
 
 std::vector<cli::EstimateRow> offline(const std::vector<drv::CandumpRecord>& records,
-                                      const std::string& model) {
-  daemon::DaemonConfig c = testConfig();
+                                      const std::string& model, const daemon::DaemonConfig& c = testConfig(),
+                                      est::SessionOffsetStatus* session = nullptr) {
   std::string error;
   auto e = daemon::buildEstimator(c, model, error);
   EXPECT_TRUE(e) << error;
-  return cli::replayOffline(records, c, e.get());
+  auto rows = cli::replayOffline(records, c, e.get());
+  if (session != nullptr && e != nullptr && e->sessionOffset() != nullptr) *session = *e->sessionOffset();
+  return rows;
 }
 
 /// Every valid captured jaw output must equal the offline output of the same cycle and jaw, but for byte 7
@@ -391,6 +395,87 @@ TEST(Gripforced, faultyFramesNeverGiveAWrongValidForceAndCostOnlyTheirCycle) {
       EXPECT_EQ(l & ~drv::force_flags::kOverrun, flagsOf(o, k, j)) << "cycle " << k << " jaw " << j;
     }
   }
+}
+
+TEST(Gripforced, fixedSessionOffsetGivesTheOfflineEstimatorsForcesBitForBit) {
+  const std::string table =
+      "[session_offset]\nmode = \"fixed\"\ntorque_offset_left_nm = 0.004\n"
+      "torque_offset_right_nm = -0.003\n";
+  const std::string config = writeConfig(kData + "/gp2.gpm", "priority = 0\n", "", "fixed.toml", table);
+  const std::string log = pacedLog();
+  const auto records = drv::readCandumpLog(log);
+  const auto reference = offline(records, kData + "/gp2.gpm", daemon::loadDaemonConfig(config));
+  const auto plain = offline(records, kData + "/gp2.gpm");
+  std::string err;
+  const auto live = runDaemon(config, log, err);
+  const Comparison c = compare(live, reference);
+  EXPECT_EQ(c.unmatched, 0u);
+  EXPECT_GT(c.valid, live.size());  // most of both jaws' outputs
+  EXPECT_EQ(c.equal, c.valid) << "a valid force differs from the offline estimator with the same offset";
+  // The offset changed the forces (the comparison is not of two uncorrected runs).
+  std::size_t differ = 0;
+  for (std::size_t k = 0; k < reference.size() && k < plain.size(); ++k)
+    differ += reference[k].jaw[0].force_n != plain[k].jaw[0].force_n;
+  EXPECT_GT(differ, reference.size() / 2);
+  EXPECT_NE(err.find("session offset: left fixed, offset +0.00400 N·m; right fixed, offset -0.00300 N·m"),
+            std::string::npos)
+      << err;
+}
+
+TEST(Gripforced, startupSessionOffsetFlagsItsWindowThenLogsTheOffsetItFound) {
+  // A session that starts with the simulator's free-motion routine (4 s of its 5 s) and a 4 mN·m drive
+  // offset, paced to the test's control period: the window is those 4000 cycles. Pacing slows the motion by
+  // kPeriodUs / 1000 µs, so the speed thresholds are scaled with it.
+  const std::string raw = tempDir() + "/free_start.log", log = tempDir() + "/free_start_paced.log";
+  ASSERT_EQ(
+      std::system(
+          (kBin +
+           "/tools/gripforce sim --duration-s 5 --seed 5 --free-start-s 4 --torque-offset-nm 0.004 -o " +
+           raw + " >/dev/null && " + kBin + "/tools/gripforce retime " + raw + " --motor-only --period-us " +
+           std::to_string(kPeriodUs) + " -o " + log + " >/dev/null")
+              .c_str()),
+      0);
+  const double period_s = static_cast<double>(kPeriodUs) * 1e-6;
+  const double slow = 1e-3 / period_s;
+  const std::string table =
+      "[session_offset]\nmode = \"startup\"\nwindow_s = " + std::to_string(3999.5 * period_s) +
+      "\nmin_speed_rad_s = " + std::to_string(0.05 * slow) +
+      "\ncoulomb_speed_rad_s = " + std::to_string(0.02 * slow) + "\n";
+  const std::string config = writeConfig(kData + "/gp2.gpm", "priority = 0\n", "", "startup.toml", table);
+  const auto records = drv::readCandumpLog(log);
+  est::SessionOffsetStatus expected{};
+  const auto reference = offline(records, kData + "/gp2.gpm", daemon::loadDaemonConfig(config), &expected);
+  ASSERT_EQ(expected.state[0], est::SessionOffsetState::kCalibrated) << est::describe(expected);
+  ASSERT_EQ(expected.state[1], est::SessionOffsetState::kCalibrated) << est::describe(expected);
+  EXPECT_NEAR(expected.offset_nm[0], 0.004, 1e-3) << est::describe(expected);
+  std::string err;
+  const auto live = runDaemon(config, log, err);
+  ASSERT_FALSE(live.empty());
+  const std::size_t window_cycles = 4000;
+  std::size_t flagged = 0, valid_after = 0, flagged_after = 0;
+  for (std::size_t k = 0; k < live.size(); ++k) {
+    for (const auto& jaw : live[k].jaw) {
+      const bool uncalibrated = (jaw.flags & drv::force_flags::kUncalibrated) != 0;
+      if (k + 1 < window_cycles) {
+        flagged += uncalibrated;
+        EXPECT_FALSE(jaw.flags & drv::force_flags::kValid) << "cycle " << k << " of the window is valid";
+      } else if (k > window_cycles + 5) {
+        valid_after += (jaw.flags & drv::force_flags::kValid) != 0;
+        flagged_after +=
+            uncalibrated && expected.state[&jaw - live[k].jaw.data()] == est::SessionOffsetState::kCalibrated;
+      }
+    }
+  }
+  EXPECT_EQ(flagged, 2 * (window_cycles - 1)) << "every output of the window carries bit 7";
+  EXPECT_EQ(flagged_after, 0u);
+  EXPECT_GT(valid_after, live.size() - window_cycles);  // most of both jaws' outputs after the window
+  EXPECT_NE(err.find("session offset: left calibrating"), std::string::npos) << err;
+  // The δ the daemon logs is the offline replay's (frames a busy guest drops in the window move it a little).
+  const auto at = err.find("session offset: left calibrated, offset ");
+  ASSERT_NE(at, std::string::npos) << err;
+  const double live_nm =
+      std::atof(err.c_str() + at + std::strlen("session offset: left calibrated, offset "));
+  EXPECT_NEAR(live_nm, expected.offset_nm[0], 2e-4) << err;
 }
 
 TEST(Gripforced, badModelOnSighupKeepsTheOldModelRunning) {

@@ -38,7 +38,7 @@ cycles = int(sys.argv[3])
 assert s['cycles'] == cycles, s['cycles']
 assert len(s['logs']) == 1 and len(s['logs'][0]['sha256']) == 64 and s['logs'][0]['cycles'] == cycles and 'eval' in s['command'] and '--out' in s['command']
 assert s['capture'] is None
-assert s['flags'] == ['valid', 'stale', 'ood', 'clamped', 'degraded', 'overrun', 'inconsistent'], s['flags']
+assert s['flags'] == ['valid', 'stale', 'ood', 'clamped', 'degraded', 'overrun', 'inconsistent', 'uncalibrated'], s['flags']
 labels = [e['label'] for e in s['estimators']]
 assert labels == ['gp2', 'gp3', 'gp2ukf', 'gp3ukf', 'dynamic_ukf'], labels
 assert s['estimators'][0]['model']['sha256'] == model_sha
@@ -131,7 +131,7 @@ import csv, json, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 assert len(rows) == 4000, len(rows)
 cols = [c[len('gp2_'):] for c in rows[0] if c.startswith('gp2_') and not c.startswith('gp2_capture')]
-assert len(cols) == 18, cols
+assert len(cols) == 20, cols
 for r in rows:
     k = int(r['cycle'])
     for c in cols:

@@ -315,6 +315,45 @@ TEST(Simulator, noWristHoldsTheWristStill) {
   }
 }
 
+TEST(Simulator, freeStartIsTheSameOpenSweepForEverySeedThenGrasps) {
+  sim::SimConfig c1 = config(sim::Scenario::kGrip, 12.0), c2 = c1;
+  c1.free_start_s = c2.free_start_s = 4.0;
+  c2.seed = c1.seed + 7;
+  const auto a = sim::simulate(c1);
+  const auto b = sim::simulate(c2);
+  double peak_after = 0.0, jaw_min = 10.0, jaw_max = -10.0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (a[i].time_s < 4.0) {
+      ASSERT_EQ(a[i].true_force_n[0], 0.0) << a[i].time_s;  // clear of the tube
+      ASSERT_EQ(a[i].true_force_n[1], 0.0) << a[i].time_s;
+      ASSERT_EQ(a[i].reference_rad, b[i].reference_rad) << "the routine depends on no seed";
+      ASSERT_EQ(a[i].reference_rad[sim::kWrist], 0.0);
+      jaw_min = std::min(jaw_min, a[i].reference_rad[sim::kJawLeft]);
+      jaw_max = std::max(jaw_max, a[i].reference_rad[sim::kJawLeft]);
+    } else {
+      peak_after = std::max(peak_after, a[i].true_force_n[0]);
+    }
+  }
+  EXPECT_NEAR(jaw_min, 0.8, 0.05);  // both ways between the two open poses
+  EXPECT_NEAR(jaw_max, 1.2, 0.05);
+  EXPECT_GT(peak_after, 0.2) << "grasps follow the routine";
+}
+
+TEST(Simulator, torqueOffsetShiftsOnlyTheReportedTorque) {
+  const sim::SimConfig nominal = config(sim::Scenario::kGrip, 3.0);
+  sim::SimConfig shifted = nominal;
+  shifted.measurement.torque_offset_nm = 0.004;
+  const auto a = sim::simulate(nominal);
+  const auto b = sim::simulate(shifted);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i].applied_torque_nm, b[i].applied_torque_nm) << "the physics is unchanged";
+    ASSERT_EQ(a[i].true_force_n, b[i].true_force_n);
+    for (std::size_t j = 0; j < sim::kJoints; ++j)
+      ASSERT_NEAR(b[i].measured_torque_nm[j] - a[i].measured_torque_nm[j], 0.004, 1e-12);
+  }
+}
+
 TEST(Simulator, frictionAndTubeOverridesChangeThePhysicsNotThePlanOrTheNoise) {
   const sim::SimConfig nominal = config(sim::Scenario::kGrip, 8.0);
   sim::SimConfig changed = nominal;
@@ -372,5 +411,11 @@ TEST(Simulator, rejectsOutOfRangeConfiguration) {
   c = {};
   c.substeps = 0;
   EXPECT_NE(sim::validateSimConfig(c).find("substeps"), std::string::npos);
+  c = {};
+  c.free_start_s = c.duration_s + 1.0;
+  EXPECT_NE(sim::validateSimConfig(c).find("free_start_s"), std::string::npos);
+  c = {};
+  c.measurement.torque_offset_nm = 0.2;
+  EXPECT_NE(sim::validateSimConfig(c).find("torque_offset_nm"), std::string::npos);
   EXPECT_TRUE(sim::validateSimConfig(sim::SimConfig{}).empty());
 }

@@ -39,6 +39,7 @@ add_executable(gripforce
   cmd_eval.cpp
   cmd_retime.cpp
   cmd_identify.cpp
+  cmd_offset.cpp
 )
 target_link_libraries(gripforce PRIVATE gripforce_cli gripforce_sim gripforce_version CLI11::CLI11 fmt::fmt
                                         gripforce_options)

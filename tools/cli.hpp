@@ -29,5 +29,6 @@ void addInspectCommand(CLI::App& app);
 void addEvalCommand(CLI::App& app);
 void addRetimeCommand(CLI::App& app);
 void addIdentifyCommand(CLI::App& app);
+void addOffsetCommand(CLI::App& app);
 
 }  // namespace gripforce::cli

@@ -18,6 +18,7 @@
 #include "drivers/config_toml.hpp"
 #include "drivers/output_file.hpp"
 #include "estimators/gp_model.hpp"
+#include "estimators/session_offset.hpp"
 #include "tools/cli.hpp"
 #include "tools/eval_report.hpp"
 #include "tools/evaluation.hpp"
@@ -336,6 +337,9 @@ int runEval(const EvalOptions& o) {
                      est::toString(plan[s].kind), rows.back().size(),
                      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
       }
+      if (const est::SessionOffsetStatus* so = estimators[s]->sessionOffset(); so != nullptr)
+        std::fprintf(stderr, "eval: [%zu/%zu] %s: session offset %s\n", s + 1, plan.size(),
+                     est::toString(plan[s].kind), est::describe(*so).c_str());
       if (rows.back().empty()) {
         std::fprintf(stderr, "eval: %s has no motor cycles (IDs 0x%X..0x%X): nothing to estimate\n",
                      in.path.c_str(), config.protocol.motor_base_id,

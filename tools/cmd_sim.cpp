@@ -30,6 +30,8 @@ struct SimOptions {
   int substeps = sim::SimConfig{}.substeps;
   double torque_noise_sd_nm = sim::MeasurementParams{}.torque_noise_sd_nm;
   double force_noise_sd_n = sim::MeasurementParams{}.force_noise_sd_n;
+  double torque_offset_nm = 0.0;
+  double free_start_s = 0.0;
 };
 
 void runSim(const SimOptions& o) {
@@ -44,6 +46,8 @@ void runSim(const SimOptions& o) {
   config.substeps = o.substeps;
   config.measurement.torque_noise_sd_nm = o.torque_noise_sd_nm;
   config.measurement.force_noise_sd_n = o.force_noise_sd_n;
+  config.measurement.torque_offset_nm = o.torque_offset_nm;
+  config.free_start_s = o.free_start_s;
   const std::string invalid = sim::validateSimConfig(config);
   if (!invalid.empty()) {
     std::fprintf(stderr, "gripforce sim: %s\n", invalid.c_str());
@@ -129,6 +133,15 @@ void addSimCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--force-noise-n", opts->force_noise_sd_n, "Jaw force sensor noise, 1 sigma [N]")
       ->check(CLI::Range(0.0, 5.0))
+      ->capture_default_str();
+  cmd->add_option("--torque-offset-nm", opts->torque_offset_nm,
+                  "Offset added to every reported drive torque: a session offset [N*m]")
+      ->check(CLI::Range(-0.1, 0.1))
+      ->capture_default_str();
+  cmd->add_option("--free-start-s", opts->free_start_s,
+                  "Grip scenario: the jaws first move open, clear of the tube, for this long (a free-motion "
+                  "calibration window) [s]")
+      ->check(CLI::Range(0.0, 1e6))
       ->capture_default_str();
   cmd->callback([opts] { runSim(*opts); });
 }

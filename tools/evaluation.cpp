@@ -48,6 +48,9 @@ class InputRecorder final : public est::Estimator {
     inner_.step(in, out);
   }
   [[nodiscard]] est::JawFlags skip(double dt_s) noexcept override { return inner_.skip(dt_s); }
+  [[nodiscard]] const est::SessionOffsetStatus* sessionOffset() const noexcept override {
+    return inner_.sessionOffset();
+  }
   /// The input since the previous take(), then forgets it.
   CycleInputRow take() {
     const CycleInputRow r = last_;

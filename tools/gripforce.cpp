@@ -73,6 +73,7 @@ int run(int argc, char** argv) {
   gripforce::cli::addEvalCommand(app);
   gripforce::cli::addRetimeCommand(app);
   gripforce::cli::addIdentifyCommand(app);
+  gripforce::cli::addOffsetCommand(app);
   app.set_version_flag("--version", std::string("gripforce ") + gripforce::kVersion + " (commit " +
                                         gripforce::kGitCommit + ")");
   if (const std::string problem = commandProblem(app, argc, argv); !problem.empty()) {

@@ -119,6 +119,10 @@ std::string validateSimConfig(const SimConfig& c) {
   if (!(m.encoder_counts_per_rev >= 1.0))
     return bad("encoder_counts_per_rev", m.encoder_counts_per_rev, ">= 1");
   if (!(m.torque_noise_sd_nm >= 0.0)) return bad("torque_noise_sd_nm", m.torque_noise_sd_nm, ">= 0");
+  if (!(std::abs(m.torque_offset_nm) <= 0.1))
+    return bad("torque_offset_nm", m.torque_offset_nm, "|x| <= 0.1");
+  if (!(c.free_start_s >= 0.0 && c.free_start_s <= c.duration_s))
+    return bad("free_start_s", c.free_start_s, "0 <= x <= duration_s");
   if (!(m.force_noise_sd_n >= 0.0)) return bad("force_noise_sd_n", m.force_noise_sd_n, ">= 0");
   if (!(m.force_spike_probability >= 0.0 && m.force_spike_probability <= 1.0))
     return bad("force_spike_probability", m.force_spike_probability, "0..1");
@@ -158,6 +162,7 @@ struct Simulator::Impl {
   Move<1> wrist;
   Move<1> roll;
   bool jaws_closing_next = true;  ///< the next jaw move closes (squeeze / near-close)
+  bool engage_high_next = true;   ///< free start: the next sweep goes to the wider pose
 
   struct Pid {
     double kp = 0, kd = 0, ki = 0;  ///< [N·m/rad], [N·m·s/rad], [N·m/(rad·s)]
@@ -231,6 +236,16 @@ struct Simulator::Impl {
     double hold = 0.0;
     const bool grip = params.tube.present;
     const double d_sum = config.gripper.tube.contact_left_m + config.gripper.tube.contact_right_m;
+    if (grip && t < config.free_start_s) {
+      // Engagement routine, the same in every session and seed (a calibration compares two sessions'
+      // windows): both jaws sweep between two open poses clear of the tube (gap ≥ 1.2 D at 0.8 rad) at 80 %
+      // of the speed limit; the grasps follow it.
+      const double h = engage_high_next ? std::min(1.2, jmax) : 0.8;
+      engage_high_next = !engage_high_next;
+      jaws.start(t, {h, h}, 0.8 * lim.jaw_speed_rad_s * lim.speed_margin, 0.1);
+      jaws_closing_next = true;
+      return;
+    }
     if (grip) {
       const double yaw = jaws_closing_next ? 0.5 * (jaws.to[0] - jaws.to[1]) : rng_jaws.uniform(-0.3, 0.3);
       if (jaws_closing_next) {
@@ -279,9 +294,11 @@ struct Simulator::Impl {
   void references(double t, std::array<double, kJoints>& ref, std::array<double, kJoints>& ref_rate) {
     const MotionLimits& lim = config.limits;
     if (t >= jaws.hold_until_s) planJaws(t);
-    if (config.wrist_motion && t >= wrist.hold_until_s)
+    // The engagement routine moves the jaws alone (wrist and roll hold their start poses).
+    const bool engaging = t < config.free_start_s;
+    if (config.wrist_motion && !engaging && t >= wrist.hold_until_s)
       planAxis(wrist, rng_wrist, t, lim.wrist_limit_rad, lim.wrist_speed_rad_s, lim.margin, lim.speed_margin);
-    if (t >= roll.hold_until_s)
+    if (!engaging && t >= roll.hold_until_s)
       planAxis(roll, rng_roll, t, lim.roll_limit_rad, lim.roll_speed_rad_s, lim.margin, lim.speed_margin);
     std::array<double, 2> jp{}, jv{};
     std::array<double, 1> p1{}, v1{};
@@ -311,7 +328,7 @@ struct Simulator::Impl {
       out.link_velocity_rad_s[j] = linkVel(x, j);
       out.applied_torque_nm[j] = tau[j];
       out.measured_position_rad[j] = quantise(motorPos(x, j));
-      out.measured_torque_nm[j] = tau[j] + m.torque_noise_sd_nm * rng_torque.normal();
+      out.measured_torque_nm[j] = tau[j] + m.torque_offset_nm + m.torque_noise_sd_nm * rng_torque.normal();
     }
     out.contact_force_n = o.contact_force_n;
     for (std::size_t s = 0; s < 2; ++s) {

@@ -46,6 +46,8 @@ struct MotionLimits {
 struct MeasurementParams {
   double encoder_counts_per_rev = 65536.0;  ///< motor encoder resolution at the capstan [counts/rev]
   double torque_noise_sd_nm = 1.5e-3;       ///< current-sensing noise on the reported torque, 1 σ [N·m]
+  double torque_offset_nm = 0.0;            ///< current-sensing offset added to every reported torque, the
+                                            ///< session offset of docs/estimators.md [N·m]
   double force_noise_sd_n = 0.05;           ///< jaw force sensor noise, 1 σ [N] (ICRA 2016 Table I)
   double force_spike_probability = 1e-3;    ///< chance per sample and jaw of a spike [-]
   double force_spike_min_n = 0.15;          ///< spike magnitude range [N] (Table I: max error 0.51–0.60 N)
@@ -72,6 +74,8 @@ struct SimConfig {
   double tube_stiffness_scale = 1.0;  ///< multiplies the tube's k (the planner still assumes nominal) [-]
   double lubrication = 1.0;           ///< >1: instrument Coulomb ÷ x, viscous × x (GripperParams) [-]
   bool wrist_motion = true;           ///< false: the wrist reference stays at 0 rad
+  double free_start_s = 0.0;          ///< grip: the jaws first move open, clear of the tube, this long
+                                      ///< (an engagement routine: the free-motion calibration window) [s]
   GripperParams gripper = GripperParams::nominal();  ///< before the scale factors above are applied
   MotionLimits limits{};
   MeasurementParams measurement{};
