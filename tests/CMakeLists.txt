@@ -105,7 +105,8 @@ set_tests_properties(gripforced_links_no_training no_training_check_detects_the_
 # --- vcan -----------------------------------------------------------------------------------------------------
 # The harness's QEMU path, whatever this host's default path is (docs/testing.md).
 add_test(NAME with_vcan_qemu COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/with_vcan_test.sh ${CMAKE_SOURCE_DIR})
-set_tests_properties(with_vcan_qemu PROPERTIES LABELS vcan RESOURCE_LOCK vcan TIMEOUT 300)
+# PROCESSORS 2: a TCG guest starved by parallel tests once ran past its timeout (18 s alone).
+set_tests_properties(with_vcan_qemu PROPERTIES LABELS vcan RESOURCE_LOCK vcan TIMEOUT 300 PROCESSORS 2)
 gripforce_vcan_test(vcan_smoke LIBS gripforce_drivers)
 gripforce_vcan_test(socketcan_vcan LIBS gripforce_drivers)
 gripforce_vcan_test(log_replay LIBS gripforce_sim)

@@ -114,6 +114,9 @@ refused "no model of a kind" "needs a gp3 model" "$work/test.log" --estimator gp
 "$gripforce" retime "$work/test.log" --motor-only --period-us 1000 -o "$work/motor_only.log" >/dev/null
 refused "no truth" "has no force-sensor frames (ID 0x300) and no truth CSV" "$work/motor_only.log" \
   --estimator gp2,dynamic_ukf -m "$work/gp2.gpm" --out "$work/x"
+printf '[loop]\ncontrol_period_us = 8000\n' >"$work/paced.toml"   # the quickstart's daemon config once
+refused "a config at another rate than the log" "its median cycle period is 1 ms but \\[loop\\] control_period_us = 8000" \
+  "$work/test.log" --estimator gp3 -m "$work/gp3.gpm" -c "$work/paced.toml" --out "$work/x"
 [ ! -e "$work/x" ] || { echo "FAIL: a refused run left $work/x"; fail=1; }
 
 # --forces in the report: a capture starting 1000 cycles late, on another clock, is a column set of its own

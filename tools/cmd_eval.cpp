@@ -2,6 +2,7 @@
 // gripforce eval: accuracy of an estimator on a recording (the seed's Table II), either run offline through
 // the daemon's own cycle code, or read from the force frames gripforced wrote into a capture.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <limits>
@@ -22,6 +23,8 @@
 #include "tools/cli.hpp"
 #include "tools/eval_report.hpp"
 #include "tools/evaluation.hpp"
+#include "tools/gp_dataset.hpp"
+#include "tools/log_cycles.hpp"
 #include "tools/model_writer.hpp"
 #include "tools/sha256.hpp"
 
@@ -237,6 +240,20 @@ int runEval(const EvalOptions& o) {
     LogInput in;
     in.path = path;
     in.records = drv::readCandumpLog(path);
+    // The replay steps the estimators by [loop] control_period_us per cycle: a log recorded at another rate
+    // would feed the velocity filter and the UKFs a wrong time step (GP2 alone would not show it).
+    const double period_s = static_cast<double>(config.loop.control_period_us) * 1e-6;
+    const double log_period_s = pairCycles(in.records, config.protocol).medianCyclePeriod_s();
+    if (log_period_s > 0.0 && std::abs(log_period_s - period_s) > kMaxCyclePeriodMismatch * period_s) {
+      std::fprintf(
+          stderr,
+          "eval: %s: its median cycle period is %.4g ms but [loop] control_period_us = %lld (%.4g ms)%s: "
+          "the estimators would integrate a wrong time step; eval a log at the configured rate "
+          "(gripforce retime) or give a -c whose control_period_us is the log's\n",
+          path.c_str(), log_period_s * 1e3, static_cast<long long>(config.loop.control_period_us),
+          period_s * 1e3, o.config.empty() ? " (the default)" : (" in " + o.config).c_str());
+      return kExitBadInput;
+    }
     if (const int rc = readLogTruth(o, config, in); rc != 0) return rc;
     logs.push_back(std::move(in));
   }
