@@ -20,6 +20,10 @@
 namespace gripforce::est {
 
 [[nodiscard]] const char* toString(RestInput r);  ///< "none", "torque", "play"
+/// An input's name with its unit, as reports and `gripforce inspect` print it ("q_m_rad", "tau_nm",
+/// "qdot_m_rad_s", "q_wrist_rad", "rest_torque_nm", "rest_play_rad"; "q_m_minus_c_q_wrist_rad" with coupling
+/// compensation).
+[[nodiscard]] const char* inputName(GpInput input, bool coupling_compensation);
 /// "torque" / "play" → out; false on anything else ("none" too: no rest input is not a kind to choose).
 [[nodiscard]] bool parseRestInput(const std::string& name, RestInput& out);
 
@@ -117,6 +121,7 @@ class GpFeatureBuilder {
 
  private:
   GpFeatureConfig config_;
+  GpInputLayout layout_;  ///< config_.layout(), computed once
   std::array<VelocityFilter, kJaws> velocity_;
   std::array<RestInputOperator, kJaws> rest_;
 };

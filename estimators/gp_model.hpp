@@ -49,6 +49,24 @@ enum class RestInput : std::uint8_t {
 inline constexpr double kGpDefaultRestTravelTorqueRad = 0.05;
 inline constexpr double kGpDefaultRestPlayRad = 0.05;
 
+/// What one entry of a GP input vector is.
+enum class GpInput : std::uint8_t {
+  kPosition,    ///< q_m, or q_m − c·q_wrist with coupling compensation [rad]
+  kTorque,      ///< Γ, the jaw motor torque [N·m]
+  kVelocity,    ///< q̇_m from the VelocityFilter (GP3) [rad/s]
+  kWrist,       ///< q_wrist, the wrist motor position [rad]
+  kRestTorque,  ///< RestInput::kTravelTorque [N·m]
+  kRestPlay,    ///< RestInput::kPlay [rad]
+};
+/// Most inputs a feature config can ask for (GP3 + wrist + rest; more than kGpMaxDims, which refuses it).
+inline constexpr std::size_t kGpMaxLayoutInputs = 5;
+/// The inputs of a feature config in vector order: GpFeatureConfig::layout(), the one definition of the
+/// order that the feature builder fills, the GP-UKF perturbs and `gripforce inspect` names.
+struct GpInputLayout {
+  std::array<GpInput, kGpMaxLayoutInputs> input{};
+  std::size_t dims = 0;
+};
+
 /// How the GP inputs are built from a cycle (shared by training and run time: estimators/gp_features.hpp).
 struct GpFeatureConfig {
   EstimatorKind kind = EstimatorKind::kGp2;      ///< kGp2: (q, Γ); kGp3: (q, Γ, q̇)
@@ -60,10 +78,18 @@ struct GpFeatureConfig {
   InstrumentMap instrument{};                    ///< the motor map trained with (must match [protocol])
   VelocityFilterConfig velocity{};               ///< GP3's q̇_m filter (same in training and at run time)
 
-  [[nodiscard]] std::size_t dims() const {
-    return (kind == EstimatorKind::kGp3 ? 3u : 2u) + (wrist_input ? 1u : 0u) +
-           (rest_input != RestInput::kNone ? 1u : 0u);
+  /// (q, Γ), then q̇ (GP3), then q_wrist (wrist_input), then the rest input (last).
+  [[nodiscard]] GpInputLayout layout() const noexcept {
+    GpInputLayout l;
+    l.input[l.dims++] = GpInput::kPosition;
+    l.input[l.dims++] = GpInput::kTorque;
+    if (kind == EstimatorKind::kGp3) l.input[l.dims++] = GpInput::kVelocity;
+    if (wrist_input) l.input[l.dims++] = GpInput::kWrist;
+    if (rest_input != RestInput::kNone)
+      l.input[l.dims++] = rest_input == RestInput::kPlay ? GpInput::kRestPlay : GpInput::kRestTorque;
+    return l;
   }
+  [[nodiscard]] std::size_t dims() const { return layout().dims; }
   /// dims() fits kGpMaxDims (GP3 + wrist input + rest input does not).
   [[nodiscard]] bool fitsMaxDims() const { return dims() <= kGpMaxDims; }
 };

@@ -48,17 +48,27 @@ bool GpUkf::load(const GpModel& model, GpVarianceMode mode, const GpUkfConfig& c
     return false;
   }
   config_ = config;
-  // Each input's σ by what it is, in the order gp_features.hpp builds them.
-  const GpFeatureConfig& f = model.features;
-  std::size_t d = 0;
+  // Each input's σ by what it is (the model's input layout).
+  const GpInputLayout layout = model.features.layout();
   input_sd_ = {};
-  input_sd_[d++] = config.input_sd[0];
-  input_sd_[d++] = config.input_sd[1];
-  if (f.kind == EstimatorKind::kGp3) input_sd_[d++] = config.input_sd[2];
-  if (f.wrist_input) input_sd_[d++] = config.input_sd[3];
-  // The play is 1-Lipschitz in q_m: the position's σ. The travel torque averages Γ: the torque's σ.
-  if (f.rest_input != RestInput::kNone && d < kGpMaxDims)
-    input_sd_[d++] = config.input_sd[f.rest_input == RestInput::kPlay ? 0 : 1];
+  for (std::size_t d = 0; d < dims_; ++d) {
+    switch (layout.input[d]) {
+      case GpInput::kPosition:
+      case GpInput::kRestPlay:  // the play is 1-Lipschitz in q_m: the position's σ
+        input_sd_[d] = config.input_sd[0];
+        break;
+      case GpInput::kTorque:
+      case GpInput::kRestTorque:  // the travel torque averages Γ: the torque's σ
+        input_sd_[d] = config.input_sd[1];
+        break;
+      case GpInput::kVelocity:
+        input_sd_[d] = config.input_sd[2];
+        break;
+      case GpInput::kWrist:
+        input_sd_[d] = config.input_sd[3];
+        break;
+    }
+  }
   builder_ = GpFeatureBuilder(model.features);
   kind_ = k == EstimatorKind::kGp2 ? EstimatorKind::kGp2Ukf : EstimatorKind::kGp3Ukf;
   loaded_ = true;

@@ -95,11 +95,11 @@ TEST(TrainGpModel, poolsLogsSubsetsReportsAndRecordsProvenanceDeterministically)
   EXPECT_NE(t.report[0].find("; 60 samples"), std::string::npos) << t.report[0];
   EXPECT_EQ(t.report[2],
             "train: pooled 100 samples from 2 logs (10000 labelled cycles, decimation 100 per log)");
-  EXPECT_EQ(
-      t.report[3].rfind("train: gp2, 2 inputs (q_m, tau; q_m - c*q_wrist), decimation 100, hyperparameters "
-                        "paper",
-                        0),
-      0u)
+  EXPECT_EQ(t.report[3].rfind(
+                "train: gp2, 2 inputs (q_m_minus_c_q_wrist_rad, tau_nm), decimation 100, hyperparameters "
+                "paper",
+                0),
+            0u)
       << t.report[3];
   EXPECT_EQ(t.report[4].rfind("  left  N=40  l=(1.2, 1.2)  sigma_f=0.3  sigma_n=0.6", 0), 0u) << t.report[4];
   EXPECT_EQ(t.report[5].rfind("        sigma of the true force: kappa=", 0), 0u) << t.report[5];

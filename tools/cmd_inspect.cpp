@@ -21,13 +21,7 @@ struct InspectOptions {
 };
 
 std::string inputName(const est::GpFeatureConfig& f, std::size_t k) {
-  const bool gp3 = f.kind == est::EstimatorKind::kGp3;
-  if (k == 0) return f.coupling_compensation ? "q_m_minus_c_q_wrist_rad" : "q_m_rad";
-  if (k == 1) return "tau_nm";
-  if (k == 2 && gp3) return "qdot_m_rad_s";
-  if (f.rest_input != est::RestInput::kNone && k + 1 == f.dims())
-    return f.rest_input == est::RestInput::kPlay ? "rest_play_rad" : "rest_torque_nm";
-  return "q_wrist_rad";
+  return est::inputName(f.layout().input[k], f.coupling_compensation);
 }
 
 /// Length of the well-formed UTF-8 sequence at s[i] (1..4), or 0 if the bytes there are not one (a stray

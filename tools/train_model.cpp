@@ -228,17 +228,16 @@ std::vector<std::string> modelReport(const TrainingInput& in, const TrainModelOp
                                      const std::array<std::vector<std::size_t>, est::kJaws>& selected_per_log,
                                      const std::array<est::GpCalibration, est::kJaws>& calibration) {
   const est::GpFeatureConfig& f = model.features;
-  const bool gp3 = f.kind == est::EstimatorKind::kGp3;
   std::vector<std::string> lines;
-  const std::string rest =
-      f.rest_input == est::RestInput::kNone ? ""
-      : f.rest_input == est::RestInput::kPlay
-          ? format(", rest_play (S=%.4g rad)", f.rest_travel_rad)
-          : format(", rest_torque (tau over the last L=%.4g rad of travel)", f.rest_travel_rad);
-  lines.push_back(format("train: %s, %zu inputs (%s%s%s%s), decimation %zu, hyperparameters %s",
-                         kindName(f.kind), f.dims(), gp3 ? "q_m, tau, qdot_m" : "q_m, tau",
-                         f.wrist_input ? ", q_wrist" : "", rest.c_str(),
-                         f.coupling_compensation ? "; q_m - c*q_wrist" : "", decimate, hyperName(o.hyper)));
+  const est::GpInputLayout layout = f.layout();
+  std::string inputs;
+  for (std::size_t k = 0; k < layout.dims; ++k)
+    inputs += format("%s%s", k ? ", " : "", est::inputName(layout.input[k], f.coupling_compensation));
+  if (f.rest_input == est::RestInput::kPlay) inputs += format(" (S=%.4g rad)", f.rest_travel_rad);
+  if (f.rest_input == est::RestInput::kTravelTorque)
+    inputs += format(" (tau over the last L=%.4g rad of travel)", f.rest_travel_rad);
+  lines.push_back(format("train: %s, %zu inputs (%s), decimation %zu, hyperparameters %s", kindName(f.kind),
+                         f.dims(), inputs.c_str(), decimate, hyperName(o.hyper)));
   for (std::size_t j = 0; j < est::kJaws; ++j) {
     const est::GpJawModel& m = model.jaws[j];
     std::string line = format("  %-5s N=%zu  l=(", kJawName[j], m.size());
