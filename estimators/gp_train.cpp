@@ -273,15 +273,12 @@ double blockedCvRmseN(const GpJawModel& jaw, std::size_t folds) {
   return blockedCv(xs, ys, jaw.hyper, folds).rmse * jaw.norm.output_scale_n;
 }
 
-namespace {
-/// Nearest-rank q-quantile of v (sorted in place); v non-empty.
-double quantileOf(std::vector<double>& v, double q) {
+double nearestRankQuantile(std::vector<double>& v, double q) {
   std::sort(v.begin(), v.end());
   const double rank = std::ceil(q * static_cast<double>(v.size()));
   const auto i = static_cast<std::size_t>(std::clamp(rank, 1.0, static_cast<double>(v.size())));
   return v[i - 1];
 }
-}  // namespace
 
 GpCalibration calibrateJaw(GpJawModel& jaw, const GpTrainConfig& config) {
   GpCalibration cal;
@@ -321,7 +318,7 @@ GpCalibration calibrateJaw(GpJawModel& jaw, const GpTrainConfig& config) {
     }
     // 1e-9 above the quantile point's own κ, so rounding in κ² cannot leave that point just outside.
     const double kappa =
-        std::sqrt(quantileOf(k2, std::clamp(config.sigma_coverage, 0.0, 1.0))) * (1.0 + 1e-9);
+        std::sqrt(nearestRankQuantile(k2, std::clamp(config.sigma_coverage, 0.0, 1.0))) * (1.0 + 1e-9);
     jaw.sigma_scale = std::clamp(kappa, kMinSigmaScale, kMaxSigmaScale);
   }
   cal.sigma_scale = jaw.sigma_scale;
@@ -330,7 +327,7 @@ GpCalibration calibrateJaw(GpJawModel& jaw, const GpTrainConfig& config) {
     std::vector<double> latent_sd;
     latent_sd.reserve(pts.size());
     for (const GpCvPoint& p : pts) latent_sd.push_back(std::sqrt(p.latent_var));
-    const double q = quantileOf(latent_sd, std::max(config.ood_cv_quantile, 0.0));
+    const double q = nearestRankQuantile(latent_sd, std::max(config.ood_cv_quantile, 0.0));
     jaw.ood_latent_sd_n = std::min(q, 0.999 * sf) * sy;
   }
   cal.ood_latent_sd_n = jaw.ood_latent_sd_n;

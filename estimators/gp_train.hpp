@@ -134,6 +134,10 @@ struct GpCalibration {
 /// held-out latent σ: an input whose latent σ exceeds what held-out stretches of its own training recording
 /// showed is unlike all of them. Sets jaw.sigma_scale, jaw.sensor_noise_sd_n and jaw.ood_latent_sd_n.
 GpCalibration calibrateJaw(GpJawModel& jaw, const GpTrainConfig& config);
+
+/// The nearest-rank q-quantile of v (sorts v): the smallest value with at least a fraction q of the values at
+/// or below it; v[0] for q <= 0. The one quantile rule of κ, the OOD threshold and eval's p99. v not empty.
+[[nodiscard]] double nearestRankQuantile(std::vector<double>& v, double q);
 /// κ never goes below this: a tenth of the GP's own σ is the least a model may claim from its CV.
 inline constexpr double kMinSigmaScale = 0.1;
 inline constexpr double kMaxSigmaScale = 100.0;

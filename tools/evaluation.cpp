@@ -15,6 +15,7 @@
 
 #include "daemon/cycle_engine.hpp"
 #include "drivers/output_file.hpp"
+#include "estimators/gp_train.hpp"
 
 namespace gripforce::cli {
 namespace {
@@ -278,10 +279,7 @@ AbsStats absStats(std::vector<double>& v) {
   a.mean = sum / n;
   a.rms = std::sqrt(sum2 / n);
   a.sd = std::sqrt(std::max(0.0, sum2 / n - a.mean * a.mean));
-  std::sort(v.begin(), v.end());
-  // 99th percentile: the value below which 99 % of the values lie (nearest rank).
-  const auto rank = static_cast<std::size_t>(std::ceil(0.99 * n));
-  a.p99 = v[std::min(v.size(), std::max<std::size_t>(rank, 1)) - 1];
+  a.p99 = est::nearestRankQuantile(v, 0.99);  // sorts v
   a.max = v.back();
   return a;
 }
