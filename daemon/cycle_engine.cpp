@@ -112,14 +112,17 @@ void CycleEngine::emit(CycleEvent event) noexcept {
 }
 
 void CycleEngine::takeOffered() noexcept {
-  if (exchange_ == nullptr) return;
+  if (exchange_ == nullptr || !exchange_->offerPending()) return;
+  // A reload keeps the session's calibration (the jaw may be closed now: no new start-up window). Copied
+  // before take(): once the new one is in use, housekeeping may free the previous one.
+  const est::Estimator* previous = processor_.estimator();
+  const bool carry = previous != nullptr && previous->sessionOffset() != nullptr;
+  est::SessionOffsetStatus session{};
+  if (carry) session = *previous->sessionOffset();
   est::Estimator* next = exchange_->take();
   if (next == nullptr) return;
-  const est::Estimator* previous = processor_.estimator();
   processor_.setEstimator(next);
-  // A reload keeps the session's calibration (the jaw may be closed now: no new start-up window).
-  if (previous != nullptr && previous->sessionOffset() != nullptr)
-    next->continueSession(*previous->sessionOffset());
+  if (carry) next->continueSession(session);
   ++counters_.model_swaps;
 }
 

@@ -38,15 +38,17 @@ const est::CycleOutput& CycleProcessor::process(CycleEvent event, const MotorCyc
       in.torque_nm[i] = cycle.motor[i].torque_nm;
     }
     in.dt_s = dt_s;
+    const auto status = cycle.status();
+    for (std::size_t j = 0; j < est::kJaws; ++j)
+      in.jaw_inputs_ready[j] = drv::jawInputsReady(status, codec_.config().instrument, j);
     estimator_->step(in, out_);
     for (auto& j : out_) {
       // A non-finite estimate is never sent as valid, whatever the estimator said.
       if (!std::isfinite(j.force_n))
         j.flags = static_cast<std::uint8_t>((j.flags & ~est::est_flags::kValid) | est::est_flags::kDegraded);
     }
-    const auto status = cycle.status();
     for (std::size_t j = 0; j < est::kJaws; ++j) {
-      if (!drv::jawInputsReady(status, codec_.config().instrument, j)) {
+      if (!in.jaw_inputs_ready[j]) {
         out_[j].flags =
             static_cast<std::uint8_t>((out_[j].flags & ~est::est_flags::kValid) | est::est_flags::kDegraded);
       }

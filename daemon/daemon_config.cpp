@@ -14,6 +14,7 @@ namespace {
 
 DaemonConfig fromTable(drv::ConfigTable root) {
   DaemonConfig c;
+  std::string session_offset_where;  // "file:line:col: [session_offset] window_s" for a check after [loop]
   {
     drv::ConfigTable t = root.table("can");
     t.read("interface", c.can.interface);
@@ -82,12 +83,29 @@ DaemonConfig fromTable(drv::ConfigTable root) {
     t.read("min_cycles_per_direction", c.session_offset.min_cycles_per_direction, 10, 10'000'000);
     if (const std::string why = est::validateSessionOffsetConfig(c.session_offset); !why.empty())
       throw drv::ConfigError(t.where("") + ": " + why);
+    session_offset_where = t.where("window_s");
   }
   {
     drv::ConfigTable t = root.table("loop");
     t.read("control_period_us", c.loop.control_period_us, 100, 100000);
     t.read("deadline_periods", c.loop.deadline_periods, 0.5, 100.0);
     t.read("resync_s", c.loop.resync_s, 0.001, 60.0);
+  }
+  {
+    // The start-up window must be able to hold the moving cycles its fit needs, at this control period.
+    const double window_cycles =
+        c.session_offset.window_s / (static_cast<double>(c.loop.control_period_us) * 1e-6);
+    if (c.session_offset.mode == est::SessionOffsetMode::kStartup &&
+        window_cycles < 2.0 * static_cast<double>(c.session_offset.min_cycles_per_direction)) {
+      char why[200];
+      std::snprintf(
+          why, sizeof why,
+          ": %.0f cycles at [loop] control_period_us = %lld cannot hold min_cycles_per_direction = %lld "
+          "moving cycles each way",
+          window_cycles, static_cast<long long>(c.loop.control_period_us),
+          static_cast<long long>(c.session_offset.min_cycles_per_direction));
+      throw drv::ConfigError(session_offset_where + why);
+    }
   }
   {
     drv::ConfigTable t = root.table("realtime");

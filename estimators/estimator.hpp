@@ -77,6 +77,9 @@ struct CycleInput {
   std::array<double, kMotors> position_rad{};  ///< motor (capstan) positions [rad]
   std::array<double, kMotors> torque_nm{};     ///< motor output torques [N·m]
   double dt_s = 1e-3;                          ///< time since the previous cycle [s]
+  /// Per jaw: its drive inputs are usable (drv::jawInputsReady: no drive faulted, its own drive enabled).
+  /// Set by the cycle processor; the session-offset window fits only ready jaws.
+  std::array<bool, kJaws> jaw_inputs_ready{true, true};
 };
 
 /// One jaw's estimate of one cycle.

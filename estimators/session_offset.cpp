@@ -184,18 +184,16 @@ SessionOffsetEstimator::SessionOffsetEstimator(std::unique_ptr<Estimator> inner,
     : inner_(std::move(inner)),
       config_(config),
       instrument_(instrument),
-      velocity_{VelocityFilter(freeMotionVelocityConfig(control_period_s)),
-                VelocityFilter(freeMotionVelocityConfig(control_period_s))},
-      fit_{FreeMotionFit(config), FreeMotionFit(config)} {
+      control_period_s_(control_period_s) {
   reset();
 }
 
 void SessionOffsetEstimator::reset() {
   inner_->reset();
-  elapsed_s_ = 0.0;
+  status_.window_elapsed_s = 0.0;
   for (std::size_t j = 0; j < kJaws; ++j) {
-    velocity_[j].reset();
-    fit_[j].reset();
+    status_.window_velocity[j] = VelocityFilter(freeMotionVelocityConfig(control_period_s_));
+    status_.window_fit[j] = FreeMotionFit(config_);
     status_.fit[j] = FreeMotionFit::Result{};
     switch (config_.mode) {
       case SessionOffsetMode::kOff:
@@ -225,7 +223,12 @@ void SessionOffsetEstimator::step(const CycleInput& in, CycleOutput& out) noexce
     if (status_.state[j] != SessionOffsetState::kCalibrating) continue;
     calibrating = true;
     const std::size_t m = instrument_.jaw_motor[j];
-    addFreeMotionCycle(velocity_[j], fit_[j], in.position_rad[m], in.torque_nm[m], in.dt_s);
+    // A drive that is faulted or not enabled says nothing about this session's friction.
+    if (in.jaw_inputs_ready[j])
+      addFreeMotionCycle(status_.window_velocity[j], status_.window_fit[j], in.position_rad[m],
+                         in.torque_nm[m], in.dt_s);
+    else
+      status_.window_velocity[j].predictOnly(status_.window_velocity[j].stepsIn(in.dt_s));
   }
   for (std::size_t j = 0; j < kJaws; ++j) {
     const SessionOffsetState s = status_.state[j];
@@ -234,8 +237,8 @@ void SessionOffsetEstimator::step(const CycleInput& in, CycleOutput& out) noexce
           static_cast<std::uint8_t>((out[j].flags | est_flags::kUncalibrated) & ~est_flags::kValid);
   }
   if (calibrating) {
-    if (std::isfinite(in.dt_s) && in.dt_s > 0.0) elapsed_s_ += in.dt_s;
-    if (elapsed_s_ >= config_.window_s) finishCalibration();
+    if (std::isfinite(in.dt_s) && in.dt_s > 0.0) status_.window_elapsed_s += in.dt_s;
+    if (status_.window_elapsed_s >= config_.window_s) finishCalibration();
   }
 }
 
@@ -243,19 +246,20 @@ JawFlags SessionOffsetEstimator::skip(double dt_s) noexcept {
   JawFlags flags = inner_->skip(dt_s);
   for (std::size_t j = 0; j < kJaws; ++j) {
     const SessionOffsetState s = status_.state[j];
-    if (s == SessionOffsetState::kCalibrating) velocity_[j].predictOnly(velocity_[j].stepsIn(dt_s));
+    if (s == SessionOffsetState::kCalibrating)
+      status_.window_velocity[j].predictOnly(status_.window_velocity[j].stepsIn(dt_s));
     if (s == SessionOffsetState::kCalibrating || s == SessionOffsetState::kFailed)
       flags[j] = static_cast<std::uint8_t>(flags[j] | est_flags::kUncalibrated);
   }
   // A lost cycle is time of the window too; the window closes at the next step.
-  if (std::isfinite(dt_s) && dt_s > 0.0) elapsed_s_ += dt_s;
+  if (std::isfinite(dt_s) && dt_s > 0.0) status_.window_elapsed_s += dt_s;
   return flags;
 }
 
 void SessionOffsetEstimator::finishCalibration() noexcept {
   for (std::size_t j = 0; j < kJaws; ++j) {
     if (status_.state[j] != SessionOffsetState::kCalibrating) continue;
-    FreeMotionFit::Result r = fit_[j].solve();
+    FreeMotionFit::Result r = status_.window_fit[j].solve();
     const double delta_nm = r.offset_nm - config_.reference_offset_nm[j];
     if (r.status == FreeMotionFitStatus::kOk && !(std::abs(delta_nm) <= config_.max_offset_nm))
       r.status = FreeMotionFitStatus::kTooLarge;
@@ -273,13 +277,13 @@ void SessionOffsetEstimator::finishCalibration() noexcept {
 
 void SessionOffsetEstimator::continueSession(const SessionOffsetStatus& previous) noexcept {
   if (config_.mode != SessionOffsetMode::kStartup) return;
-  for (std::size_t j = 0; j < kJaws; ++j) {
-    const SessionOffsetState s = previous.state[j];
-    if (s != SessionOffsetState::kCalibrated && s != SessionOffsetState::kFailed) continue;
-    status_.state[j] = s;
-    status_.offset_nm[j] = previous.offset_nm[j];
-    status_.fit[j] = previous.fit[j];
-  }
+  bool startup = false;
+  for (const SessionOffsetState s : previous.state)
+    startup = startup || s == SessionOffsetState::kCalibrating || s == SessionOffsetState::kCalibrated ||
+              s == SessionOffsetState::kFailed;
+  if (!startup) return;  // the previous one ran no start-up calibration: this one starts its own window
+  // The whole session state, a running window included (its time, sums and filters): one reload, one run.
+  status_ = previous;
 }
 
 }  // namespace gripforce::est

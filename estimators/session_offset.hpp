@@ -100,7 +100,8 @@ class FreeMotionFit {
     std::int64_t backward_cycles = 0;  ///< fitted cycles with q̇ < 0
   };
 
-  explicit FreeMotionFit(const SessionOffsetConfig& config = {});
+  FreeMotionFit() : FreeMotionFit(SessionOffsetConfig{}) {}
+  explicit FreeMotionFit(const SessionOffsetConfig& config);
   void reset() noexcept;
   /// One cycle of motor velocity [rad/s] and drive torque [N·m]; cycles at rest are counted out.
   void add(double velocity_rad_s, double torque_nm) noexcept;
@@ -142,6 +143,10 @@ struct SessionOffsetStatus {
   std::array<SessionOffsetState, kJaws> state{};
   std::array<double, kJaws> offset_nm{};           ///< δ subtracted now [N·m] (0 unless kFixed/kCalibrated)
   std::array<FreeMotionFit::Result, kJaws> fit{};  ///< the startup fit (kCalibrated, kFailed)
+  // The running window: a hot reload during it carries these over, so the window continues, never restarts.
+  double window_elapsed_s = 0.0;                      ///< time into the startup window [s]
+  std::array<FreeMotionFit, kJaws> window_fit;        ///< its sums so far
+  std::array<VelocityFilter, kJaws> window_velocity;  ///< its velocity filters
 };
 
 /// "left calibrated, offset +0.00500 N m (c +0.00501 +- 0.00004); right failed: <why>" (reports; allocates).
@@ -160,7 +165,7 @@ class SessionOffsetEstimator final : public Estimator {
   [[nodiscard]] JawFlags skip(double dt_s) noexcept override;
   [[nodiscard]] const SessionOffsetStatus* sessionOffset() const noexcept override { return &status_; }
   /// A hot-reloaded estimator continues the session: a finished calibration is kept, not refitted with the
-  /// jaw possibly closed on tissue.
+  /// jaw possibly closed on tissue, and a running window continues where it was.
   void continueSession(const SessionOffsetStatus& previous) noexcept override;
 
   [[nodiscard]] const Estimator& inner() const { return *inner_; }
@@ -171,10 +176,8 @@ class SessionOffsetEstimator final : public Estimator {
   std::unique_ptr<Estimator> inner_;
   SessionOffsetConfig config_;
   InstrumentMap instrument_;
-  std::array<VelocityFilter, kJaws> velocity_;
-  std::array<FreeMotionFit, kJaws> fit_;
-  double elapsed_s_ = 0.0;  ///< time into the startup window [s]
-  SessionOffsetStatus status_{};
+  double control_period_s_;
+  SessionOffsetStatus status_{};  ///< the whole session state, the running window included
 };
 
 }  // namespace gripforce::est

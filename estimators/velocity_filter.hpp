@@ -24,7 +24,8 @@ class VelocityFilter {
   using State = Eigen::Vector2d;
   using Covariance = Eigen::Matrix2d;
 
-  explicit VelocityFilter(const VelocityFilterConfig& config = {});
+  VelocityFilter() : VelocityFilter(VelocityFilterConfig{}) {}
+  explicit VelocityFilter(const VelocityFilterConfig& config);
 
   /// Forget the history; the next update() initialises the position from its measurement.
   void reset();

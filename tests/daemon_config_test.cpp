@@ -64,6 +64,12 @@ TEST(DaemonConfig, sessionOffsetTableRoundTripsAndRejectsABadMode) {
   const std::string range =
       configErrorOf([] { (void)parseDaemonConfig("[session_offset]\nmax_offset_nm = 1.0\n", "so.toml"); });
   EXPECT_NE(range.find("max_offset_nm"), std::string::npos) << range;
+  // 3 s at 8 ms is 375 cycles: fewer than 2 × 200 moving cycles could ever be.
+  const std::string short_window = configErrorOf([] {
+    (void)parseDaemonConfig("[loop]\ncontrol_period_us = 8000\n[session_offset]\nmode = \"startup\"\n",
+                            "so.toml");
+  });
+  EXPECT_NE(short_window.find("window_s: 375 cycles"), std::string::npos) << short_window;
 }
 
 TEST(DaemonConfig, emptyFileGivesDefaults) {

@@ -41,6 +41,18 @@ if "$gripforce" offset "$work/grip.log" --window-s 5 -o "$work/grip.toml" >"$wor
 fi
 grep -q 'no jaw could be fitted' "$work/grip_offset.txt" || { cat "$work/grip_offset.txt"; bad "offset: no reason"; }
 [ ! -e "$work/grip.toml" ] || bad "offset of a gripping window wrote a file"
+# A start-up reference with a jaw that cannot be fitted (its "motor" mapped to the still roll) is refused, and
+# so is a config at another rate than the log.
+printf '[protocol]\njaw_right_motor = 0\n' >"$work/remap.toml"
+if "$gripforce" offset "$work/train.log" --window-s 5 -c "$work/remap.toml" -o "$work/one.toml" >"$work/one.txt" 2>&1 ||
+  ! grep -q 'needs both jaws fitted' "$work/one.txt"; then
+  cat "$work/one.txt"; bad "offset wrote a start-up reference with one jaw unfitted"
+fi
+printf '[loop]\ncontrol_period_us = 8000\n' >"$work/p8.toml"
+if "$gripforce" offset "$work/train.log" -c "$work/p8.toml" -o "$work/p8out.toml" >"$work/p8.txt" 2>&1 ||
+  ! grep -q 'median cycle period is 1.000000 ms' "$work/p8.txt"; then
+  cat "$work/p8.txt"; bad "offset accepted a log at another rate than [loop]"
+fi
 
 "$gripforce" train "$work/train.log" --estimator gp2 -q -o "$work/gp2.gpm" >/dev/null
 ev() { "$gripforce" eval "$1" --estimator gp2 -m "$work/gp2.gpm" --no-figures --out "$work/$2" "${@:3}" >/dev/null 2>&1 \

@@ -233,6 +233,37 @@ TEST(SessionOffsetEstimator, resetRestartsTheWindowAndAReloadKeepsTheCalibration
   EXPECT_TRUE(out[0].flags & est_flags::kUncalibrated);
 }
 
+TEST(SessionOffsetEstimator, aReloadDuringTheWindowContinuesItWithoutRestarting) {
+  Wrapped w = wrap(startupConfig());
+  CycleOutput out{};
+  int k = 0;
+  for (; k < 2500; ++k) w.estimator->step(sweepCycle(k, 0.4, {0.004, 0.0}), out);
+  ASSERT_EQ(w.estimator->sessionOffset()->state[0], SessionOffsetState::kCalibrating);
+  Wrapped reloaded = wrap(startupConfig());
+  reloaded.estimator->continueSession(*w.estimator->sessionOffset());
+  // The remaining 1.5 s of the 4 s window, not a new 4 s one: the same fit as without the reload.
+  for (; k < 4001; ++k) {
+    w.estimator->step(sweepCycle(k, 0.4, {0.004, 0.0}), out);
+    reloaded.estimator->step(sweepCycle(k, 0.4, {0.004, 0.0}), out);
+  }
+  ASSERT_EQ(reloaded.estimator->sessionOffset()->state[0], SessionOffsetState::kCalibrated);
+  EXPECT_EQ(reloaded.estimator->sessionOffset()->offset_nm, w.estimator->sessionOffset()->offset_nm);
+}
+
+TEST(SessionOffsetEstimator, cyclesOfADriveThatIsNotReadyAreNotFitted) {
+  Wrapped w = wrap(startupConfig());
+  CycleOutput out{};
+  for (int k = 0; k < 4001; ++k) {
+    CycleInput in = sweepCycle(k, 0.4, {0.001, -0.002});
+    in.jaw_inputs_ready[1] = false;  // the right jaw's drive faulted or disabled throughout
+    w.estimator->step(in, out);
+  }
+  const SessionOffsetStatus& s = *w.estimator->sessionOffset();
+  EXPECT_EQ(s.state[0], SessionOffsetState::kCalibrated);
+  EXPECT_EQ(s.state[1], SessionOffsetState::kFailed);
+  EXPECT_EQ(s.fit[1].forward_cycles + s.fit[1].backward_cycles, 0);
+}
+
 TEST(SessionOffsetEstimator, theWindowItsFitAndTheCorrectedCyclesAllocateNothing) {
   Wrapped w = wrap(startupConfig());
   CycleOutput out{};

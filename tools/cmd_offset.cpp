@@ -16,6 +16,7 @@
 #include "estimators/session_offset.hpp"
 #include "gripforce/version.hpp"
 #include "tools/cli.hpp"
+#include "tools/gp_dataset.hpp"  // kMaxCyclePeriodMismatch
 #include "tools/log_cycles.hpp"
 
 namespace gripforce::cli {
@@ -42,6 +43,13 @@ std::array<est::FreeMotionFit::Result, est::kJaws> fitLogs(const std::vector<std
   for (const std::string& path : paths) {
     const Recording rec = loadRecording(path, config.protocol);  // throws naming the file
     if (rec.completeCycles() < 2) throw std::runtime_error(path + ": fewer than 2 complete motor cycles");
+    // The velocity filter steps by [loop] control_period_us, as in the daemon: the log must run at it.
+    const double log_period_s = rec.medianCyclePeriod_s();
+    if (std::abs(log_period_s - period_s) > kMaxCyclePeriodMismatch * period_s)
+      throw std::runtime_error(path + ": its median cycle period is " + std::to_string(log_period_s * 1e3) +
+                               " ms but [loop] control_period_us is " +
+                               std::to_string(config.loop.control_period_us) +
+                               ": give a -c whose control_period_us is the log's");
     std::array<est::FreeMotionFit, est::kJaws> fit{est::FreeMotionFit(so), est::FreeMotionFit(so)};
     std::array<est::VelocityFilter, est::kJaws> velocity{
         est::VelocityFilter(est::freeMotionVelocityConfig(period_s)),
@@ -50,13 +58,17 @@ std::array<est::FreeMotionFit::Result, est::kJaws> fitLogs(const std::vector<std
     for (const RecordedCycle& c : rec.cycles) {
       if (first_us < 0) first_us = c.time_us;
       if (!whole_log && static_cast<double>(c.time_us - first_us) * 1e-6 >= window_s) break;
+      if (!c.usable()) continue;  // the filter bridges the gap at the next usable cycle (stepsIn(dt_s))
       const double dt_s = previous_us < 0 ? period_s : static_cast<double>(c.time_us - previous_us) * 1e-6;
       previous_us = c.time_us;
-      if (!c.usable()) continue;  // the filter bridges the gap at the next usable cycle (stepsIn(dt_s))
       const est::CycleInput in = c.input(dt_s);
       for (std::size_t j = 0; j < est::kJaws; ++j) {
         const std::size_t m = config.protocol.instrument.jaw_motor[j];
-        est::addFreeMotionCycle(velocity[j], fit[j], in.position_rad[m], in.torque_nm[m], dt_s);
+        // The daemon's rule: a jaw whose drive is not ready adds nothing (drv::jawInputsReady).
+        if (drv::jawInputsReady(c.status, config.protocol.instrument, j))
+          est::addFreeMotionCycle(velocity[j], fit[j], in.position_rad[m], in.torque_nm[m], dt_s);
+        else
+          velocity[j].predictOnly(velocity[j].stepsIn(dt_s));
       }
     }
     for (std::size_t j = 0; j < est::kJaws; ++j) pooled[j].merge(fit[j]);
@@ -129,7 +141,7 @@ int runOffset(const OffsetCliOptions& o) {
     char line[200];
     if (!ok) {
       std::snprintf(line, sizeof line, "# %s jaw: no fit (see above): its value is 0%s\n", kJawName[j],
-                    fixed ? ", no correction" : "; gripforced's start-up fit of it will fail the bound");
+                    fixed ? ", no correction" : "");
       std::fprintf(stderr, "offset: warning: %s", line + 2);
       comments += line;
       continue;
@@ -157,6 +169,14 @@ int runOffset(const OffsetCliOptions& o) {
         "(|v| >= min_speed_rad_s, at least min_cycles_per_direction cycles each, residual RMS <= "
         "max_residual_rms_nm)%s\n",
         o.whole_log ? "" : "; --whole-log uses more than the first window");
+    return kExitBadInput;
+  }
+  // A start-up reference of 0 for a jaw that could not be fitted would let gripforced subtract that jaw's
+  // whole c and call it calibrated: refuse, rather than write a reference that looks real.
+  if (!fixed && fitted < static_cast<int>(est::kJaws)) {
+    std::fprintf(stderr,
+                 "offset: a start-up reference needs both jaws fitted (see above); for a bench with one jaw, "
+                 "use --reference to write a fixed offset\n");
     return kExitBadInput;
   }
   if (const std::string why = est::validateSessionOffsetConfig(out); !why.empty()) {
