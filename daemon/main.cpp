@@ -102,16 +102,15 @@ void logSessionOffsetChange(const gd::LoopSnapshot& c, std::array<std::uint64_t,
   if (c.session_offset_state == last) return;
   last = c.session_offset_state;
   std::string text;
+  bool failed = false;
   for (std::size_t j = 0; j < 2; ++j) {
     const auto state = static_cast<est::SessionOffsetState>(c.session_offset_state[j]);
+    failed = failed || state == est::SessionOffsetState::kFailed;
     text += fmt::format("{}{} {}", j == 0 ? "" : "; ", j == 0 ? "left" : "right", est::toString(state));
     if (state == est::SessionOffsetState::kCalibrated || state == est::SessionOffsetState::kFixed)
       text += fmt::format(", offset {:+.5f} N·m", c.session_offset_nm[j]);
     if (state == est::SessionOffsetState::kFailed) text += " (flag bit7, never valid until a restart)";
   }
-  const bool failed =
-      c.session_offset_state[0] == static_cast<std::uint64_t>(est::SessionOffsetState::kFailed) ||
-      c.session_offset_state[1] == static_cast<std::uint64_t>(est::SessionOffsetState::kFailed);
   if (failed)
     spdlog::warn("session offset: {}", text);
   else
@@ -235,8 +234,9 @@ void housekeeping(Shared& s, const gd::DaemonConfig& config, const std::string& 
         break;
     }
     if (supervised) superviseLink(link);
-    logSessionOffsetChange(s.status.read(), last_offset_state);
-    const std::uint64_t wakeups = s.status.read().wakeups;
+    const gd::LoopSnapshot snapshot = s.status.read();
+    logSessionOffsetChange(snapshot, last_offset_state);
+    const std::uint64_t wakeups = snapshot.wakeups;
     if (watchdog && wakeups != last_wakeups) sd_notify(0, "WATCHDOG=1");  // only while the loop advances
     last_wakeups = wakeups;
     if (summary_period.count() > 0 && clock::now() >= next_summary) {

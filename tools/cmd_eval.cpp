@@ -629,16 +629,7 @@ void addEvalCommand(CLI::App& app) {
       "--write-csv", o->write_csv,
       "Write one CSV row per output cycle: time_us, seq, force, sigma and flags per jaw, and the "
       "truth it was scored against ('-': standard output, the report then goes to standard error)");
-  cmd->callback([o] {
-    int rc = 0;
-    try {
-      rc = runEval(*o);
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "eval: %s\n", e.what());
-      rc = kExitBadInput;
-    }
-    if (rc != 0) throw CLI::RuntimeError(rc);
-  });
+  cmd->callback([o] { runOrExit("eval", [&] { return runEval(*o); }); });
 }
 
 }  // namespace gripforce::cli

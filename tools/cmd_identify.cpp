@@ -4,7 +4,6 @@
 // method, docs/estimators.md "Identifying the dynamic model" its justification and measured effect).
 #include <cmath>
 #include <cstdio>
-#include <ctime>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -189,16 +188,8 @@ int runIdentify(const IdentifyCliOptions& o) {
           100.0 * o.coverage_target, best_rw, 100.0 * best.coverage);
   }
 
-  drv::OutputFile out;
-  if (!out.open(o.output)) {
-    std::fprintf(stderr, "identify: %s\n", out.error().c_str());
-    return kExitBadInput;
-  }
-  char date[32];
-  const std::time_t now = std::time(nullptr);
-  std::strftime(date, sizeof date, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
   std::string text =
-      std::string("# [dynamic_ukf] identified by gripforce identify ") + kBuildId + ", " + date +
+      std::string("# [dynamic_ukf] identified by gripforce identify ") + kBuildId + ", " + utcTimestamp() +
       "\n# method: docs/estimators.md \"Identifying the dynamic model\"; for gripforced, replace the\n"
       "# [dynamic_ukf] table of gripforced.toml by this one; gripforce eval -c reads this file alone\n"
       "# (every other table at its default).\n# logs:";
@@ -208,10 +199,7 @@ int runIdentify(const IdentifyCliOptions& o) {
   for (const FittedQuantity& q : fit.quantities) text += "#   " + quantityLine(q) + "\n";
   text += "# " + noise_note + "\n";
   text += daemon::dynamicUkfToml(out_config);
-  if (!out.write(text) || !out.commit()) {
-    std::fprintf(stderr, "identify: %s\n", out.error().c_str());
-    return kExitBadInput;
-  }
+  if (!writeTextOutput("identify", o.output, text)) return kExitBadInput;
   std::fprintf(report, "identify: wrote %s\n", o.output.c_str());
   return 0;
 }
@@ -249,16 +237,7 @@ void addIdentifyCommand(CLI::App& app) {
          "The drive's torque sign (torque_sign): auto = the one with the smaller residual, or +1 / -1")
       ->check(CLI::IsMember({"auto", "+1", "1", "-1"}))
       ->capture_default_str();
-  cmd->callback([o] {
-    int rc = 0;
-    try {
-      rc = runIdentify(*o);
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "identify: %s\n", e.what());
-      rc = kExitBadInput;
-    }
-    if (rc != 0) throw CLI::RuntimeError(rc);
-  });
+  cmd->callback([o] { runOrExit("identify", [&] { return runIdentify(*o); }); });
 }
 
 }  // namespace gripforce::cli

@@ -5,7 +5,6 @@
 // this session against that one (docs/estimators.md "Session offset").
 #include <cmath>
 #include <cstdio>
-#include <ctime>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -184,16 +183,8 @@ int runOffset(const OffsetCliOptions& o) {
     return kExitBadInput;
   }
 
-  drv::OutputFile file;
-  if (!file.open(o.output)) {
-    std::fprintf(stderr, "offset: %s\n", file.error().c_str());
-    return kExitBadInput;
-  }
-  char date[32];
-  const std::time_t now = std::time(nullptr);
-  std::strftime(date, sizeof date, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
   std::string text =
-      std::string("# [session_offset] by gripforce offset ") + kBuildId + ", " + date +
+      std::string("# [session_offset] by gripforce offset ") + kBuildId + ", " + utcTimestamp() +
       "\n# method: docs/estimators.md \"Session offset\"; for gripforced, replace the\n"
       "# [session_offset] table of gripforced.toml by this one; gripforce eval -c reads it too.\n"
       "# logs (" +
@@ -204,10 +195,7 @@ int runOffset(const OffsetCliOptions& o) {
     for (const std::string& l : o.reference) text += " " + l;
   }
   text += "\n" + comments + daemon::sessionOffsetToml(out);
-  if (!file.write(text) || !file.commit()) {
-    std::fprintf(stderr, "offset: %s\n", file.error().c_str());
-    return kExitBadInput;
-  }
+  if (!writeTextOutput("offset", o.output, text)) return kExitBadInput;
   std::fprintf(report, "offset: wrote %s (mode = \"%s\")\n", o.output.c_str(), est::toString(out.mode));
   return 0;
 }
@@ -241,16 +229,7 @@ void addOffsetCommand(CLI::App& app) {
                   "Fit the first this many seconds of each log [s] (default: [session_offset] window_s)")
       ->check(CLI::Range(0.1, 600.0));
   cmd->add_flag("--whole-log", o->whole_log, "Fit every cycle of each log, not only the first window");
-  cmd->callback([o] {
-    int rc = 0;
-    try {
-      rc = runOffset(*o);
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "offset: %s\n", e.what());
-      rc = kExitBadInput;
-    }
-    if (rc != 0) throw CLI::RuntimeError(rc);
-  });
+  cmd->callback([o] { runOrExit("offset", [&] { return runOffset(*o); }); });
 }
 
 }  // namespace gripforce::cli

@@ -111,16 +111,7 @@ void addRetimeCommand(CLI::App& app) {
   cmd->add_option("--start-s", o->start_s,
                   "Timestamp of the first cycle [s since the epoch]; default: as input")
       ->check(CLI::Range(0.0, static_cast<double>(kMaxReplayTimeUs) * 1e-6));
-  cmd->callback([o] {
-    int rc = 0;
-    try {
-      rc = runRetime(*o);
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "retime: %s\n", e.what());
-      rc = kExitBadInput;
-    }
-    if (rc != 0) throw CLI::RuntimeError(rc);
-  });
+  cmd->callback([o] { runOrExit("retime", [&] { return runRetime(*o); }); });
 }
 
 }  // namespace gripforce::cli
